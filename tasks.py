@@ -1,0 +1,75 @@
+#!/usr/bin/env python3
+"""One entry point that needs only Python 3.11+: it creates (or reuses) ./.venv, installs
+psychoclick into it when pyproject.toml changed, then runs the task.
+
+    python3 tasks.py study   # the paper's study end to end (session, report)
+    python3 tasks.py test    # the test suite
+    python3 tasks.py bench   # the benchmarks
+"""
+
+from __future__ import annotations
+
+import hashlib
+import os
+import subprocess
+import sys
+import venv
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parent
+VENV = ROOT / ".venv"
+BIN = VENV / ("Scripts" if os.name == "nt" else "bin")
+PY = BIN / ("python.exe" if os.name == "nt" else "python")
+STAMP = VENV / ".psychoclick-installed"
+
+
+def ensure_env() -> Path:
+    if sys.version_info < (3, 11):
+        sys.exit(f"psychoclick needs Python 3.11 or newer (this is {sys.version.split()[0]})")
+    if not PY.exists():
+        print(f"creating {VENV} ...", flush=True)
+        venv.create(VENV, with_pip=True)
+    want = hashlib.sha256((ROOT / "pyproject.toml").read_bytes()).hexdigest()
+    if not STAMP.exists() or STAMP.read_text() != want:
+        print("installing psychoclick and its dependencies into .venv ...", flush=True)
+        subprocess.run([str(PY), "-m", "pip", "install", "-q", "--upgrade", "pip"], check=True)
+        subprocess.run([str(PY), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,bench]"],
+                       check=True)
+        STAMP.write_text(want)
+    return PY
+
+
+def run(*cmd: str) -> int:
+    print("+", " ".join(cmd), flush=True)
+    return subprocess.run(cmd, cwd=ROOT).returncode
+
+
+def study(args: list[str]) -> int:
+    py = str(ensure_env())
+    out = args[0] if args else "out/control"
+    return run(py, "-m", "psychoclick.cli", "control", "--out", out)
+
+
+def test(args: list[str]) -> int:
+    py = str(ensure_env())
+    code = run(py, "-m", "pytest", *args)
+    if code == 5:  # pytest: no tests collected. Never let that pass as green.
+        print("pytest collected no tests: failing", file=sys.stderr)
+        return 1
+    return code
+
+
+def bench(args: list[str]) -> int:
+    py = str(ensure_env())
+    code = 0
+    for script in sorted((ROOT / "benchmarks").glob("*.py")):
+        code |= run(py, str(script), *args)
+    return code
+
+
+TASKS = {"study": study, "test": test, "bench": bench}
+
+if __name__ == "__main__":
+    if len(sys.argv) < 2 or sys.argv[1] not in TASKS:
+        sys.exit(f"usage: python3 tasks.py {{{'|'.join(TASKS)}}} [args...]")
+    sys.exit(TASKS[sys.argv[1]](sys.argv[2:]))
