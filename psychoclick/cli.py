@@ -68,9 +68,14 @@ def _add_control(sub) -> None:
     p.set_defaults(func=_cmd_control)
 
 
-#: sub-commands registered by other modules: name -> (adder, ) ; kept in one list so that
-#: `psychoclick --help` shows them all
-_ADDERS: list[Callable] = [_add_control]
+#: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
+_MODULES = ["psychoclick.press_cli"]
+
+
+def _adders() -> list[Callable]:
+    import importlib
+
+    return [_add_control] + [importlib.import_module(m).add_parser for m in _MODULES]
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -78,7 +83,7 @@ def build_parser() -> argparse.ArgumentParser:
     parser.add_argument("--version", action="version",
                         version=f"psychoclick {__import__('psychoclick').__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in _ADDERS:
+    for add in _adders():
         add(sub)
     return parser
 

@@ -8,8 +8,9 @@ force as the contact area grows: b = b1 (F_N / 1 N)^a.
 
 Constants (estimates from the fingertip impedance literature, e.g. Wiertlewski & Hayward
 2012, and Monnoyer et al. WHC 2017): b1 = 3 N s/m on bending, 1 N s/m on longitudinal,
-a = 0.7. With the 7 g modal mass, 0.7 N adds 2.3 N s/m to the bending mode's 3.1 N s/m:
-the open-loop amplitude drops by 43 %, and the closed loop must raise V_Bq accordingly
+a = 0.5 (the contact area of a fingertip grows roughly as the square root of the force).
+With the 7 g modal mass, 0.7 N adds 2.5 N s/m to the bending mode's 3.1 N s/m: the
+open-loop amplitude at resonance drops by 45 %, and the closed loop must raise V_Bq
 (paper Fig. 11).
 """
 
@@ -28,7 +29,7 @@ class FingerLoad:
 
     bending_damping_n_s_m_at_1n: float = 3.0
     longitudinal_damping_n_s_m_at_1n: float = 1.0
-    force_exponent: float = 0.7
+    force_exponent: float = 0.5
 
     def __post_init__(self) -> None:
         require(self.bending_damping_n_s_m_at_1n >= 0,

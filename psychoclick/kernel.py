@@ -63,68 +63,144 @@ def _run_mode(
     n = len(cmd_d)
     dw = w_drive - w0
     stiff = mass * w0 * w0
-    # controller state
-    integ = 0j
-    v_prev = 0j
+    vmax2 = vmax * vmax
+    bgain = ffac / (2.0 * mass)
+    # the cross-coupling rotation of one period, e^{-j dw T}: constant, the decay is not
+    rot_r = math.cos(dw * period)
+    rot_i = -math.sin(dw * period)
+    decay0 = math.exp(-damping / (2.0 * mass) * period)
+    # controller state (real and imaginary parts kept apart: no complex abs on the hot path)
+    i_d = 0.0
+    i_q = 0.0
+    vp_d = 0.0
+    vp_q = 0.0
     # plate state: averaged phasor, or carrier displacement/velocity and carrier phase
-    u_avg = 0j
+    ua_d = 0.0
+    ua_q = 0.0
     w_pos = 0.0
     w_vel = 0.0
     theta = 0.0
-    u_meas = 0j
+    um_d = 0.0
+    um_q = 0.0
     quarter = 0.25 * TWO_PI / w_drive
+    # quantities that depend on the force only, recomputed when it changes
+    f_last = -1.0
+    b = 0.0
+    bhat = 0.0
+    e_r = 0.0
+    e_i = 0.0
+    g_r = 0.0
+    g_i = 0.0
     for k in range(n):
+        f = force[k]
+        if f != f_last:
+            f_last = f
+            # b = b1 F^a; the square root (the default exponent) is far cheaper than pow
+            if f <= 0.0:
+                load = 0.0
+            elif finger_exp == 0.5:
+                load = math.sqrt(f)
+            else:
+                load = math.exp(finger_exp * math.log(f))
+            b = finger_b1 * load
+            if comp_exp == finger_exp:
+                bhat = comp_b1 * load
+            elif f > 0.0:
+                bhat = comp_b1 * math.exp(comp_exp * math.log(f))
+            else:
+                bhat = 0.0
+            alpha = (damping + b) / (2.0 * mass)
+            if not carrier:
+                # e = e^{lT}, g = (e - 1)/l * N/(2M), l = -alpha - j dw  (exact ZOH, eq. 8)
+                # e^{-alpha T} = e^{-alpha0 T} e^{-x}, x = b T/(2M) < 0.03 for any finger:
+                # a degree-7 Taylor polynomial is exact to double precision there
+                x = b * period / (2.0 * mass)
+                if x < 0.03:
+                    ex = 1.0 - x * (1.0 - x / 2.0 * (1.0 - x / 3.0 * (1.0 - x / 4.0 * (
+                        1.0 - x / 5.0 * (1.0 - x / 6.0 * (1.0 - x / 7.0))))))
+                else:
+                    ex = math.exp(-x)
+                decay = decay0 * ex
+                e_r = decay * rot_r
+                e_i = decay * rot_i
+                inv_den = 1.0 / (alpha * alpha + dw * dw)
+                # 1/l = (-alpha + j dw)/(alpha^2 + dw^2)
+                il_r = -alpha * inv_den
+                il_i = dw * inv_den
+                g_r = ((e_r - 1.0) * il_r - e_i * il_i) * bgain
+                g_i = ((e_r - 1.0) * il_i + e_i * il_r) * bgain
         # --- controller (reads U[k], sets V[k]) ---
-        ref = complex(cmd_d[k], cmd_q[k])
         if not enable[k]:
-            v_new = 0j
-            integ = 0j
+            v_d = 0.0
+            v_q = 0.0
+            i_d = 0.0
+            i_q = 0.0
         elif not closed_loop:
-            v_new = ref
-            mag = abs(v_new)
-            if mag > vmax:
-                v_new = v_new * (vmax / mag)
+            v_d = cmd_d[k]
+            v_q = cmd_q[k]
+            mag2 = v_d * v_d + v_q * v_q
+            if mag2 > vmax2:
+                sc = vmax / math.sqrt(mag2)
+                v_d *= sc
+                v_q *= sc
         else:
-            err = ref - u_meas
-            ff = 0j
+            e_d = cmd_d[k] - um_d
+            e_q = cmd_q[k] - um_q
+            ff_d = 0.0
+            ff_q = 0.0
             if decouple:
-                ff += 1j * decouple_coef * u_meas
-            if load_comp and force[k] > 0.0:
+                # j c U = (-c U_q, c U_d)
+                ff_d -= decouple_coef * um_q
+                ff_q += decouple_coef * um_d
+            if load_comp:
                 # the finger's damping b(F) U, from the force sensor (controller docstring)
-                ff += comp_b1 * force[k] ** comp_exp * inv_ffac_nom * u_meas
-            integ_next = integ + kit * err
-            v_new = kp * err + integ_next + ff
-            mag = abs(v_new)
-            if mag > vmax:
-                v_new = v_new * (vmax / mag)
+                cb = bhat * inv_ffac_nom
+                ff_d += cb * um_d
+                ff_q += cb * um_q
+            n_d = i_d + kit * e_d
+            n_q = i_q + kit * e_q
+            v_d = kp * e_d + n_d + ff_d
+            v_q = kp * e_q + n_q + ff_q
+            mag2 = v_d * v_d + v_q * v_q
+            if mag2 > vmax2:
+                sc = vmax / math.sqrt(mag2)
+                v_d *= sc
+                v_q *= sc
                 if anti_windup:
                     # conditional integration: freeze the integrator while saturated and
                     # keep it within the output limit (no wind-up to unwind on recovery)
-                    integ_next = integ
-                    im = abs(integ_next)
-                    if im > vmax:
-                        integ_next = integ_next * (vmax / im)
-            integ = integ_next
+                    n_d = i_d
+                    n_q = i_q
+                    im2 = n_d * n_d + n_q * n_q
+                    if im2 > vmax2:
+                        sc = vmax / math.sqrt(im2)
+                        n_d *= sc
+                        n_q *= sc
+            i_d = n_d
+            i_q = n_q
         if delay:
-            v_apply = v_prev
-            v_prev = v_new
+            va_d = vp_d
+            va_q = vp_q
+            vp_d = v_d
+            vp_q = v_q
         else:
-            v_apply = v_new
-        u_d_out[k] = u_meas.real
-        u_q_out[k] = u_meas.imag
-        v_d_out[k] = v_apply.real
-        v_q_out[k] = v_apply.imag
+            va_d = v_d
+            va_q = v_q
+        u_d_out[k] = um_d
+        u_q_out[k] = um_q
+        v_d_out[k] = va_d
+        v_q_out[k] = va_q
 
         # --- plate over [kT, (k+1)T] ---
-        f = force[k]
-        b = finger_b1 * f**finger_exp if f > 0.0 else 0.0
-        dtot = damping + b
         if not carrier:
-            lam = complex(-dtot / (2.0 * mass), -dw)
-            e = cmath.exp(lam * period)
-            u_avg = e * u_avg + (e - 1.0) / lam * (ffac / (2.0 * mass)) * v_apply
-            u_meas = u_avg
+            nd = e_r * ua_d - e_i * ua_q + g_r * va_d - g_i * va_q
+            ua_q = e_r * ua_q + e_i * ua_d + g_r * va_q + g_i * va_d
+            ua_d = nd
+            um_d = ua_d
+            um_q = ua_q
         else:
+            v_apply = complex(va_d, va_q)
+            dtot = damping + b
             # particular (steady) solution for this period's drive
             wp = ffac * v_apply / complex(stiff - mass * w_drive * w_drive, w_drive * dtot)
             pp = 1j * w_drive * wp  # velocity phasor, demodulates exactly to itself
@@ -153,9 +229,8 @@ def _run_mode(
             uh3 = h_vel * z.real - c_vel * z.imag
             s1 = rot1.imag
             c1 = rot1.real
-            hd = 0.5 * ((uh0 - uh2) * s1 + (uh3 - uh1) * c1)
-            hq = 0.5 * ((uh0 - uh2) * c1 + (uh1 - uh3) * s1)
-            u_meas = pp + complex(hd, hq)
+            um_d = pp.real + 0.5 * ((uh0 - uh2) * s1 + (uh3 - uh1) * c1)
+            um_q = pp.imag + 0.5 * ((uh0 - uh2) * c1 + (uh1 - uh3) * s1)
 
 
 _run_mode_jit = nb.njit(cache=True, nogil=True)(_run_mode)

@@ -1,0 +1,149 @@
+"""What the fingertip receives: friction and lateral force from the simulated vibration.
+
+Models and constants (paper-notes section 5; all estimates, ours, unless marked):
+
+* Squeeze-film friction reduction against the normal (bending) peak-to-peak displacement
+  A = 2 |U_B| / w:  mu(A) = mu0 (1 - R (1 - exp(-A / A_c))), R = 0.8, A_c = 1 um, mu0 = 1.0
+  (shape after Biet et al. 2007 and Wiertlewski et al., PNAS 2016).
+* Elliptical motion pushes the pulp sideways (paper section 1; Fig. 1):
+  F_lat = k mu F_N e s(A), with the ellipse factor e = 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2),
+  which is +1 for the paper's quadrature at equal amplitudes, -1 after the inversion, and 0
+  for a standing wave (one mode alone, or the modes in phase); s(A) = 1 - exp(-A / A_s),
+  A_s = 1 um, makes the push vanish with the normal motion that drives it; k = 0.3.
+  0.3 m/s on both modes at 0.7 N gives 49 mN, so the reversal is a ~100 mN step, within
+  what comparable devices produce (UltraShiver up to 400 mN, eShiver +-300 mN).
+* Pressing stores shear in the pulp, c_s F_N with c_s = 0.05; when friction drops, the
+  part above the new friction is released: F_rel = c_s F_N (1 - mu/mu0). This is the only
+  tangential event of bending alone (C2): a friction drop that releases the stored shear.
+
+The stimulus part of the tangential force is F_t = F_lat + F_rel (the stored shear that just
+follows the press is no stimulus). Per trial, :func:`features` measures its change at f2:
+the size (largest |F_t(t) - F_t(t_f2 - 1 ms)| within 10 ms after f2), the 10-90 % duration of
+that change, its rate, the friction drop at f2 and over the trial, and the change at f1.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numba as nb
+import numpy as np
+
+from .errors import require
+
+PRE_S = 1e-3
+WINDOW_S = 10e-3
+
+
+@dataclass(frozen=True, kw_only=True)
+class TactileModel:
+    mu0: float = 1.0
+    friction_reduction: float = 0.8
+    friction_amplitude_m: float = 1e-6
+    lateral_gain: float = 0.3
+    lateral_amplitude_m: float = 1e-6
+    shear_coefficient: float = 0.05
+
+    def __post_init__(self) -> None:
+        require(self.mu0 > 0, f"'mu0' must be > 0 (got mu0={self.mu0})")
+        require(0 <= self.friction_reduction <= 1,
+                f"'friction_reduction' must be in [0, 1] (got friction_reduction={self.friction_reduction})")
+        for f in ("friction_amplitude_m", "lateral_amplitude_m"):
+            require(getattr(self, f) > 0, f"'{f}' must be > 0 (got {f}={getattr(self, f)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TactileFeatures:
+    """What a participant model may use. Forces in N, times in s from the trial start."""
+
+    lateral_step_n: float
+    lateral_step_duration_s: float
+    lateral_step_rate_n_s: float
+    friction_drop: float
+    max_friction_drop: float
+    onset_step_n: float
+    t_stimulus_s: float
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
+                   model: TactileModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(friction coefficient, lateral force, stimulus tangential force) per sample.
+
+    u_m_s: (T, 4) or (n, T, 4) [U_Bd, U_Bq, U_Ld, U_Lq]; force_n: (T,) or (n, T), the true
+    normal force; drive_frequency_hz: scalar or (n,).
+    """
+    single = u_m_s.ndim == 2
+    u = np.ascontiguousarray(u_m_s[None] if single else u_m_s, dtype=np.float64)
+    f = np.ascontiguousarray(force_n[None] if single else force_n, dtype=np.float64)
+    w = 2 * math.pi * np.broadcast_to(np.asarray(drive_frequency_hz, dtype=float), (u.shape[0],))
+    mu = np.empty(f.shape)
+    lat = np.empty(f.shape)
+    stim = np.empty(f.shape)
+    _tactile_kernel(u, f, np.ascontiguousarray(w), model.mu0, model.friction_reduction,
+                    model.friction_amplitude_m, model.lateral_gain, model.lateral_amplitude_m,
+                    model.shear_coefficient, mu, lat, stim)
+    return (mu[0], lat[0], stim[0]) if single else (mu, lat, stim)
+
+
+@nb.njit(cache=True, parallel=True, nogil=True)
+def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
+                    ):  # pragma: no cover - compiled; checked against the formulas in tests
+    n, steps = f.shape
+    for i in nb.prange(n):
+        for k in range(steps):
+            ubd, ubq, uld, ulq = u[i, k, 0], u[i, k, 1], u[i, k, 2], u[i, k, 3]
+            ub2 = ubd * ubd + ubq * ubq
+            amp_pp = 2.0 * math.sqrt(ub2) / w[i]
+            mu = mu0 * (1.0 - red * (1.0 - math.exp(-amp_pp / a_c)))
+            power = ub2 + uld * uld + ulq * ulq
+            # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2)
+            ellipse = 2.0 * (uld * ubq - ulq * ubd) / power if power > 1e-12 else 0.0
+            fn = f[i, k] if f[i, k] > 0.0 else 0.0
+            lat = k_lat * mu * fn * ellipse * (1.0 - math.exp(-amp_pp / a_s))
+            mu_out[i, k] = mu
+            lat_out[i, k] = lat
+            stim_out[i, k] = lat + c_s * fn * (1.0 - mu / mu0)
+
+
+def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float, float, float]:
+    """(size, 10-90 % duration, index of the largest change) of the change after sample k."""
+    if k is None:
+        return 0.0, 0.0, -1
+    k0 = max(k - int(round(PRE_S / period_s)), 0)
+    k1 = min(k + int(round(WINDOW_S / period_s)), stim.size - 1)
+    delta = stim[k:k1 + 1] - stim[k0]
+    if delta.size == 0:
+        return 0.0, 0.0, -1
+    i = int(np.argmax(np.abs(delta)))
+    size = float(abs(delta[i]))
+    if size < 1e-12:
+        return 0.0, 0.0, k + i
+    rel = np.abs(delta[: i + 1]) / size
+    i10 = int(np.argmax(rel >= 0.1))
+    i90 = int(np.argmax(rel >= 0.9))
+    return size, (i90 - i10) * period_s, k + i
+
+
+def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | None,
+             period_s: float, model: TactileModel) -> TactileFeatures:
+    size, dur, _ = _change_at(stim, k_f2, period_s)
+    onset, _, _ = _change_at(stim, k_f1, period_s)
+    if k_f2 is not None:
+        k0 = max(k_f2 - int(round(PRE_S / period_s)), 0)
+        k1 = min(k_f2 + int(round(WINDOW_S / period_s)), mu.size - 1)
+        fdrop = float(1 - mu[k0:k1 + 1].min() / mu[k0])
+    else:
+        fdrop = 0.0
+    return TactileFeatures(
+        lateral_step_n=size,
+        lateral_step_duration_s=dur,
+        lateral_step_rate_n_s=size / dur if dur > 0 else (size / period_s if size > 0 else 0.0),
+        friction_drop=max(fdrop, 0.0),
+        max_friction_drop=float(1 - mu.min() / model.mu0),
+        onset_step_n=onset,
+        t_stimulus_s=float("nan") if k_f2 is None else k_f2 * period_s,
+    )
