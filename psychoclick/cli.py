@@ -69,7 +69,7 @@ def _add_control(sub) -> None:
 
 
 #: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
-_MODULES = ["psychoclick.press_cli"]
+_MODULES = ["psychoclick.press_cli", "psychoclick.identification"]
 
 
 def _adders() -> list[Callable]:

@@ -39,3 +39,11 @@ def require(condition: bool, message: str) -> None:
     """Raise :class:`ParameterError` with ``message`` unless ``condition`` holds."""
     if not condition:
         raise ParameterError(message)
+
+
+class IdentificationError(PsychoclickError, ValueError):
+    """A system identification cannot be made or is not reliable. ``reasons`` lists why."""
+
+    def __init__(self, message: str, reasons: list[str] | None = None):
+        super().__init__(message)
+        self.reasons = list(reasons or [])
