@@ -67,6 +67,14 @@ def detect_events(force_n: np.ndarray, *, f1_n: float, f2_n: float, release_n: f
     return ClickEvents(k_f1=k_f1, k_f2=k_f2, k_release=k_rel, flags=tuple(flags))
 
 
+def find_release(force_n: np.ndarray, start: int, release_n: float, offset: int = 0,
+                 debounce: int = DEBOUNCE_SAMPLES) -> int | None:
+    """The release as :func:`detect_events` finds it, searching ``force_n[start:]`` of a
+    trace that begins at sample ``offset``."""
+    k = _first_run(force_n < release_n, start, debounce)
+    return None if k is None else k + offset
+
+
 def state_trace(ev: ClickEvents, n: int) -> np.ndarray:
     state = np.zeros(n, dtype=np.int8)
     if ev.k_f1 is not None:

@@ -25,8 +25,17 @@ from .controller import SAMPLE_PERIOD_S
 from .errors import DeviceError
 from .finger import FingerLoad
 from .plate import PlateParameters
-from .press import PressModel, PressProfile, force_trace, sensor_reading
-from .tactile import TactileFeatures, TactileModel, features, tactile_traces
+from .press import (
+    MARGIN_SD,
+    PressModel,
+    PressProfile,
+    SensorNoise,
+    force_samples,
+    force_trace,
+    segment_bounds,
+    sensor_reading,
+)
+from .tactile import TactileFeatures, TactileModel, feature_end, features, tactile_traces
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -86,6 +95,17 @@ class TrialResult:
         return (self.spec == other.spec and self.events == other.events
                 and self.features == other.features and self.seed == other.seed
                 and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays))
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeatureResult:
+    """What a participant model needs from a press, without the traces."""
+
+    spec: TrialSpec
+    seed: int
+    events: TrialEvents
+    features: TactileFeatures
+    peak_force_n: float
 
 
 @runtime_checkable
@@ -181,10 +201,108 @@ class SimulatedDevice:
                                       lateral[j, :n], stim[j, :n])
         return out  # type: ignore[return-value]
 
+    def run_features(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],
+                     seeds: Sequence[int]) -> list[FeatureResult]:
+        """Events and features of many presses, simulating only what the features need.
+
+        Identical to ``run_batch`` (tested) but much cheaper: the sensor is read until just
+        past f2 and around the release only (:class:`~psychoclick.press.SensorNoise`; exact
+        but for events that need an 8-sd noise excursion, probability < 1e-15 a trial), and
+        the plate is simulated from the first drive sample, before which it is exactly at
+        rest, to 10 ms after f2 (:func:`~psychoclick.tactile.feature_end`). The carrier
+        fidelity's absolute carrier phase then differs, which changes its lock-in output by
+        ~1e-4 relative; the averaged fidelity is exactly time-invariant.
+        """
+        if self._closed:
+            raise DeviceError("the device is closed: call reset() before running trials")
+        period = self.sample_period_s
+        out: list[FeatureResult | None] = [None] * len(specs)
+        groups: dict[tuple, list[tuple[int, int, int, dict]]] = {}
+        for i, (spec, press, seed) in enumerate(zip(specs, presses, seeds, strict=True)):
+            noise = self.press_model.sensor_noise_n
+            k_rise, k_low, n_all = segment_bounds(press, spec.release_n, noise, period)
+            sensor = SensorNoise(seed=seed, noise_n=noise, bounds=(k_rise, k_low, n_all))
+            # read the rise until the true force is 8 sd past f2 (plus the debounce): if f2
+            # fires, it fires there, exactly as in the full trace
+            f_rise = force_samples(press, 0, k_rise, period)
+            past = np.flatnonzero(f_rise > spec.f2_n + MARGIN_SD * noise)
+            k_need = k_rise if past.size == 0 else min(int(past[0]) + click.DEBOUNCE_SAMPLES + 1, k_rise)
+            f_meas = f_rise[:k_need] + sensor.segment(0, k_need)
+            ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n,
+                                     release_n=spec.release_n)
+            k_rel = None
+            if ev.k_f2 is not None:
+                # after f2 the true force stays >= release_n + 8 sd until the low fall
+                # (segment_bounds): the release is found there alone, as the full path finds it
+                f_low = force_samples(press, k_low, n_all, period)
+                below = np.flatnonzero(f_low < spec.release_n - MARGIN_SD * noise)
+                k_stop = f_low.size if below.size == 0 else min(int(below[0]) + click.DEBOUNCE_SAMPLES + 1, f_low.size)
+                k_rel = click.find_release(f_low[:k_stop] + sensor.segment(2, k_stop), 0,
+                                           spec.release_n, offset=k_low)
+            if ev.k_f2 is not None and k_rel is not None:
+                ev = click.ClickEvents(k_f1=ev.k_f1, k_f2=ev.k_f2, k_release=k_rel, flags=())
+            else:
+                # f2 not reached in the rise (or no release found): the whole press, as in run_batch
+                f_true = force_trace(press, sample_period_s=period)
+                f_meas = sensor_reading(f_true, press, noise, seed, spec.release_n, period)
+                ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n,
+                                         release_n=spec.release_n)
+            f_true = f_rise if ev.k_f2 is not None and ev.k_release is not None else force_trace(
+                press, sample_period_s=period)
+            n = min(feature_end(ev.k_f1, ev.k_f2, period) + 1, n_all)
+            if f_true.size < n:
+                f_true = force_samples(press, 0, n, period)
+            cmd, enable = click.drive_commands(spec, ev, n, period)
+            on = np.flatnonzero(enable.any(axis=1))
+            start = max(int(on[0]) - 1, 0) if on.size else n
+            p = {"ev": ev, "cmd": cmd, "enable": enable, "force": f_true[:n], "n": n}
+            if start >= n:  # nothing driven: the plate stays at rest, no stimulus
+                out[i] = self._feature_result(spec, seed, p, np.full(n, self.tactile.mu0),
+                                              np.zeros(n), press)
+                continue
+            groups.setdefault((spec.controller, spec.fidelity, spec.open_loop), []).append(
+                (i, start, n, p))
+        for (settings, fidelity, open_loop), items in groups.items():
+            width = max(n - start for _, start, n, _ in items)
+            cmd = np.zeros((len(items), width, 4))
+            en = np.zeros((len(items), width, 2), dtype=bool)
+            force = np.zeros((len(items), width))
+            for j, (i, start, n, p) in enumerate(items):
+                drive = self._open_loop_voltages(specs[i], p["cmd"]) if open_loop else p["cmd"]
+                cmd[j, : n - start] = drive[start:]
+                en[j, : n - start] = p["enable"][start:]
+                force[j, : n - start] = p["force"][start:]
+            hz = np.array([specs[i].drive_frequency_hz for i, *_ in items])
+            res = simulate(self.plate, cmd, enable=en, force_n=force, drive_frequency_hz=hz,
+                           settings=settings, controller_plate=self.controller_plate,
+                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop)
+            mu_w, _, stim_w = tactile_traces(res.u_m_s, force, hz, self.tactile)
+            for j, (i, start, n, p) in enumerate(items):
+                # before the first drive sample the plate is at rest: mu = mu0, no stimulus
+                mu = np.full(n, self.tactile.mu0)
+                stim = np.zeros(n)
+                mu[start:] = mu_w[j, : n - start]
+                stim[start:] = stim_w[j, : n - start]
+                out[i] = self._feature_result(specs[i], seeds[i], p, mu, stim, presses[i])
+        return out  # type: ignore[return-value]
+
+    def _feature_result(self, spec, seed, p, mu, stim, press) -> FeatureResult:
+        ev = p["ev"]
+        feats = features(mu, stim, ev.k_f1, ev.k_f2, self.sample_period_s, self.tactile)
+        return FeatureResult(spec=spec, seed=int(seed), events=self._events(ev), features=feats,
+                             peak_force_n=float(press.peak_force_n))
+
+    def _events(self, ev: click.ClickEvents) -> TrialEvents:
+        def t(k):
+            return None if k is None else k * self.sample_period_s
+
+        return TrialEvents(t_f1_s=t(ev.k_f1), t_f2_s=t(ev.k_f2), t_release_s=t(ev.k_release),
+                           flags=ev.flags)
+
     def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int) -> dict:
-        rng = np.random.default_rng(seed)
         f_true = force_trace(press, sample_period_s=self.sample_period_s)
-        f_meas = sensor_reading(f_true, self.press_model.sensor_noise_n, rng)
+        f_meas = sensor_reading(f_true, press, self.press_model.sensor_noise_n, seed,
+                                spec.release_n, self.sample_period_s)
         ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n, release_n=spec.release_n)
         cmd, enable = click.drive_commands(spec, ev, f_true.size, self.sample_period_s)
         drive = cmd
@@ -206,16 +324,11 @@ class SimulatedDevice:
     def _finish(self, spec, press, seed, p, u, v, mu, lateral, stim) -> TrialResult:
         ev: click.ClickEvents = p["events"]
         feats = features(mu, stim, ev.k_f1, ev.k_f2, self.sample_period_s, self.tactile)
-
-        def t(k):
-            return None if k is None else k * self.sample_period_s
-
         return TrialResult(
             spec=spec, press=press, seed=seed, sample_period_s=self.sample_period_s,
             force_true_n=p["force_true"], force_n=p["force_meas"],
             state=click.state_trace(ev, p["n"]), setpoints_m_s=p["setpoints"], u_m_s=u, v_v=v,
             friction_coefficient=mu, lateral_force_n=lateral,
-            events=TrialEvents(t_f1_s=t(ev.k_f1), t_f2_s=t(ev.k_f2), t_release_s=t(ev.k_release),
-                               flags=ev.flags),
+            events=self._events(ev),
             features=feats,
         )

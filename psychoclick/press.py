@@ -111,23 +111,98 @@ def _min_jerk(x: np.ndarray) -> np.ndarray:
     return x**3 * (10 - 15 * x + 6 * x**2)
 
 
-def force_trace(press: PressProfile, *, sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
-    """The true normal force of a press, sampled from t = 0 (approach) to the tail, in N."""
-    n = int(np.ceil(press.duration_s / sample_period_s))
-    t = np.arange(n) * sample_period_s
-    k_up = int(np.searchsorted(t, APPROACH_S))
-    k_hold = int(np.searchsorted(t, APPROACH_S + press.rise_s))
-    k_down = int(np.searchsorted(t, APPROACH_S + press.rise_s + press.hold_s))
-    k_end = int(np.searchsorted(t, APPROACH_S + press.rise_s + press.hold_s + press.fall_s))
-    f = np.zeros(n)
-    # only the ramps need the polynomial: 0 before, the peak during the hold, 0 after
-    f[k_up:k_hold] = _min_jerk((t[k_up:k_hold] - APPROACH_S) / press.rise_s)
-    f[k_hold:k_down] = 1.0
-    f[k_down:k_end] = 1.0 - _min_jerk((t[k_down:k_end] - t[0] - APPROACH_S - press.rise_s
-                                       - press.hold_s) / press.fall_s)
+def force_samples(press: PressProfile, k0: int, k1: int,
+                  sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
+    """The true normal force at samples k0 <= k < k1 (from t = 0, the approach), in N."""
+    t = np.arange(k0, k1) * sample_period_s
+    t_hold = APPROACH_S + press.rise_s
+    t_down = t_hold + press.hold_s
+    f = np.zeros(t.size)
+    rising = (t >= APPROACH_S) & (t < t_hold)
+    f[rising] = _min_jerk((t[rising] - APPROACH_S) / press.rise_s)
+    f[(t >= t_hold) & (t < t_down)] = 1.0
+    falling = t >= t_down
+    f[falling] = 1.0 - _min_jerk((t[falling] - t_down) / press.fall_s)
     return press.peak_force_n * f
 
 
-def sensor_reading(force_n: np.ndarray, noise_n: float, rng: np.random.Generator) -> np.ndarray:
-    """What the 10 kHz force sensor reports: the force plus white noise."""
-    return force_n + noise_n * rng.standard_normal(force_n.shape)
+def n_samples(press: PressProfile, sample_period_s: float = SAMPLE_PERIOD_S) -> int:
+    return int(np.ceil(press.duration_s / sample_period_s))
+
+
+def force_trace(press: PressProfile, *, sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
+    """The true normal force of a press, sampled from t = 0 (approach) to the tail, in N."""
+    return force_samples(press, 0, n_samples(press, sample_period_s), sample_period_s)
+
+
+#: noise margin of the segment bounds: a reading this many noise sd from the true force
+#: has probability < 1e-15 (P(|z| > 8) = 1.2e-15)
+MARGIN_SD = 8.0
+
+
+def segment_bounds(press: PressProfile, release_n: float, noise_n: float,
+                   sample_period_s: float = SAMPLE_PERIOD_S) -> tuple[int, int, int]:
+    """(end of the rise, start of the low fall, n): the sensor-noise segments.
+
+    The low fall starts where the falling true force drops below release_n + 8 sd: before
+    it no reading can fall below the release threshold (probability < 1e-15), so the
+    release is found in the low-fall segment alone.
+    """
+    n = n_samples(press, sample_period_s)
+    k_rise = min(int(np.ceil((APPROACH_S + press.rise_s) / sample_period_s)), n)
+    t_down = APPROACH_S + press.rise_s + press.hold_s
+    level = (release_n + MARGIN_SD * noise_n) / press.peak_force_n
+    if level >= 1.0:
+        t_low = t_down
+    else:
+        # invert the minimum-jerk fall 1 - mj(x) = level
+        x = float(_invert_min_jerk(1.0 - level))
+        t_low = t_down + x * press.fall_s
+    k_low = min(max(int(np.floor(t_low / sample_period_s)), k_rise), n)
+    return k_rise, k_low, n
+
+
+def _invert_min_jerk(y: float) -> float:
+    lo, hi = 0.0, 1.0
+    for _ in range(60):
+        mid = 0.5 * (lo + hi)
+        if mid**3 * (10 - 15 * mid + 6 * mid * mid) < y:
+            lo = mid
+        else:
+            hi = mid
+    return lo
+
+
+@dataclass(kw_only=True)
+class SensorNoise:
+    """White noise of the 10 kHz force sensor in three segments (approach + rise, hold +
+    high fall, low fall + tail; :func:`segment_bounds`), each from its own child of the
+    trial's SeedSequence and drawn in order. Segmenting lets the replication path read
+    only the beginning of the rise and of the low fall and still get the full
+    simulation's numbers (a generator's stream does not depend on how it is chunked)."""
+
+    seed: int
+    noise_n: float
+    bounds: tuple[int, int, int]
+
+    def __post_init__(self) -> None:
+        self._rngs = [np.random.default_rng(c) for c in np.random.SeedSequence(self.seed).spawn(3)]
+        self._drawn = [0, 0, 0]
+
+    def segment(self, s: int, count: int | None = None) -> np.ndarray:
+        """The next ``count`` values of segment s (all that remain by default)."""
+        edges = (0, *self.bounds)
+        size = edges[s + 1] - edges[s]
+        count = size - self._drawn[s] if count is None else min(count, size - self._drawn[s])
+        self._drawn[s] += count
+        return self.noise_n * self._rngs[s].standard_normal(count)
+
+    def full(self) -> np.ndarray:
+        return np.concatenate([self.segment(s) for s in range(3)])
+
+
+def sensor_reading(force_n: np.ndarray, press: PressProfile, noise_n: float, seed: int,
+                   release_n: float, sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
+    """What the 10 kHz force sensor reports for a whole press: the force plus white noise."""
+    bounds = segment_bounds(press, release_n, noise_n, sample_period_s)
+    return force_n + SensorNoise(seed=seed, noise_n=noise_n, bounds=bounds).full()

@@ -19,7 +19,8 @@ Models and constants (paper-notes section 5; all estimates, ours, unless marked)
 The stimulus part of the tangential force is F_t = F_lat + F_rel (the stored shear that just
 follows the press is no stimulus). Per trial, :func:`features` measures its change at f2:
 the size (largest |F_t(t) - F_t(t_f2 - 1 ms)| within 10 ms after f2), the 10-90 % duration of
-that change, its rate, the friction drop at f2 and over the trial, and the change at f1.
+that change, its rate, the friction drop at f2 and the largest one up to 10 ms after f2,
+and the change at f1. Nothing later than 10 ms after f2 enters a feature.
 """
 
 from __future__ import annotations
@@ -63,7 +64,7 @@ class TactileFeatures:
     friction_drop: float
     max_friction_drop: float
     onset_step_n: float
-    t_stimulus_s: float
+    t_stimulus_s: float | None
 
     def to_dict(self) -> dict[str, float]:
         return asdict(self)
@@ -83,13 +84,13 @@ def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
     mu = np.empty(f.shape)
     lat = np.empty(f.shape)
     stim = np.empty(f.shape)
-    _tactile_kernel(u, f, np.ascontiguousarray(w), model.mu0, model.friction_reduction,
+    kernel = _tactile_parallel if u.shape[0] > 4 else _tactile_serial
+    kernel(u, f, np.ascontiguousarray(w), model.mu0, model.friction_reduction,
                     model.friction_amplitude_m, model.lateral_gain, model.lateral_amplitude_m,
                     model.shear_coefficient, mu, lat, stim)
     return (mu[0], lat[0], stim[0]) if single else (mu, lat, stim)
 
 
-@nb.njit(cache=True, parallel=True, nogil=True)
 def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
                     ):  # pragma: no cover - compiled; checked against the formulas in tests
     n, steps = f.shape
@@ -107,6 +108,11 @@ def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, st
             mu_out[i, k] = mu
             lat_out[i, k] = lat
             stim_out[i, k] = lat + c_s * fn * (1.0 - mu / mu0)
+
+
+# threads pay off on batches only; one trial runs serially (prange is range there)
+_tactile_parallel = nb.njit(cache=True, parallel=True, nogil=True)(_tactile_kernel)
+_tactile_serial = nb.njit(cache=True, nogil=True)(_tactile_kernel)
 
 
 def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float, float, float]:
@@ -128,8 +134,16 @@ def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float,
     return size, (i90 - i10) * period_s, k + i
 
 
+def feature_end(k_f1: int | None, k_f2: int | None, period_s: float) -> int:
+    """Last sample the features look at: 10 ms after f2 (or after f1 if f2 never came)."""
+    last = k_f2 if k_f2 is not None else (k_f1 if k_f1 is not None else 0)
+    return last + int(round(WINDOW_S / period_s))
+
+
 def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | None,
              period_s: float, model: TactileModel) -> TactileFeatures:
+    """The per-trial features. They look no further than :func:`feature_end`, so a
+    simulation that stops there gives the same features (``SimulatedDevice.run_features``)."""
     size, dur, _ = _change_at(stim, k_f2, period_s)
     onset, _, _ = _change_at(stim, k_f1, period_s)
     if k_f2 is not None:
@@ -138,12 +152,13 @@ def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | Non
         fdrop = float(1 - mu[k0:k1 + 1].min() / mu[k0])
     else:
         fdrop = 0.0
+    k_end = min(feature_end(k_f1, k_f2, period_s), mu.size - 1)
     return TactileFeatures(
         lateral_step_n=size,
         lateral_step_duration_s=dur,
         lateral_step_rate_n_s=size / dur if dur > 0 else (size / period_s if size > 0 else 0.0),
         friction_drop=max(fdrop, 0.0),
-        max_friction_drop=float(1 - mu.min() / model.mu0),
+        max_friction_drop=float(1 - mu[: k_end + 1].min() / model.mu0),
         onset_step_n=onset,
-        t_stimulus_s=float("nan") if k_f2 is None else k_f2 * period_s,
+        t_stimulus_s=None if k_f2 is None else k_f2 * period_s,
     )

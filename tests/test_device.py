@@ -237,3 +237,32 @@ def test_tactile_traces_follow_the_documented_formulas():
     quad = np.array([[0, 0.3, 0.3, 0], [0, -0.3, 0.3, 0], [0, 0.3, 0, 0]], float)
     _, lat_q, _ = tactile_traces(quad, np.ones(3), 34_200.0, m)
     assert lat_q[0] > 0 and lat_q[1] == pytest.approx(-lat_q[0]) and lat_q[2] == 0
+
+
+def test_feature_path_equals_full_simulation():
+    """run_features (what replications use) gives the events and features of run_batch,
+    for presses of every kind (below f1, between f1 and f2, normal) and every condition."""
+    dev = SimulatedDevice()
+    dev.reset(seed=0)
+    model = PressModel()
+    rng = np.random.default_rng(7)
+    specs, presses, seeds = [], [], []
+    for k in range(36):
+        typical = model.participant_typical(rng)
+        press = model.press(typical, rng)
+        if k % 6 == 0:
+            press = replace(press, peak_force_n=0.3)
+        elif k % 6 == 1:
+            press = replace(press, peak_force_n=0.6)
+        cond = (C0, C1, C2, Condition(name="late", bending_on="f1", longitudinal_on="f1",
+                                      invert_bending_at="f2"))[k % 4]
+        specs.append(TrialSpec(condition=cond, open_loop=(k % 5 == 0)))
+        presses.append(press)
+        seeds.append(int(rng.integers(2**63)))
+    full = dev.run_batch(specs, presses, seeds)
+    fast = dev.run_features(specs, presses, seeds)
+    for a, b in zip(full, fast, strict=True):
+        assert a.events == b.events
+        assert a.features == b.features
+        assert a.peak_force_n == b.peak_force_n
+

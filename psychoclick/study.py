@@ -1,0 +1,157 @@
+"""A study as data, and its simulation: participants x planned trials x device x answers.
+
+This is the pure core the session runner, ``replicate`` and ``calibrate`` share. Every
+random number comes from one seed through a fixed tree of ``SeedSequence`` spawn keys, so
+a trial's randomness depends only on (seed, participant, trial), never on what ran before:
+
+* ``(0, i)``: participant i's parameters and typical press (i = position in the study's
+  participant list, so a subset run gives the same people);
+* ``(1, i)``: participant i's trial order;
+* ``(2, i, t)``: trial t of participant i: its press, the sensor-noise seed, the answer.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from .conditions import TrialSpec
+from .design import DesignSettings, PlannedTrial, plan
+from .device import FeatureResult, SimulatedDevice, TrialResult
+from .participant import Participant, Population
+from .press import PressProfile
+
+SEED_BITS = 2**63
+
+
+@dataclass(frozen=True, kw_only=True)
+class Study:
+    """What a protocol resolves to."""
+
+    name: str
+    conditions: Mapping[str, TrialSpec]
+    design: DesignSettings
+    participant_ids: tuple[str, ...]
+    population: Population
+    seed: int
+    #: for parametric designs: the varied parameter and each condition's level
+    stimulus_parameter: str | None = None
+    stimulus_levels: Mapping[str, float] = field(default_factory=dict)
+
+    def participant_index(self, pid: str) -> int:
+        return self.participant_ids.index(pid)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialDraw:
+    """The random inputs of one trial (seed-tree node (2, i, t))."""
+
+    planned: PlannedTrial
+    spec: TrialSpec
+    press: PressProfile
+    device_seed: int
+    answer_u: float
+
+
+def participants(study: Study, ids: Sequence[str] | None = None) -> list[Participant]:
+    ids = list(ids or study.participant_ids)
+    out = []
+    for pid in ids:
+        i = study.participant_index(pid)
+        out += study.population.draw([pid], [np.random.SeedSequence(study.seed, spawn_key=(0, i))])
+    return out
+
+
+def trial_draws(study: Study, participant: Participant) -> list[TrialDraw]:
+    i = study.participant_index(participant.id)
+    order_rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, i)))
+    draws = []
+    for pt in plan(study.design, order_rng):
+        rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(2, i, pt.trial_index)))
+        press = study.population.press.press(participant.press, rng)
+        device_seed = int(rng.integers(SEED_BITS))
+        answer_u = float(rng.random())
+        draws.append(TrialDraw(planned=pt, spec=study.conditions[pt.condition], press=press,
+                               device_seed=device_seed, answer_u=answer_u))
+    return draws
+
+
+def _num(x):
+    return "" if x is None else x
+
+
+def trial_row(study: Study, participant: Participant, draw: TrialDraw,
+              result: TrialResult | FeatureResult, response: bool, p: float | None,
+              session: str) -> dict:
+    """One row of trials.csv (docs/data-format.md)."""
+    spec, ev, f = draw.spec, result.events, result.features
+    catch = spec.condition.catch
+    row = {
+        "session": session,
+        "participant": participant.id,
+        "trial_index": draw.planned.trial_index,
+        "block": draw.planned.block,
+        "condition": draw.planned.condition,
+        "is_practice": draw.planned.is_practice,
+        "is_catch": catch,
+        "response": "yes" if response else "no",
+        "correct": (not response) if catch else response,
+        "stimulus_parameter": study.stimulus_parameter or "",
+        "stimulus_level": _num(study.stimulus_levels.get(draw.planned.condition)),
+        "f1_n": spec.f1_n,
+        "f2_n": spec.f2_n,
+        "u_b_m_s": spec.u_b_m_s,
+        "u_l_m_s": spec.u_l_m_s,
+        "ellipse_phase_deg": spec.ellipse_phase_deg,
+        "drive_frequency_hz": spec.drive_frequency_hz,
+        "t_f1_s": _num(ev.t_f1_s),
+        "t_f2_s": _num(ev.t_f2_s),
+        "t_release_s": _num(ev.t_release_s),
+        "flags": ";".join(ev.flags),
+        "peak_force_n": result.peak_force_n,
+    }
+    for k, v in f.to_dict().items():
+        row[k] = _num(v)
+    row["stimulus_n"] = participant.stimulus(f)
+    row["p_yes"] = "" if p is None else p
+    row["seed"] = draw.device_seed
+    return row
+
+
+def answer(participant: Participant, draw: TrialDraw, result) -> tuple[bool, float]:
+    p = participant.p_yes(result.features)
+    return draw.answer_u < p, p
+
+
+def simulate_study(study: Study, device: SimulatedDevice, *, session: str = "") -> pd.DataFrame:
+    """All participants' trials through the feature path (no traces), answered by the
+    participant model. Identical rows to a session run with the same seed (tested)."""
+    people = participants(study)
+    draws = [(p, d) for p in people for d in trial_draws(study, p)]
+    results = device.run_features([d.spec for _, d in draws], [d.press for _, d in draws],
+                                  [d.device_seed for _, d in draws])
+    rows = []
+    for (person, d), r in zip(draws, results, strict=True):
+        yes, p = answer(person, d, r)
+        rows.append(trial_row(study, person, d, r, yes, p, session))
+    return pd.DataFrame(rows)
+
+
+def success_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per participant x condition success rate (%) of the analysed (non-practice) trials."""
+    t = trials[~trials["is_practice"].astype(bool)]
+    return (t.groupby(["participant", "condition"])["correct"].mean() * 100).unstack("condition")
+
+
+def summary_stats(rates: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Median, sample std (ddof=1, the paper's convention) and mean per condition."""
+    return {c: {"median": float(rates[c].median()), "std": float(rates[c].std(ddof=1)),
+                "mean": float(rates[c].mean())} for c in rates.columns}
+
+
+def finite(x: float) -> float | None:
+    return x if isinstance(x, float) and math.isfinite(x) else None
