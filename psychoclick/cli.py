@@ -69,7 +69,7 @@ def _add_control(sub) -> None:
 
 
 #: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
-_MODULES = ["psychoclick.press_cli", "psychoclick.identification"]
+_MODULES = ["psychoclick.press_cli", "psychoclick.identification", "psychoclick.calibrate_cli"]
 
 
 def _adders() -> list[Callable]:

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from .conditions import TrialSpec
@@ -36,14 +37,20 @@ class ClickEvents:
     flags: tuple[str, ...]
 
 
+@nb.njit(cache=True)
+def _first_run_kernel(mask, start, length):  # pragma: no cover - compiled
+    run = 0
+    for k in range(start, mask.size):
+        run = run + 1 if mask[k] else 0
+        if run >= length:
+            return k
+    return -1
+
+
 def _first_run(mask: np.ndarray, start: int, length: int) -> int | None:
     """Index of the last sample of the first run of ``length`` Trues at or after ``start``."""
-    m = mask[start:]
-    if m.size < length:
-        return None
-    run = np.convolve(m.astype(np.int32), np.ones(length, dtype=np.int32), mode="valid")
-    hits = np.flatnonzero(run == length)
-    return None if hits.size == 0 else int(start + hits[0] + length - 1)
+    k = _first_run_kernel(np.ascontiguousarray(mask), int(start), int(length))
+    return None if k < 0 else int(k)
 
 
 def detect_events(force_n: np.ndarray, *, f1_n: float, f2_n: float, release_n: float,

@@ -25,6 +25,7 @@ in ``psychoclick/data/population_paper.yaml``.
 
 from __future__ import annotations
 
+import math
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
@@ -74,12 +75,15 @@ class Participant:
                 f"lapse={self.lapse})")
 
     def stimulus(self, f: TactileFeatures) -> float:
-        return float(effective_stimulus_n(f.lateral_step_n, f.lateral_step_duration_s,
-                                          self.integration_time_s))
+        return f.lateral_step_n / (1.0 + f.lateral_step_duration_s / self.integration_time_s)
 
     def p_yes(self, f: TactileFeatures) -> float:
-        return float(p_yes(self.stimulus(f), self.threshold_n, self.width, self.false_alarm,
-                           self.lapse))
+        # the scalar form of :func:`p_yes` (no array machinery on the per-trial path)
+        s = self.stimulus(f)
+        if s <= 0:
+            return self.false_alarm
+        z = (math.log(s) - math.log(self.threshold_n)) / self.width
+        return self.false_alarm + (1.0 - self.false_alarm - self.lapse) * float(ndtr(z))
 
     def answer(self, f: TactileFeatures, rng: np.random.Generator) -> tuple[bool, float]:
         """(yes?, P(yes)) for one press, drawn from the trial's own generator."""

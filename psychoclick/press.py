@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+import numba as nb
 import numpy as np
 
 from .controller import SAMPLE_PERIOD_S
@@ -114,16 +115,29 @@ def _min_jerk(x: np.ndarray) -> np.ndarray:
 def force_samples(press: PressProfile, k0: int, k1: int,
                   sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
     """The true normal force at samples k0 <= k < k1 (from t = 0, the approach), in N."""
-    t = np.arange(k0, k1) * sample_period_s
-    t_hold = APPROACH_S + press.rise_s
-    t_down = t_hold + press.hold_s
-    f = np.zeros(t.size)
-    rising = (t >= APPROACH_S) & (t < t_hold)
-    f[rising] = _min_jerk((t[rising] - APPROACH_S) / press.rise_s)
-    f[(t >= t_hold) & (t < t_down)] = 1.0
-    falling = t >= t_down
-    f[falling] = 1.0 - _min_jerk((t[falling] - t_down) / press.fall_s)
-    return press.peak_force_n * f
+    out = np.empty(max(k1 - k0, 0))
+    _force_kernel(out, k0, sample_period_s, press.peak_force_n, APPROACH_S, press.rise_s,
+                  press.hold_s, press.fall_s)
+    return out
+
+
+@nb.njit(cache=True)
+def _force_kernel(out, k0, period, peak, approach, rise, hold, fall):  # pragma: no cover
+    t_hold = approach + rise
+    t_down = t_hold + hold
+    for j in range(out.size):
+        t = (k0 + j) * period
+        if t < approach:
+            f = 0.0
+        elif t < t_hold:
+            x = (t - approach) / rise
+            f = x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        elif t < t_down:
+            f = 1.0
+        else:
+            x = min((t - t_down) / fall, 1.0)
+            f = 1.0 - x * x * x * (10.0 - 15.0 * x + 6.0 * x * x)
+        out[j] = peak * f
 
 
 def n_samples(press: PressProfile, sample_period_s: float = SAMPLE_PERIOD_S) -> int:

@@ -115,23 +115,41 @@ _tactile_parallel = nb.njit(cache=True, parallel=True, nogil=True)(_tactile_kern
 _tactile_serial = nb.njit(cache=True, nogil=True)(_tactile_kernel)
 
 
-def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float, float, float]:
-    """(size, 10-90 % duration, index of the largest change) of the change after sample k."""
-    if k is None:
+@nb.njit(cache=True)
+def _change_kernel(stim, k, pre, window):  # pragma: no cover - compiled
+    k0 = max(k - pre, 0)
+    k1 = min(k + window, stim.size - 1)
+    base = stim[k0]
+    best = 0.0
+    i_best = -1
+    for j in range(k, k1 + 1):
+        d = abs(stim[j] - base)
+        if d > best:
+            best = d
+            i_best = j
+    if i_best < 0 or best < 1e-12:
+        return best if i_best >= 0 else 0.0, 0, max(i_best, k)
+    i10 = -1
+    i90 = -1
+    for j in range(k, i_best + 1):
+        r = abs(stim[j] - base) / best
+        if i10 < 0 and r >= 0.1:
+            i10 = j
+        if r >= 0.9:
+            i90 = j
+            break
+    return best, i90 - i10, i_best
+
+
+def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float, float, int]:
+    """(size, 10-90 % duration, index of the largest change) of the change after sample k:
+    the largest |stim(t) - stim(t_k - 1 ms)| within 10 ms after k, and the time from 10 % to
+    90 % of it."""
+    if k is None or k >= stim.size:
         return 0.0, 0.0, -1
-    k0 = max(k - int(round(PRE_S / period_s)), 0)
-    k1 = min(k + int(round(WINDOW_S / period_s)), stim.size - 1)
-    delta = stim[k:k1 + 1] - stim[k0]
-    if delta.size == 0:
-        return 0.0, 0.0, -1
-    i = int(np.argmax(np.abs(delta)))
-    size = float(abs(delta[i]))
-    if size < 1e-12:
-        return 0.0, 0.0, k + i
-    rel = np.abs(delta[: i + 1]) / size
-    i10 = int(np.argmax(rel >= 0.1))
-    i90 = int(np.argmax(rel >= 0.9))
-    return size, (i90 - i10) * period_s, k + i
+    size, n_dur, i = _change_kernel(np.ascontiguousarray(stim), int(k),
+                                    int(round(PRE_S / period_s)), int(round(WINDOW_S / period_s)))
+    return float(size), n_dur * period_s, int(i)
 
 
 def feature_end(k_f1: int | None, k_f2: int | None, period_s: float) -> int:

@@ -1,0 +1,25 @@
+# psychoclick calibrate --replicates 150 --seed 0
+# fitted to the paper Table 1; loss 2.34 -> 0.208
+threshold_median_n: 0.03447847174995909
+threshold_log_sd: 0.23825687212677465
+width_median: 0.5093916879365127
+width_log_sd: 0.2
+false_alarm_mean: 0.031732651910000506
+false_alarm_concentration: 8.0
+lapse_mean: 0.00959059360862471
+lapse_concentration: 8.0
+integration_time_s: 0.01
+press:
+  peak_force_median_n: 1.5
+  peak_force_between_sigma: 0.25
+  peak_force_within_sigma: 0.2
+  press_rate_median_n_s: 5.0
+  press_rate_between_sigma: 0.3
+  press_rate_within_sigma: 0.2
+  hold_median_s: 0.3
+  hold_between_sigma: 0.3
+  hold_within_sigma: 0.25
+  release_rate_median_n_s: 8.0
+  release_rate_between_sigma: 0.3
+  release_rate_within_sigma: 0.2
+  sensor_noise_n: 0.005
