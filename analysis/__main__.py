@@ -1,0 +1,7 @@
+"""``python -m analysis SESSION_DIR...``: the same as ``psychoclick report``."""
+
+import sys
+
+from analysis.report import main
+
+sys.exit(main())

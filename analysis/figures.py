@@ -1,0 +1,149 @@
+"""Figures: the paper's Figure 13 (success rate per condition) and psychometric functions.
+
+Drawn with matplotlib's object API on an Agg canvas, never pyplot: no global figure state, no
+interactive backend, safe in a test run or a server. Files are deterministic for identical
+data (fixed SVG hash salt, no dates in the metadata), so a rerun does not show as a change.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import matplotlib as mpl
+import numpy as np
+import pandas as pd
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
+
+from analysis.psychometric import PsychometricFit
+
+_RC = {
+    "svg.hashsalt": "psychoclick-report",
+    "font.size": 9,
+    "axes.spines.top": False,
+    "axes.spines.right": False,
+}
+_BOX_COLOUR = "#4c72b0"
+_POINT_COLOUR = "#333333"
+
+
+@dataclass(frozen=True, kw_only=True)
+class FigureFiles:
+    """One figure written as PNG (for Markdown and print) and SVG (for the HTML report)."""
+
+    name: str
+    png: Path
+    svg: Path
+
+
+def _save(figure: Figure, out_dir: Path, name: str) -> FigureFiles:
+    FigureCanvasAgg(figure)
+    png, svg = out_dir / f"{name}.png", out_dir / f"{name}.svg"
+    with mpl.rc_context(_RC):
+        figure.savefig(png, dpi=150, metadata={"Software": None})
+        figure.savefig(svg, metadata={"Date": None})
+    return FigureFiles(name=name, png=png, svg=svg)
+
+
+def figure13(
+    rates: pd.DataFrame,
+    conditions: Sequence[str],
+    out_dir: Path,
+    *,
+    rng: np.random.Generator,
+) -> FigureFiles:
+    """Box plot of participants' success rates per condition, each participant a point.
+
+    As the paper's Figure 13: whiskers at the minimum and maximum, box over the interquartile
+    range, bar at the median. Points are jittered sideways only, so their heights stay exact.
+    """
+    with mpl.rc_context(_RC):
+        figure = Figure(figsize=(4.8, 3.6), layout="constrained")
+        axes = figure.add_subplot()
+        data = [
+            100 * rates.loc[rates["condition"] == c, "success_rate"].to_numpy(float)
+            for c in conditions
+        ]
+        axes.boxplot(
+            data,
+            tick_labels=list(conditions),
+            whis=(0, 100),
+            showfliers=False,
+            widths=0.5,
+            patch_artist=True,
+            boxprops={"facecolor": "#dbe4f0", "edgecolor": _BOX_COLOUR},
+            whiskerprops={"color": _BOX_COLOUR},
+            capprops={"color": _BOX_COLOUR},
+            medianprops={"color": "#c44e52", "linewidth": 2},
+        )
+        for position, values in enumerate(data, start=1):
+            jitter = rng.uniform(-0.15, 0.15, size=values.size)
+            axes.scatter(
+                position + jitter,
+                values,
+                s=14,
+                color=_POINT_COLOUR,
+                alpha=0.7,
+                zorder=3,
+                linewidths=0,
+            )
+        axes.set_ylim(-5, 105)
+        axes.set_xlabel("Condition")
+        axes.set_ylabel("Success rate (%)")
+        axes.set_title("Success rate per condition (one point per participant)")
+        return _save(figure, out_dir, "figure13")
+
+
+@dataclass(frozen=True, kw_only=True)
+class PsychometricPanel:
+    """The data and fits of one stimulus condition and parameter."""
+
+    condition: str
+    parameter: str
+    levels: np.ndarray  # distinct levels, pooled over participants
+    proportion_yes: np.ndarray
+    n_trials: np.ndarray
+    pooled: PsychometricFit | None
+    participants: Sequence[PsychometricFit]
+
+
+def psychometric_figure(panels: Sequence[PsychometricPanel], out_dir: Path) -> FigureFiles:
+    """One panel per condition: pooled data (area ~ trials), participant fits, pooled fit."""
+    with mpl.rc_context(_RC):
+        figure = Figure(figsize=(4.8 * len(panels), 3.6), layout="constrained")
+        for index, panel in enumerate(panels):
+            axes = figure.add_subplot(1, len(panels), index + 1)
+            span = panel.levels.max() - panel.levels.min()
+            grid = np.linspace(
+                panel.levels.min() - 0.05 * span, panel.levels.max() + 0.05 * span, 200
+            )
+            if panel.pooled is not None and panel.pooled.sigmoid == "weibull":
+                grid = grid[grid > 0]
+            for fit in panel.participants:
+                axes.plot(grid, fit.predict(grid), color="#999999", linewidth=0.8, alpha=0.6)
+            sizes = 120 * panel.n_trials / panel.n_trials.max()
+            axes.scatter(panel.levels, panel.proportion_yes, s=sizes, color=_BOX_COLOUR, zorder=3)
+            if panel.pooled is not None:
+                fit = panel.pooled
+                axes.plot(grid, fit.predict(grid), color="#c44e52", linewidth=2, label="pooled fit")
+                midpoint = float(fit.predict(fit.threshold)[0])
+                low, high = fit.threshold_ci
+                if np.isfinite(low) and np.isfinite(high):
+                    axes.errorbar(
+                        fit.threshold,
+                        midpoint,
+                        # A percentile interval need not contain the estimate: clip at 0.
+                        xerr=[[max(fit.threshold - low, 0.0)], [max(high - fit.threshold, 0.0)]],
+                        fmt="o",
+                        color="#c44e52",
+                        capsize=3,
+                        label="threshold, 95 % CI",
+                    )
+                axes.legend(loc="lower right", frameon=False)
+            axes.set_ylim(-0.03, 1.03)
+            axes.set_xlabel(panel.parameter)
+            axes.set_ylabel("P(yes)")
+            axes.set_title(f"{panel.condition}: P(yes) vs {panel.parameter}")
+        return _save(figure, out_dir, "psychometric")

@@ -1,0 +1,502 @@
+"""Loading session directories (or bare ``trials.csv`` files) into one table of analysed trials.
+
+The contract is ``docs/data-format.md``. Only ``participant``, ``condition`` and ``response`` are
+required, so that data recorded outside psychoclick can be analysed the same way; every other
+column is used when present. Rows are dropped for three reasons only, each counted: practice
+trials (``is_practice`` true), rows without a participant or condition, and rows whose response
+is not ``yes``/``no``. The last two are announced with a :class:`ReportWarning`.
+"""
+
+from __future__ import annotations
+
+import json
+import re
+import warnings
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+import yaml
+
+from analysis.errors import ReportError, ReportWarning
+from analysis.provenance import sha256_file
+
+TRIALS_FILE = "trials.csv"
+PROTOCOL_FILE = "protocol.yaml"
+SESSION_FILE = "session.json"
+
+REQUIRED_COLUMNS = ("participant", "condition", "response")
+# Columns read when present; everything else (traces, wall clock, tactile features) is ignored.
+_OPTIONAL_COLUMNS = (
+    "session",
+    "trial_index",
+    "block",
+    "is_practice",
+    "is_catch",
+    "stimulus_parameter",
+    "stimulus_level",
+)
+_USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
+
+# Statistics a protocol's `reference` block may give per condition (the Table 1 columns).
+REFERENCE_STATISTICS = (
+    "n_participants",
+    "median_pct",
+    "std_pct",
+    "mean_pct",
+    "q1_pct",
+    "q3_pct",
+    "min_pct",
+    "max_pct",
+)
+
+_TRUE = frozenset({"true", "1", "yes", "y", "t"})
+_FALSE = frozenset({"false", "0", "no", "n", "f"})
+_RESPONSES = frozenset({"yes", "no"})
+
+# How a condition was classified as catch or stimulus, in order of precedence.
+CATCH_FROM_COLUMN = "is_catch column"
+CATCH_FROM_PROTOCOL = "protocol.yaml conditions.NAME.catch"
+CATCH_DEFAULT = "default (C0 is the catch condition)"
+DEFAULT_CATCH_CONDITION = "C0"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Reference:
+    """A table to compare Table 1 against, from a protocol's ``reference`` block."""
+
+    source: str
+    table: Mapping[str, Mapping[str, float]]
+    path: Path
+
+
+@dataclass(frozen=True, kw_only=True)
+class SessionSource:
+    """One input directory: what was read from it and what was dropped."""
+
+    directory: Path
+    trials_csv: Path
+    trials_sha256: str
+    protocol_yaml: Path | None
+    protocol_sha256: str | None
+    protocol_name: str | None
+    seed: Any
+    session_json: Mapping[str, Any] | None
+    n_rows: int
+    n_practice: int
+    n_missing_id: int
+    n_unreadable_response: int
+    n_analysed: int
+    catch_sources: tuple[str, ...]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Dataset:
+    """The analysed trials of one or more pooled sources.
+
+    ``trials`` has one row per analysed trial with columns ``source`` (index into ``sources``),
+    ``session``, ``participant``, ``condition``, ``is_catch``, ``response_yes``, ``success``
+    (``yes`` on a stimulus trial, ``no`` on a catch trial), ``repetition`` (0-based count of
+    the participant's earlier trials of that condition, in recording order: the matching key
+    for within-subject tests), ``stimulus_parameter`` (``""`` if none) and ``stimulus_level``
+    (NaN if none).
+    """
+
+    trials: pd.DataFrame
+    sources: tuple[SessionSource, ...]
+    conditions: tuple[str, ...]
+    catch_conditions: tuple[str, ...]
+    participants: tuple[str, ...]
+    reference: Reference | None
+
+    @property
+    def n_rows(self) -> int:
+        return sum(s.n_rows for s in self.sources)
+
+    @property
+    def n_practice(self) -> int:
+        return sum(s.n_practice for s in self.sources)
+
+    @property
+    def n_missing_id(self) -> int:
+        return sum(s.n_missing_id for s in self.sources)
+
+    @property
+    def n_unreadable_response(self) -> int:
+        return sum(s.n_unreadable_response for s in self.sources)
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Protocol:
+    path: Path
+    sha256: str
+    name: str | None
+    seed: Any
+    catch: Mapping[str, bool]
+    condition_order: tuple[str, ...]
+    reference: Reference | None
+
+
+def natural_key(text: str) -> tuple[Any, ...]:
+    """Sort key putting ``P2`` before ``P10`` and ``C2`` before ``C10``."""
+    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
+
+
+def load_sessions(paths: Sequence[Path | str]) -> Dataset:
+    """Read and pool the sources in ``paths`` (session directories or ``trials.csv`` files).
+
+    Participants with the same id in different sources are the same person (e.g. several days
+    of one study) and are pooled. Raises :class:`ReportError` naming the file for a missing,
+    empty or malformed input.
+    """
+    if not paths:
+        raise ReportError("no session directory given: pass at least one SESSION_DIR")
+    sources: list[SessionSource] = []
+    frames: list[pd.DataFrame] = []
+    protocols: list[_Protocol] = []
+    for index, path in enumerate(paths):
+        source, frame, protocol = _load_source(Path(path), index)
+        sources.append(source)
+        frames.append(frame)
+        if protocol is not None:
+            protocols.append(protocol)
+
+    trials = pd.concat(frames, ignore_index=True)
+    if trials.empty:
+        names = ", ".join(str(s.trials_csv) for s in sources)
+        raise ReportError(f"no analysable trials in {names} (all practice, or no valid response)")
+
+    _check_catch_consistency(trials, sources)
+    # The k-th presentation of a condition to a participant, in recording order, pairs with
+    # the k-th presentation of every other condition (Cochran's Q and McNemar blocks).
+    trials["repetition"] = trials.groupby(["participant", "condition"], sort=False).cumcount()
+
+    conditions = _condition_order(trials["condition"].unique(), protocols)
+    catch_by_condition = trials.groupby("condition", sort=False)["is_catch"].first()
+    catch_conditions = tuple(c for c in conditions if bool(catch_by_condition[c]))
+    participants = tuple(sorted(trials["participant"].unique(), key=natural_key))
+    return Dataset(
+        trials=trials,
+        sources=tuple(sources),
+        conditions=conditions,
+        catch_conditions=catch_conditions,
+        participants=participants,
+        reference=_first_reference(protocols),
+    )
+
+
+def _load_source(path: Path, index: int) -> tuple[SessionSource, pd.DataFrame, _Protocol | None]:
+    if path.is_file():
+        directory, trials_csv = path.parent, path
+    else:
+        directory, trials_csv = path, path / TRIALS_FILE
+    if not directory.exists():
+        raise ReportError(f"{directory}: session directory does not exist")
+    if not trials_csv.is_file():
+        raise ReportError(f"{trials_csv}: file not found (every session directory needs one)")
+
+    raw = _read_trials_csv(trials_csv)
+    protocol = _read_protocol(directory / PROTOCOL_FILE)
+    session_json = _read_session_json(directory / SESSION_FILE)
+    frame, counts, catch_sources = _clean_trials(raw, trials_csv, protocol, directory.name)
+    frame.insert(0, "source", index)
+
+    name = (session_json or {}).get("protocol_name") or (protocol.name if protocol else None)
+    seed = (session_json or {}).get("seed", protocol.seed if protocol else None)
+    source = SessionSource(
+        directory=directory.resolve(),
+        trials_csv=trials_csv.resolve(),
+        trials_sha256=sha256_file(trials_csv),
+        protocol_yaml=protocol.path.resolve() if protocol else None,
+        protocol_sha256=protocol.sha256 if protocol else None,
+        protocol_name=name,
+        seed=seed,
+        session_json=session_json,
+        n_rows=len(raw),
+        n_analysed=len(frame),
+        catch_sources=catch_sources,
+        **counts,
+    )
+    return source, frame, protocol
+
+
+def _read_trials_csv(path: Path) -> pd.DataFrame:
+    try:
+        # Everything as text: ids like "007" must not become 7, and flags are parsed below.
+        raw = pd.read_csv(
+            path,
+            dtype=str,
+            keep_default_na=False,
+            usecols=lambda column: column.strip() in _USED_COLUMNS,
+        )
+    except pd.errors.EmptyDataError:
+        raise ReportError(f"{path}: file is empty (no header, no trials)") from None
+    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: not a readable CSV file ({exc})") from None
+    raw.columns = [c.strip() for c in raw.columns]
+    # A row cut short (the runner appends as trials end) leaves NaN in its missing fields.
+    raw = raw.fillna("")
+    missing = [c for c in REQUIRED_COLUMNS if c not in raw.columns]
+    if missing:
+        raise ReportError(
+            f"{path}: missing required column(s) {', '.join(missing)} "
+            f"(needs at least {', '.join(REQUIRED_COLUMNS)})"
+        )
+    if raw.empty:
+        raise ReportError(f"{path}: has a header but no trial rows")
+    return raw
+
+
+def _parse_bool(column: pd.Series, name: str, path: Path) -> pd.Series:
+    """``True``/``False`` per row, ``pd.NA`` where empty; anything else is an error."""
+    text = column.str.strip().str.lower()
+    is_true, is_false, is_empty = text.isin(_TRUE), text.isin(_FALSE), text == ""
+    bad = ~(is_true | is_false | is_empty)
+    if bad.any():
+        row = int(np.flatnonzero(bad.to_numpy())[0])
+        raise ReportError(
+            f"{path}: column '{name}' must be true or false "
+            f"(got {column.iloc[row]!r} on line {row + 2})"
+        )
+    parsed = pd.Series(pd.NA, index=column.index, dtype="boolean")
+    parsed[is_true] = True
+    parsed[is_false] = False
+    return parsed
+
+
+def _clean_trials(
+    raw: pd.DataFrame, path: Path, protocol: _Protocol | None, directory_name: str
+) -> tuple[pd.DataFrame, dict[str, int], tuple[str, ...]]:
+    n_rows = len(raw)
+    if "is_practice" in raw:
+        practice = _parse_bool(raw["is_practice"], "is_practice", path).fillna(False)
+        raw = raw.loc[~practice.to_numpy(dtype=bool)]
+    n_practice = n_rows - len(raw)
+
+    participant = raw["participant"].str.strip()
+    condition = raw["condition"].str.strip()
+    has_id = (participant != "") & (condition != "")
+    n_missing_id = int((~has_id).sum())
+    if n_missing_id:
+        warnings.warn(
+            f"{path}: dropped {n_missing_id} trial(s) without a participant or condition",
+            ReportWarning,
+            stacklevel=4,
+        )
+
+    response = raw["response"].str.strip().str.lower()
+    readable = response.isin(_RESPONSES)
+    unreadable = has_id & ~readable
+    n_unreadable = int(unreadable.sum())
+    if n_unreadable:
+        examples = sorted({repr(v) for v in raw.loc[unreadable, "response"].iloc[:200]})[:3]
+        warnings.warn(
+            f"{path}: dropped {n_unreadable} of {int(has_id.sum())} analysed trial(s) with an "
+            f"unreadable or missing response (expected 'yes' or 'no'; found "
+            f"{', '.join(examples)})",
+            ReportWarning,
+            stacklevel=4,
+        )
+    keep = (has_id & readable).to_numpy(dtype=bool)
+    raw, participant, condition, response = (
+        s.loc[keep] for s in (raw, participant, condition, response)
+    )
+
+    is_catch, catch_sources = _resolve_catch(raw, condition, path, protocol)
+    response_yes = (response == "yes").to_numpy(dtype=bool)
+    session = (
+        raw["session"].str.strip()
+        if "session" in raw
+        else pd.Series(directory_name, index=raw.index)
+    )
+    if "stimulus_parameter" in raw:
+        parameter = raw["stimulus_parameter"].str.strip().to_numpy(dtype=object)
+    else:
+        parameter = np.full(len(raw), "", dtype=object)
+    if "stimulus_level" in raw:
+        level = pd.to_numeric(raw["stimulus_level"].str.strip(), errors="coerce").to_numpy(float)
+    else:
+        level = np.full(len(raw), np.nan)
+
+    frame = pd.DataFrame(
+        {
+            "session": session.replace("", directory_name).to_numpy(dtype=object),
+            "participant": participant.to_numpy(dtype=object),
+            "condition": condition.to_numpy(dtype=object),
+            "is_catch": is_catch,
+            "response_yes": response_yes,
+            "success": response_yes != is_catch,
+            "stimulus_parameter": parameter,
+            "stimulus_level": level,
+        }
+    )
+    counts = {
+        "n_practice": n_practice,
+        "n_missing_id": n_missing_id,
+        "n_unreadable_response": n_unreadable,
+    }
+    if frame.empty:
+        warnings.warn(f"{path}: no analysable trials in this source", ReportWarning, stacklevel=4)
+    return frame, counts, catch_sources
+
+
+def _resolve_catch(
+    raw: pd.DataFrame, condition: pd.Series, path: Path, protocol: _Protocol | None
+) -> tuple[np.ndarray, tuple[str, ...]]:
+    """Per-row catch flag: the ``is_catch`` column, else the protocol, else ``C0`` is catch."""
+    n = len(raw)
+    resolved = np.zeros(n, dtype=bool)
+    decided = np.zeros(n, dtype=bool)
+    used: list[str] = []
+    if "is_catch" in raw:
+        column = _parse_bool(raw["is_catch"], "is_catch", path)
+        known = column.notna().to_numpy()
+        resolved[known] = column[known].to_numpy(dtype=bool)
+        decided |= known
+        if known.any():
+            used.append(CATCH_FROM_COLUMN)
+    if protocol is not None and protocol.catch and not decided.all():
+        from_protocol = condition.map(protocol.catch)
+        known = from_protocol.notna().to_numpy() & ~decided
+        resolved[known] = from_protocol[known].to_numpy(dtype=bool)
+        decided |= known
+        if known.any():
+            used.append(CATCH_FROM_PROTOCOL)
+    if not decided.all():
+        rest = ~decided
+        resolved[rest] = (condition == DEFAULT_CATCH_CONDITION).to_numpy()[rest]
+        used.append(CATCH_DEFAULT)
+    return resolved, tuple(used)
+
+
+def _check_catch_consistency(trials: pd.DataFrame, sources: Sequence[SessionSource]) -> None:
+    """A condition is either a catch or a stimulus condition; mixed flags are an input error."""
+    per_condition = trials.groupby("condition", sort=False)["is_catch"].agg(["sum", "size"])
+    mixed = per_condition[
+        (per_condition["sum"] > 0) & (per_condition["sum"] < per_condition["size"])
+    ]
+    if not mixed.empty:
+        name = mixed.index[0]
+        n_catch, n_all = int(mixed.loc[name, "sum"]), int(mixed.loc[name, "size"])
+        files = ", ".join(str(s.trials_csv) for s in sources)
+        raise ReportError(
+            f"condition {name!r} mixes catch and stimulus trials ({n_catch} of {n_all} flagged "
+            f"is_catch) in {files}: a condition must be one or the other"
+        )
+
+
+def _condition_order(present: Sequence[str], protocols: Sequence[_Protocol]) -> tuple[str, ...]:
+    """Protocol order first (as the experimenter listed them), then the rest naturally sorted."""
+    present_set = set(present)
+    ordered: list[str] = []
+    for protocol in protocols:
+        ordered += [c for c in protocol.condition_order if c in present_set and c not in ordered]
+    ordered += sorted(present_set.difference(ordered), key=natural_key)
+    return tuple(ordered)
+
+
+def _first_reference(protocols: Sequence[_Protocol]) -> Reference | None:
+    references = [p.reference for p in protocols if p.reference is not None]
+    if not references:
+        return None
+    first = references[0]
+    for other in references[1:]:
+        if dict(other.table) != dict(first.table):
+            warnings.warn(
+                f"{other.path}: its reference table differs from {first.path}'s; "
+                f"the report compares against the first",
+                ReportWarning,
+                stacklevel=3,
+            )
+    return first
+
+
+def _read_protocol(path: Path) -> _Protocol | None:
+    if not path.is_file():
+        return None
+    try:
+        document = yaml.safe_load(path.read_text(encoding="utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: not a readable YAML file ({exc})") from None
+    if document is None:
+        document = {}
+    if not isinstance(document, Mapping):
+        raise ReportError(f"{path}: must be a mapping (got {type(document).__name__})")
+
+    catch: dict[str, bool] = {}
+    order: list[str] = []
+    for name, spec in _condition_specs(document.get("conditions"), path):
+        order.append(name)
+        if "catch" in spec:
+            if not isinstance(spec["catch"], bool):
+                raise ReportError(
+                    f"{path}: 'conditions.{name}.catch' must be true or false "
+                    f"(got {spec['catch']!r})"
+                )
+            catch[name] = spec["catch"]
+    name = document.get("name")
+    return _Protocol(
+        path=path,
+        sha256=sha256_file(path),
+        name=str(name) if name is not None else None,
+        seed=document.get("seed"),
+        catch=catch,
+        condition_order=tuple(order),
+        reference=_parse_reference(document.get("reference"), path),
+    )
+
+
+def _condition_specs(conditions: Any, path: Path) -> list[tuple[str, Mapping[str, Any]]]:
+    """``conditions`` as (name, spec) pairs; a mapping per the contract, or a list of named specs."""
+    if conditions is None:
+        return []
+    if isinstance(conditions, Mapping):
+        return [(str(k), v if isinstance(v, Mapping) else {}) for k, v in conditions.items()]
+    if isinstance(conditions, list):
+        specs = []
+        for position, spec in enumerate(conditions):
+            if not isinstance(spec, Mapping) or "name" not in spec:
+                raise ReportError(f"{path}: 'conditions[{position}]' needs a 'name' field")
+            specs.append((str(spec["name"]), spec))
+        return specs
+    raise ReportError(f"{path}: 'conditions' must be a mapping of NAME: {{...}}")
+
+
+def _parse_reference(block: Any, path: Path) -> Reference | None:
+    if block is None:
+        return None
+    if not isinstance(block, Mapping) or not isinstance(block.get("table"), Mapping):
+        raise ReportError(f"{path}: 'reference' must be a mapping with a 'table' mapping")
+    table: dict[str, dict[str, float]] = {}
+    for condition, row in block["table"].items():
+        if not isinstance(row, Mapping):
+            raise ReportError(f"{path}: 'reference.table.{condition}' must be a mapping")
+        parsed: dict[str, float] = {}
+        for key, value in row.items():
+            if key not in REFERENCE_STATISTICS:
+                raise ReportError(
+                    f"{path}: 'reference.table.{condition}.{key}' is not a Table 1 statistic "
+                    f"(allowed: {', '.join(REFERENCE_STATISTICS)})"
+                )
+            if isinstance(value, bool) or not isinstance(value, int | float):
+                raise ReportError(
+                    f"{path}: 'reference.table.{condition}.{key}' must be a number (got {value!r})"
+                )
+            parsed[key] = float(value)
+        table[str(condition)] = parsed
+    return Reference(source=str(block.get("source", "")), table=table, path=path)
+
+
+def _read_session_json(path: Path) -> dict[str, Any] | None:
+    if not path.is_file():
+        return None
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        raise ReportError(f"{path}: not a readable JSON file ({exc})") from None
+    if not isinstance(document, dict):
+        raise ReportError(f"{path}: must hold a JSON object (got {type(document).__name__})")
+    return document

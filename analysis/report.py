@@ -1,0 +1,380 @@
+"""``psychoclick report``: the statistics report of one or more pooled sessions.
+
+The only module here that writes files. It loads the data (:mod:`analysis.io`), computes every
+number (:mod:`analysis.table`, :mod:`analysis.inference`, :mod:`analysis.sdt`,
+:mod:`analysis.parametric`), gathers them into one JSON-safe mapping written as
+``stats.json``, then draws the figures and renders the documents from that mapping alone.
+Outputs are deterministic for identical inputs and settings: no timestamps, seeded bootstraps.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import warnings
+from collections.abc import Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pandas as pd
+
+from analysis import render
+from analysis.errors import ReportError
+from analysis.figures import figure13, psychometric_figure
+from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
+from analysis.io import Dataset, SessionSource, load_sessions
+from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
+from analysis.provenance import software_versions
+from analysis.psychometric import SIGMOIDS, Sigmoid
+from analysis.sdt import sdt_description, sdt_summary, sdt_table
+from analysis.serialize import dumps, to_jsonable
+from analysis.table import participant_rates, reference_comparison, table1
+
+FORMATS = ("html", "md")
+SCHEMA = "psychoclick-report/1"
+DEFAULT_BOOTSTRAP = 1000
+CONFIDENCE = 0.95
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReportResult:
+    """What :func:`report` wrote: the output directory, every file, and the numbers."""
+
+    out_dir: Path
+    files: Mapping[str, Path]  # e.g. "stats.json" -> path
+    stats: Mapping[str, Any]  # the content of stats.json
+    table1: pd.DataFrame
+    warnings: tuple[str, ...]  # data warnings raised while loading (also in stats["notes"])
+
+
+def report(
+    session_dirs: Sequence[Path | str],
+    out: Path | None = None,
+    formats: Sequence[str] = FORMATS,
+    *,
+    bootstrap: int = DEFAULT_BOOTSTRAP,
+    seed: int = 0,
+    sigmoid: Sigmoid = "normal",
+) -> ReportResult:
+    """Analyse and pool ``session_dirs`` and write the report into ``out``.
+
+    ``out`` defaults to ``<first session dir>/report``. ``formats``: any of "html", "md" (the
+    CSV tables, ``stats.json`` and the figures are always written). ``bootstrap`` resamples
+    are drawn for the rank-biserial and psychometric intervals, from ``seed``. Raises
+    :class:`ReportError` for missing or malformed input; dropped trials raise a
+    :class:`~analysis.errors.ReportWarning` and are counted in ``stats.json``.
+    """
+    unknown = [f for f in formats if f not in FORMATS]
+    if unknown:
+        raise ReportError(f"unknown report format(s) {', '.join(unknown)} (choose from html, md)")
+    if sigmoid not in SIGMOIDS:
+        raise ReportError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} (got {sigmoid!r})")
+    if bootstrap < 1:
+        raise ReportError(f"'bootstrap' must be at least 1 (got {bootstrap})")
+    with _forwarded_warnings() as caught:
+        dataset = load_sessions(list(session_dirs))
+    data_warnings = tuple(caught)
+
+    if out is None:
+        first = Path(session_dirs[0])
+        out = (first.parent if first.is_file() else first) / "report"
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+
+    jitter_seed, effect_seed, psychometric_seed = np.random.SeedSequence(seed).spawn(3)
+    stats, tables, parametric = _analyse(
+        dataset,
+        bootstrap=bootstrap,
+        seed=seed,
+        sigmoid=sigmoid,
+        effect_rng=np.random.default_rng(effect_seed),
+        psychometric_seed=psychometric_seed,
+    )
+    stats["notes"] = list(data_warnings) + stats["notes"]
+
+    files: dict[str, Path] = {}
+    for name, frame in tables.items():
+        files[name] = out / name
+        frame.to_csv(files[name], index=False)
+
+    figures = [
+        figure13(
+            tables["per_participant.csv"],
+            dataset.conditions,
+            out,
+            rng=np.random.default_rng(jitter_seed),
+        )
+    ]
+    if parametric is not None and parametric.panels:
+        figures.append(psychometric_figure(parametric.panels, out))
+    assets = {}
+    for figure in figures:
+        files[figure.png.name], files[figure.svg.name] = figure.png, figure.svg
+        assets[figure.name] = render.FigureAsset(
+            png_name=figure.png.name, svg=figure.svg.read_bytes()
+        )
+
+    stats["files"] = sorted([*files, "stats.json", *(f"report.{f}" for f in formats)])
+    safe = to_jsonable(stats)
+    files["stats.json"] = out / "stats.json"
+    files["stats.json"].write_text(dumps(safe), encoding="utf-8")
+
+    blocks = render.outline(safe)
+    if "md" in formats:
+        files["report.md"] = out / "report.md"
+        files["report.md"].write_text(render.to_markdown(blocks, assets), encoding="utf-8")
+    if "html" in formats:
+        files["report.html"] = out / "report.html"
+        files["report.html"].write_text(
+            render.to_html(blocks, assets, safe["title"]), encoding="utf-8"
+        )
+    return ReportResult(
+        out_dir=out,
+        files=dict(sorted(files.items())),
+        stats=safe,
+        table1=tables["table1.csv"],
+        warnings=data_warnings,
+    )
+
+
+@contextmanager
+def _forwarded_warnings() -> Iterator[list[str]]:
+    """Collect warning messages for the report's notes while still showing them to the caller."""
+    messages: list[str] = []
+    try:
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            yield messages
+    finally:
+        # Also when loading fails: the warnings may explain the error.
+        for warning in caught:
+            messages.append(str(warning.message))
+            warnings.warn_explicit(
+                warning.message, warning.category, warning.filename, warning.lineno
+            )
+
+
+def _analyse(
+    dataset: Dataset,
+    *,
+    bootstrap: int,
+    seed: int,
+    sigmoid: Sigmoid,
+    effect_rng: np.random.Generator,
+    psychometric_seed: np.random.SeedSequence,
+) -> tuple[dict[str, Any], dict[str, pd.DataFrame], ParametricResult | None]:
+    """Every number of the report, as a mapping, plus the tables written as CSV."""
+    trials, conditions = dataset.trials, dataset.conditions
+    notes: list[str] = []
+
+    rates = participant_rates(trials, conditions)
+    summary = table1(rates, conditions)
+    balanced = is_balanced(rates, dataset.participants, conditions)
+    omnibus = omnibus_test(trials, rates, dataset.participants, conditions)
+    pairwise = pairwise_tests(
+        trials, rates, conditions, balanced=balanced, rng=effect_rng, n_bootstrap=bootstrap
+    )
+    sdt = sdt_table(rates, conditions, dataset.catch_conditions)
+    gee = gee_logistic(trials, conditions, dataset.catch_conditions)
+
+    parametric = None
+    if not parametric_trials(trials).empty:
+        parametric = fit_parametric(
+            trials, conditions, sigmoid=sigmoid, bootstrap=bootstrap, seed=psychometric_seed
+        )
+
+    seen = rates.groupby("participant")["condition"].apply(set)
+    for participant in dataset.participants:
+        missing = [c for c in conditions if c not in seen[participant]]
+        if missing:
+            notes.append(f"participant {participant} has no trials in {', '.join(missing)}")
+    if len(dataset.participants) == 1:
+        notes.append(
+            "a single participant: across-participant spreads (std, intervals) are undefined"
+        )
+    for source in dataset.sources:
+        status = (source.session_json or {}).get("status")
+        if status is not None and status != "complete":
+            notes.append(
+                f"{source.directory}: session status is {status!r}; data may be incomplete"
+            )
+    names = list(dict.fromkeys(s.protocol_name for s in dataset.sources if s.protocol_name))
+    if len(names) > 1:
+        notes.append(f"sources come from different protocols: {', '.join(names)}")
+
+    reference = None
+    if dataset.reference is not None:
+        # In the data's condition order, so that the two tables read side by side.
+        given = dataset.reference.table
+        ordered = {c: given[c] for c in conditions if c in given}
+        ordered |= {c: v for c, v in given.items() if c not in ordered}
+        reference = {
+            "source": dataset.reference.source,
+            "path": dataset.reference.path,
+            "table": ordered,
+            "comparison": reference_comparison(summary, ordered),
+        }
+
+    n_per_condition = trials.groupby("condition").size()
+    participants_per_condition = rates.groupby("condition").size()
+    stats: dict[str, Any] = {
+        "schema": SCHEMA,
+        "title": f"psychoclick report: {', '.join(names) or 'trials.csv data'}",
+        "protocol": {
+            "names": names,
+            "seeds": list(dict.fromkeys(s.seed for s in dataset.sources if s.seed is not None)),
+        },
+        "software": software_versions(),
+        "analysis": {
+            "seed": seed,
+            "bootstrap": bootstrap,
+            "confidence": CONFIDENCE,
+            "sigmoid": sigmoid,
+        },
+        "provenance": [_source_record(i, s) for i, s in enumerate(dataset.sources)],
+        "data": {
+            "n_rows": dataset.n_rows,
+            "n_practice_excluded": dataset.n_practice,
+            "n_missing_id_dropped": dataset.n_missing_id,
+            "n_unreadable_response_dropped": dataset.n_unreadable_response,
+            "n_analysed": len(trials),
+            "n_participants": len(dataset.participants),
+            "participants": dataset.participants,
+            "balanced": balanced,
+            "catch_sources": list(
+                dict.fromkeys(c for s in dataset.sources for c in s.catch_sources)
+            ),
+            "conditions": [
+                {
+                    "name": c,
+                    "catch": c in dataset.catch_conditions,
+                    "n_trials": int(n_per_condition[c]),
+                    "n_participants": int(participants_per_condition[c]),
+                }
+                for c in conditions
+            ],
+        },
+        "per_participant": rates,
+        "table1": summary,
+        "reference": reference,
+        "omnibus": omnibus,
+        "pairwise": pairwise,
+        "sdt": {
+            "reason": sdt_description(sdt, conditions, dataset.catch_conditions),
+            "per_participant": sdt,
+            "summary": sdt_summary(sdt, conditions),
+        },
+        "gee": gee,
+        "psychometric": None
+        if parametric is None
+        else {"sigmoid": sigmoid, "fits": list(parametric.rows), "notes": list(parametric.notes)},
+        "notes": notes,
+    }
+    tables = {
+        "table1.csv": summary,
+        "per_participant.csv": rates,
+        "pairwise.csv": pairwise,
+        "sdt.csv": sdt,
+    }
+    if parametric is not None:
+        tables["psychometric.csv"] = pd.DataFrame(list(parametric.rows))
+    return stats, tables, parametric
+
+
+def _source_record(index: int, source: SessionSource) -> dict[str, Any]:
+    return {
+        "index": index,
+        "directory": source.directory,
+        "trials_csv": source.trials_csv,
+        "trials_sha256": source.trials_sha256,
+        "protocol_yaml": source.protocol_yaml,
+        "protocol_sha256": source.protocol_sha256,
+        "protocol_name": source.protocol_name,
+        "seed": source.seed,
+        "session": source.session_json,
+        "n_rows": source.n_rows,
+        "n_practice": source.n_practice,
+        "n_missing_id": source.n_missing_id,
+        "n_unreadable_response": source.n_unreadable_response,
+        "n_analysed": source.n_analysed,
+        "catch_sources": source.catch_sources,
+    }
+
+
+def _formats(text: str) -> tuple[str, ...]:
+    chosen = tuple(part.strip() for part in text.split(",") if part.strip())
+    unknown = [f for f in chosen if f not in FORMATS]
+    if unknown:
+        raise argparse.ArgumentTypeError(
+            f"unknown format(s) {', '.join(unknown)} (choose from {', '.join(FORMATS)})"
+        )
+    return chosen
+
+
+def build_parser() -> argparse.ArgumentParser:
+    """The ``psychoclick report`` argument parser."""
+    parser = argparse.ArgumentParser(
+        prog="psychoclick report",
+        description=(
+            "Statistics report of one or more session directories (pooled), or of any "
+            "directory holding a trials.csv with columns participant, condition, response."
+        ),
+    )
+    parser.add_argument("session_dirs", nargs="+", type=Path, metavar="SESSION_DIR")
+    parser.add_argument(
+        "--out", type=Path, default=None, metavar="DIR", help="default: first SESSION_DIR/report"
+    )
+    parser.add_argument(
+        "--format",
+        type=_formats,
+        default=FORMATS,
+        metavar="html,md",
+        help="documents to write (default: html,md); tables, stats.json and figures always",
+    )
+    parser.add_argument(
+        "--bootstrap",
+        type=int,
+        default=DEFAULT_BOOTSTRAP,
+        metavar="N",
+        help=f"bootstrap resamples for intervals (default: {DEFAULT_BOOTSTRAP})",
+    )
+    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstraps (default: 0)")
+    parser.add_argument(
+        "--sigmoid",
+        choices=SIGMOIDS,
+        default="normal",
+        help="psychometric function for parametric protocols (default: normal)",
+    )
+    return parser
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Entry point of ``psychoclick report``; returns the process exit status."""
+    parser = build_parser()
+    try:
+        args = parser.parse_args(argv)
+    except SystemExit as exc:  # --help (0) or a usage error (2): report it as a status
+        return exc.code if isinstance(exc.code, int) else 2
+    try:
+        result = report(
+            args.session_dirs,
+            out=args.out,
+            formats=args.format,
+            bootstrap=args.bootstrap,
+            seed=args.seed,
+            sigmoid=args.sigmoid,
+        )
+    except ReportError as exc:
+        print(f"psychoclick report: error: {exc}", file=sys.stderr)
+        return 1
+    print(f"report written to {result.out_dir}")
+    for name in result.files:
+        print(f"  {name}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
