@@ -45,9 +45,10 @@ def run(*cmd: str) -> int:
 
 
 def study(args: list[str]) -> int:
+    """The paper's study: a session of protocols/paper.yaml (with its rerun recording) and
+    its statistics report, under sessions/."""
     py = str(ensure_env())
-    out = args[0] if args else "out/control"
-    return run(py, "-m", "psychoclick.cli", "control", "--out", out)
+    return run(py, "-m", "psychoclick.cli", "run", "protocols/paper.yaml", "--report", *args)
 
 
 def test(args: list[str]) -> int:

@@ -1,4 +1,6 @@
-"""The ``psychoclick`` command line: one sub-command per job, argparse, exit codes.
+"""psychoclick: psychophysics experiments on a simulated ultrasonic haptic button.
+
+The command line has one sub-command per job (argparse).
 
 Every sub-command returns 0 on success, 1 on invalid input (with a one-line message naming
 the file and the problem, never a traceback) and 2 on a usage error.
@@ -69,13 +71,23 @@ def _add_control(sub) -> None:
 
 
 #: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
-_MODULES = ["psychoclick.press_cli", "psychoclick.identification", "psychoclick.calibrate_cli"]
+_MODULES = ["psychoclick.press_cli", "psychoclick.identification", "psychoclick.calibrate_cli",
+            "psychoclick.run_cli", "psychoclick.replicate"]
 
 
 def _adders() -> list[Callable]:
     import importlib
 
-    return [_add_control] + [importlib.import_module(m).add_parser for m in _MODULES]
+    from . import run_cli
+
+    adders = [_add_control]
+    for name in _MODULES:
+        try:
+            adders.append(importlib.import_module(name).add_parser)
+        except ModuleNotFoundError as exc:
+            if exc.name != name:  # a missing dependency, not an optional module
+                raise
+    return adders + [run_cli.add_replay, run_cli.add_report]
 
 
 def build_parser() -> argparse.ArgumentParser:
