@@ -125,12 +125,32 @@ class ParametricModel(_Strict):
     levels: list[float] = Field(min_length=2)
 
 
+class AdaptiveModel(_Strict):
+    """Adaptive procedures (staircases, QUEST; psychoclick.adaptive) on one numeric trial
+    parameter of ``condition``, interleaved; a ``catch_condition`` trial every
+    ``catch_every`` trials measures false alarms."""
+
+    condition: str
+    parameter: Literal[STIMULUS_PARAMETERS]  # type: ignore[valid-type]
+    procedures: dict[str, dict[str, Any]] = Field(min_length=1)
+    interleave: Literal["random", "sequential"] = "random"
+    catch_condition: str | None = None
+    catch_every: int | None = Field(None, ge=2)
+
+
 class DesignModel(_Strict):
     repetitions: int = Field(10, ge=1)
     order: Literal["random", "fullRandom", "sequential"] = "random"
     max_run: int | None = Field(None, ge=1)
     practice: list[str] = []
     parametric: ParametricModel | None = None
+    adaptive: AdaptiveModel | None = None
+
+    @model_validator(mode="after")
+    def _one_factor(self):
+        if self.parametric is not None and self.adaptive is not None:
+            raise ValueError("'parametric' and 'adaptive' exclude each other")
+        return self
 
 
 class ReferenceRow(_Strict):
@@ -330,6 +350,25 @@ def _physical_issues(model: ProtocolModel, lines, plate: PlateParameters | None)
         out.append(Issue(line=_line(lines, ("design", "parametric", "condition")),
                          loc=("design", "parametric", "condition"), message="names no condition",
                          value=par.condition))
+    ad = model.design.adaptive
+    if ad is not None:
+        from .adaptive import procedure_from_config
+
+        for key in ("condition", "catch_condition"):
+            v = getattr(ad, key)
+            if v is not None and v not in model.conditions:
+                out.append(Issue(line=_line(lines, ("design", "adaptive", key)),
+                                 loc=("design", "adaptive", key), message="names no condition", value=v))
+        if ad.catch_every and not ad.catch_condition:
+            out.append(Issue(line=_line(lines, ("design", "adaptive", "catch_every")),
+                             loc=("design", "adaptive", "catch_every"),
+                             message="needs 'catch_condition'", value=ad.catch_every))
+        for name, cfg in ad.procedures.items():
+            loc = ("design", "adaptive", "procedures", name)
+            try:
+                procedure_from_config(cfg)
+            except (ParameterError, TypeError, ValueError) as exc:
+                out.append(Issue(line=_line(lines, loc), loc=loc, message=str(exc)))
     f = model.device.drive_frequency_hz
     if plate is not None:
         lo, hi = plate.band_hz()
@@ -520,6 +559,14 @@ def to_study(loaded: LoadedProtocol, *, seed: int | None = None,
         levels = {f"{par.condition}@{lv:g}": lv for lv in par.levels}
         # a practice trial of the parametric condition runs at its strongest level
         practice = [f"{p}@{max(par.levels):g}" if p == par.condition else p for p in practice]
+    adaptive = None
+    if m.design.adaptive is not None:
+        from .adaptive_run import AdaptiveDesign
+
+        ad = m.design.adaptive
+        adaptive = AdaptiveDesign(condition=ad.condition, parameter=ad.parameter,
+                                  procedures=ad.procedures, interleave=ad.interleave,
+                                  catch_condition=ad.catch_condition, catch_every=ad.catch_every)
     population = _population(loaded.path, m.participants.population)
     if m.press is not None:
         population = replace(population, press=PressModel(**m.press.model_dump()))
@@ -534,7 +581,9 @@ def to_study(loaded: LoadedProtocol, *, seed: int | None = None,
                               order=m.design.order, max_run=m.design.max_run, practice=tuple(practice)),
         participant_ids=tuple(ids), population=population,
         seed=m.seed if seed is None else seed,
-        stimulus_parameter=par.parameter if par else None, stimulus_levels=levels,
+        stimulus_parameter=(par.parameter if par else
+                            m.design.adaptive.parameter if m.design.adaptive else None),
+        stimulus_levels=levels, adaptive=adaptive,
     )
 
 

@@ -21,8 +21,15 @@ def _cmd_validate(args: argparse.Namespace) -> int:
         return 1
     m = loaded.model
     n = m.participants.count or len(m.participants.ids or [])
-    print(f"{args.file}: valid ({m.name}: {n} participants, {len(m.conditions)} conditions x "
-          f"{m.design.repetitions} repetitions, {len(warnings)} warning(s))")
+    if m.design.adaptive:
+        what = (f"adaptive on {m.design.adaptive.parameter} with "
+                f"{len(m.design.adaptive.procedures)} interleaved procedure(s)")
+    elif m.design.parametric:
+        what = (f"{len(m.design.parametric.levels)} levels of {m.design.parametric.parameter} x "
+                f"{m.design.repetitions} repetitions")
+    else:
+        what = f"{len(m.conditions)} conditions x {m.design.repetitions} repetitions"
+    print(f"{args.file}: valid ({m.name}: {n} participants, {what}, {len(warnings)} warning(s))")
     return 0
 
 

@@ -302,8 +302,8 @@ def run_session(
     device = device_for(loaded)
     device.reset(seed=seed)
     people = participants(study, ids)
-    plan = [(p, d) for p in people for d in trial_draws(study, p)]
-    meta["n_trials_planned"] = len(plan)
+    plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
+    meta["n_trials_planned"] = len(plan) if not study.adaptive else None
     meta["status"] = "running"
     _write_atomic(session_dir / SESSION, json.dumps(meta, indent=2) + "\n")
 
@@ -319,9 +319,13 @@ def run_session(
     writer = TrialWriter(session_dir / TRIALS, columns)
     status = "aborted"
     try:
-        with progress_bar(f"{study.name}: trials", total=len(plan), enabled=progress) as advance:
+        total = len(plan) if plan else len(people)
+        label = f"{study.name}: {'trials' if plan else 'participants (adaptive)'}"
+        with progress_bar(label, total=total, enabled=progress) as advance:
             advance(len(plan) - len(todo))
-            if responder is None:
+            if study.adaptive:
+                _run_adaptive(people, device, study, writer, session_dir, responder, advance, on_trial)
+            elif responder is None:
                 _run_model(todo, device, study, writer, session_dir, advance, on_trial)
             else:
                 _run_interactive(todo, device, study, writer, session_dir, responder, advance)
@@ -334,13 +338,19 @@ def run_session(
         meta["ended_utc"] = utc_now()
         _write_atomic(session_dir / SESSION, json.dumps(meta, indent=2) + "\n")
     table = {}
+    n_done = _rows_count(session_dir / TRIALS)
     if status == "complete":
         merge_traces(session_dir)
         trials = pd.read_csv(session_dir / TRIALS, keep_default_na=False)
         table = summary_stats(success_table(_typed(trials)))
         if rerun:
             write_session_recording(session_dir, trials, meta)
-    return SessionSummary(path=session_dir, status=meta["status"], n_trials=len(plan), table=table)
+    return SessionSummary(path=session_dir, status=meta["status"], n_trials=len(plan) or n_done,
+                          table=table)
+
+
+def _rows_count(path: Path) -> int:
+    return max(len(path.read_text().splitlines()) - 1, 0) if path.exists() else 0
 
 
 def _typed(trials: pd.DataFrame) -> pd.DataFrame:
@@ -357,11 +367,11 @@ def write_session_recording(session_dir: Path, trials: pd.DataFrame, meta: dict)
     return write_recording(session_dir / "recording.rrd", trials, traces, session_meta=meta)
 
 
-def _record(study, person, draw, result, yes, p, writer, session_dir) -> None:
+def _record(study, person, draw, result, yes, p, writer, session_dir, **extra) -> None:
     """Traces first, then the row: a row in trials.csv always has its traces."""
     _write_part_atomic(trace_table(result, person.id, draw.planned.trial_index),
                        session_dir / TRACE_DIR / _part_name(person.id, draw.planned.trial_index))
-    row = trial_row(study, person, draw, result, yes, p, session_dir.name)
+    row = trial_row(study, person, draw, result, yes, p, session_dir.name, **extra)
     row["wall_time_utc"] = utc_now()
     writer.write(row)
 
@@ -400,3 +410,55 @@ def _run_interactive(todo, device, study, writer, session_dir, responder, advanc
         history.append((person, draw))
         advance(1)
         i += 1
+
+
+def _done_rows(session_dir: Path, pid: str) -> list[dict]:
+    path = session_dir / TRIALS
+    if not path.exists() or _rows_count(path) == 0:
+        return []
+    df = pd.read_csv(path, keep_default_na=False, dtype=str)
+    return df[df["participant"] == pid].to_dict("records")
+
+
+def _run_adaptive(people, device, study, writer, session_dir, responder, advance, on_trial) -> None:
+    """Trial by trial: the next level depends on the answers (psychoclick.adaptive_run)."""
+    from .adaptive_run import trials as adaptive_trials
+
+    count = 0
+    for person in people:
+        done = _done_rows(session_dir, person.id)
+        gen = adaptive_trials(study.adaptive, study, person, done)
+        try:
+            trial, _ = next(gen)
+        except StopIteration:
+            advance(1)
+            continue
+        while True:
+            draw = trial.draw
+            result = device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
+            if responder is None:
+                yes, p = answer(person, draw, result)
+            else:
+                reply = responder(person, draw, result, len(done), 0)
+                if reply == "undo":
+                    if done:
+                        writer.drop_last()
+                        last = done.pop()
+                        (session_dir / TRACE_DIR / _part_name(person.id, int(last["trial_index"]))
+                         ).unlink(missing_ok=True)
+                    gen = adaptive_trials(study.adaptive, study, person, done)
+                    trial, _ = next(gen)
+                    continue
+                yes, p = bool(reply), None
+            _record(study, person, draw, result, yes, p, writer, session_dir,
+                    level=trial.level, procedure=trial.procedure)
+            done.append({"procedure": trial.procedure, "stimulus_level": trial.level,
+                         "response": "yes" if yes else "no", "trial_index": draw.planned.trial_index})
+            count += 1
+            if on_trial:
+                on_trial(count, 0)
+            try:
+                trial, _ = gen.send(yes)
+            except StopIteration:
+                break
+        advance(1)

@@ -41,6 +41,8 @@ class Study:
     #: for parametric designs: the varied parameter and each condition's level
     stimulus_parameter: str | None = None
     stimulus_levels: Mapping[str, float] = field(default_factory=dict)
+    #: an adaptive design (psychoclick.adaptive_run.AdaptiveDesign) or None
+    adaptive: object | None = None
 
     def participant_index(self, pid: str) -> int:
         return self.participant_ids.index(pid)
@@ -86,7 +88,7 @@ def _num(x):
 
 def trial_row(study: Study, participant: Participant, draw: TrialDraw,
               result: TrialResult | FeatureResult, response: bool, p: float | None,
-              session: str) -> dict:
+              session: str, *, level: float | None = None, procedure: str = "") -> dict:
     """One row of trials.csv (docs/data-format.md)."""
     spec, ev, f = draw.spec, result.events, result.features
     catch = spec.condition.catch
@@ -101,7 +103,9 @@ def trial_row(study: Study, participant: Participant, draw: TrialDraw,
         "response": "yes" if response else "no",
         "correct": (not response) if catch else response,
         "stimulus_parameter": study.stimulus_parameter or "",
-        "stimulus_level": _num(study.stimulus_levels.get(draw.planned.condition)),
+        "stimulus_level": _num(level if level is not None
+                               else study.stimulus_levels.get(draw.planned.condition)),
+        "procedure": procedure,
         "f1_n": spec.f1_n,
         "f2_n": spec.f2_n,
         "u_b_m_s": spec.u_b_m_s,
