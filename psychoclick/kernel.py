@@ -38,9 +38,28 @@ import cmath
 import math
 
 import numba as nb
+from numba.extending import register_jitable
 import numpy as np
 
 TWO_PI = 2.0 * math.pi
+
+
+@register_jitable
+def _exp_small(x):
+    """e^{-x}: a degree-7 Taylor polynomial where |x| < 0.03 (exact to double precision)."""
+    if -0.03 < x < 0.03:
+        return 1.0 - x * (1.0 - x / 2.0 * (1.0 - x / 3.0 * (1.0 - x / 4.0 * (
+            1.0 - x / 5.0 * (1.0 - x / 6.0 * (1.0 - x / 7.0))))))
+    return math.exp(-x)
+
+
+@register_jitable
+def _rot_small(a):
+    """e^{j a} for a tiny angle (|a| < 1e-3 here): series to a^5, exact to double precision."""
+    if -1e-3 < a < 1e-3:
+        a2 = a * a
+        return complex(1.0 - a2 / 2.0 * (1.0 - a2 / 12.0), a * (1.0 - a2 / 6.0 * (1.0 - a2 / 20.0)))
+    return complex(math.cos(a), math.sin(a))
 
 
 def _run_mode(
@@ -69,6 +88,19 @@ def _run_mode(
     rot_r = math.cos(dw * period)
     rot_i = -math.sin(dw * period)
     decay0 = math.exp(-damping / (2.0 * mass) * period)
+    # the unloaded carrier oscillator: s0 = -alpha0 + j wd0 over T and over -T_c/4
+    alpha0 = damping / (2.0 * mass)
+    wd0 = math.sqrt(w0 * w0 - alpha0 * alpha0)
+    z0_period = cmath.exp(complex(-alpha0, wd0) * period)
+    step_back0 = cmath.exp(-complex(-alpha0, wd0) * (0.25 * TWO_PI / w_drive))
+    rot_carrier = cmath.exp(1j * w_drive * period)
+    rot0 = 1.0 + 0j
+    k_phase = 0
+    c_alpha = alpha0
+    inv_wd = 1.0 / wd0
+    z_period = z0_period
+    step_back = step_back0
+    c_wp = 0j
     # controller state (real and imaginary parts kept apart: no complex abs on the hot path)
     i_d = 0.0
     i_q = 0.0
@@ -110,17 +142,27 @@ def _run_mode(
             else:
                 bhat = 0.0
             alpha = (damping + b) / (2.0 * mass)
-            if not carrier:
+            if carrier:
+                # the free oscillator of this period: s = -alpha + j wd, its exponentials
+                # over T and over a quarter carrier period, and 1/den of the steady state.
+                # Written as corrections of the unloaded values: e^{-x} by its series (the
+                # finger's x = b T / 2M < 0.03) and wd T by a tiny angle, exact to double
+                # precision, so a changing force costs no transcendental function.
+                c_alpha = alpha
+                wd = math.sqrt(w0 * w0 - alpha * alpha)
+                inv_wd = 1.0 / wd
+                dphi_t = (wd - wd0) * period
+                dphi_q = -(wd - wd0) * quarter
+                x = b * period / (2.0 * mass)
+                xq = -b * quarter / (2.0 * mass)
+                z_period = z0_period * _exp_small(x) * _rot_small(dphi_t)
+                step_back = step_back0 * _exp_small(xq) * _rot_small(dphi_q)
+                c_wp = ffac / complex(stiff - mass * w_drive * w_drive, w_drive * (damping + b))
+            else:
                 # e = e^{lT}, g = (e - 1)/l * N/(2M), l = -alpha - j dw  (exact ZOH, eq. 8)
                 # e^{-alpha T} = e^{-alpha0 T} e^{-x}, x = b T/(2M) < 0.03 for any finger:
                 # a degree-7 Taylor polynomial is exact to double precision there
-                x = b * period / (2.0 * mass)
-                if x < 0.03:
-                    ex = 1.0 - x * (1.0 - x / 2.0 * (1.0 - x / 3.0 * (1.0 - x / 4.0 * (
-                        1.0 - x / 5.0 * (1.0 - x / 6.0 * (1.0 - x / 7.0))))))
-                else:
-                    ex = math.exp(-x)
-                decay = decay0 * ex
+                decay = decay0 * _exp_small(b * period / (2.0 * mass))
                 e_r = decay * rot_r
                 e_i = decay * rot_i
                 inv_den = 1.0 / (alpha * alpha + dw * dw)
@@ -199,25 +241,17 @@ def _run_mode(
             um_d = ua_d
             um_q = ua_q
         else:
-            v_apply = complex(va_d, va_q)
-            dtot = damping + b
-            # particular (steady) solution for this period's drive
-            wp = ffac * v_apply / complex(stiff - mass * w_drive * w_drive, w_drive * dtot)
+            # particular (steady) solution for this period's drive: W = N V / den
+            wp = complex(va_d, va_q) * c_wp
             pp = 1j * w_drive * wp  # velocity phasor, demodulates exactly to itself
-            rot0 = cmath.exp(1j * theta)
             h_pos = w_pos - (wp * rot0).imag
             h_vel = w_vel - (pp * rot0).imag
-            alpha = dtot / (2.0 * mass)
-            wd = math.sqrt(w0 * w0 - alpha * alpha)
-            s = complex(-alpha, wd)
             # free response: x_h(t) = Re/Im of e^{s t} combinations of (h_pos, h_vel)
-            c_pos = (h_vel + alpha * h_pos) / wd
-            c_vel = (w0 * w0 * h_pos + alpha * h_vel) / wd
-            theta = (theta + w_drive * period) % TWO_PI
-            rot1 = cmath.exp(1j * theta)
+            c_pos = (h_vel + c_alpha * h_pos) * inv_wd
+            c_vel = (w0 * w0 * h_pos + c_alpha * h_vel) * inv_wd
+            rot1 = rot0 * rot_carrier
             # the four lock-in samples at tau_m = T - m T_c/4, m = 0..3
-            z = cmath.exp(s * period)
-            step_back = cmath.exp(-s * quarter)
+            z = z_period
             uh0 = h_vel * z.real - c_vel * z.imag
             w_pos = h_pos * z.real + c_pos * z.imag + (wp * rot1).imag
             w_vel = uh0 + (pp * rot1).imag
@@ -231,6 +265,13 @@ def _run_mode(
             c1 = rot1.real
             um_d = pp.real + 0.5 * ((uh0 - uh2) * s1 + (uh3 - uh1) * c1)
             um_q = pp.imag + 0.5 * ((uh0 - uh2) * c1 + (uh1 - uh3) * s1)
+            # the carrier phase advances by w T each period; re-anchor it on the exact
+            # phase every 1024 periods so rounding cannot accumulate
+            k_phase += 1
+            if k_phase & 1023 == 0:
+                rot0 = cmath.exp(1j * ((w_drive * period * k_phase) % TWO_PI))
+            else:
+                rot0 = rot1
 
 
 _run_mode_jit = nb.njit(cache=True, nogil=True)(_run_mode)
