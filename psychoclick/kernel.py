@@ -38,8 +38,8 @@ import cmath
 import math
 
 import numba as nb
-from numba.extending import register_jitable
 import numpy as np
+from numba.extending import register_jitable
 
 TWO_PI = 2.0 * math.pi
 
@@ -111,7 +111,6 @@ def _run_mode(
     ua_q = 0.0
     w_pos = 0.0
     w_vel = 0.0
-    theta = 0.0
     um_d = 0.0
     um_q = 0.0
     quarter = 0.25 * TWO_PI / w_drive
