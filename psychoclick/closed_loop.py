@@ -63,6 +63,11 @@ def _batch(a: np.ndarray, ndim: int, dtype) -> np.ndarray:
     return np.ascontiguousarray(a[None] if a.ndim == ndim - 1 else a)
 
 
+def _full(a: np.ndarray, shape: tuple[int, ...]) -> np.ndarray:
+    """``a`` broadcast to ``shape``, copied only when it is not already that array."""
+    return a if a.shape == shape and a.flags.c_contiguous else np.broadcast_to(a, shape).copy()
+
+
 def simulate(
     plate: PlateParameters,
     command: np.ndarray,
@@ -90,9 +95,9 @@ def simulate(
             f"'command' must have shape (T, 4) or (n, T, 4) (got {np.shape(command)})")
     n, steps, _ = cmd.shape
     en = (np.ones((n, steps, 2), dtype=np.bool_) if enable is None
-          else np.broadcast_to(_batch(enable, 3, np.bool_), (n, steps, 2)).copy())
+          else _full(_batch(enable, 3, np.bool_), (n, steps, 2)))
     force = (np.zeros((n, steps)) if force_n is None
-             else np.broadcast_to(_batch(force_n, 2, np.float64), (n, steps)).copy())
+             else _full(_batch(force_n, 2, np.float64), (n, steps)))
     w_drive = 2 * np.pi * np.broadcast_to(np.asarray(drive_frequency_hz, dtype=float), (n,)).copy()
     nominal = controller_plate or plate
     gains_b, gains_l = tune(nominal, settings)

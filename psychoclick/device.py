@@ -26,16 +26,24 @@ from .errors import DeviceError
 from .finger import FingerLoad
 from .plate import PlateParameters
 from .press import (
-    MARGIN_SD,
+    PressArrays,
     PressModel,
     PressProfile,
-    SensorNoise,
-    force_samples,
+    force_ranges,
     force_trace,
-    segment_bounds,
+    read_bounds,
     sensor_reading,
 )
-from .tactile import TactileFeatures, TactileModel, feature_end, features, tactile_traces
+from .seedtree import child_normals
+from .tactile import (
+    FEATURE_COLUMNS,
+    WINDOW_S,
+    TactileFeatures,
+    TactileModel,
+    features,
+    tactile_traces,
+    window_features,
+)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -142,6 +150,7 @@ class SimulatedDevice:
     press_model: PressModel = field(default_factory=PressModel)
     sample_period_s: float = SAMPLE_PERIOD_S
     name: str = "simulated"
+    CHUNK = 32
     _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)
     _closed: bool = field(default=False, repr=False)
 
@@ -177,7 +186,11 @@ class SimulatedDevice:
         groups: dict[tuple, list[int]] = {}
         for i, s in enumerate(specs):
             groups.setdefault((s.controller, s.fidelity, s.open_loop), []).append(i)
-        for (settings, fidelity, open_loop), idx in groups.items():
+        # kernel calls of at most CHUNK trials: the arrays of a chunk stay in cache, which
+        # is faster than one huge batch (and uses far less memory)
+        chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
+                  for k in range(0, len(idx), self.CHUNK)]
+        for (settings, fidelity, open_loop), idx in chunks:
             n_max = max(prepared[i]["n"] for i in idx)
             cmd = np.zeros((len(idx), n_max, 4))
             en = np.zeros((len(idx), n_max, 2), dtype=bool)
@@ -211,86 +224,117 @@ class SimulatedDevice:
         the plate is simulated from the first drive sample, before which it is exactly at
         rest, to 10 ms after f2 (:func:`~psychoclick.tactile.feature_end`). The carrier
         fidelity's absolute carrier phase then differs, which changes its lock-in output by
-        ~1e-4 relative; the averaged fidelity is exactly time-invariant.
+        ~1e-4 relative; the averaged fidelity is exactly time-invariant. The work is done
+        on arrays by :meth:`feature_arrays`.
         """
+        if len(presses) != len(specs) or len(seeds) != len(specs):
+            raise DeviceError(f"run_features needs as many presses and seeds as specs (got "
+                              f"{len(specs)}, {len(presses)}, {len(seeds)})")
+        table: dict[TrialSpec, int] = {}
+        index = np.array([table.setdefault(s, len(table)) for s in specs], dtype=np.int64)
+        fa = self.feature_arrays(list(table), index, PressArrays.from_profiles(presses),
+                                 np.array([int(s) for s in seeds], dtype=np.int64))
+        events = [self._events(click.ClickEvents(
+            k_f1=None if a < 0 else int(a), k_f2=None if b < 0 else int(b),
+            k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))))
+            for a, b, c, f in zip(fa.k_f1, fa.k_f2, fa.k_release, fa.flags, strict=True)]
+        return [FeatureResult(spec=spec, seed=int(seed), events=ev,
+                              features=fa.features_of(j, self.sample_period_s),
+                              peak_force_n=float(press.peak_force_n))
+                for j, (spec, press, seed, ev) in enumerate(zip(specs, presses, seeds, events,
+                                                                strict=True))]
+
+    def feature_arrays(self, specs: Sequence[TrialSpec], spec_index: np.ndarray,
+                       presses: PressArrays, seeds: np.ndarray) -> FeatureArrays:
+        """:meth:`run_features` on arrays: trial j runs ``specs[spec_index[j]]`` with press j
+        and device seed ``seeds[j]`` (0 <= seed < 2^63). Every stage is a compiled loop over
+        the trials (press bounds, sensor noise, click logic, drive windows, tactile features);
+        the plate runs in batches of trials of similar length through
+        :func:`~psychoclick.closed_loop.simulate`, as :meth:`run_batch` runs it."""
         if self._closed:
             raise DeviceError("the device is closed: call reset() before running trials")
         period = self.sample_period_s
-        out: list[FeatureResult | None] = [None] * len(specs)
-        groups: dict[tuple, list[tuple[int, int, int, dict]]] = {}
-        for i, (spec, press, seed) in enumerate(zip(specs, presses, seeds, strict=True)):
-            noise = self.press_model.sensor_noise_n
-            k_rise, k_low, n_all = segment_bounds(press, spec.release_n, noise, period)
-            sensor = SensorNoise(seed=seed, noise_n=noise, bounds=(k_rise, k_low, n_all))
-            # read the rise until the true force is 8 sd past f2 (plus the debounce): if f2
-            # fires, it fires there, exactly as in the full trace
-            f_rise = force_samples(press, 0, k_rise, period)
-            past = np.flatnonzero(f_rise > spec.f2_n + MARGIN_SD * noise)
-            k_need = k_rise if past.size == 0 else min(int(past[0]) + click.DEBOUNCE_SAMPLES + 1, k_rise)
-            f_meas = f_rise[:k_need] + sensor.segment(0, k_need)
-            ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n,
-                                     release_n=spec.release_n)
-            k_rel = None
-            if ev.k_f2 is not None:
-                # after f2 the true force stays >= release_n + 8 sd until the low fall
-                # (segment_bounds): the release is found there alone, as the full path finds it
-                f_low = force_samples(press, k_low, n_all, period)
-                below = np.flatnonzero(f_low < spec.release_n - MARGIN_SD * noise)
-                k_stop = f_low.size if below.size == 0 else min(int(below[0]) + click.DEBOUNCE_SAMPLES + 1, f_low.size)
-                k_rel = click.find_release(f_low[:k_stop] + sensor.segment(2, k_stop), 0,
-                                           spec.release_n, offset=k_low)
-            if ev.k_f2 is not None and k_rel is not None:
-                ev = click.ClickEvents(k_f1=ev.k_f1, k_f2=ev.k_f2, k_release=k_rel, flags=())
-            else:
-                # f2 not reached in the rise (or no release found): the whole press, as in run_batch
-                f_true = force_trace(press, sample_period_s=period)
-                f_meas = sensor_reading(f_true, press, noise, seed, spec.release_n, period)
-                ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n,
-                                         release_n=spec.release_n)
-            f_true = f_rise if ev.k_f2 is not None and ev.k_release is not None else force_trace(
-                press, sample_period_s=period)
-            n = min(feature_end(ev.k_f1, ev.k_f2, period) + 1, n_all)
-            if f_true.size < n:
-                f_true = force_samples(press, 0, n, period)
-            cmd, enable = click.drive_commands(spec, ev, n, period)
-            on = np.flatnonzero(enable.any(axis=1))
-            start = max(int(on[0]) - 1, 0) if on.size else n
-            p = {"ev": ev, "cmd": cmd, "enable": enable, "force": f_true[:n], "n": n}
-            if start >= n:  # nothing driven: the plate stays at rest, no stimulus
-                out[i] = self._feature_result(spec, seed, p, np.full(n, self.tactile.mu0),
-                                              np.zeros(n), press)
-                continue
-            groups.setdefault((spec.controller, spec.fidelity, spec.open_loop), []).append(
-                (i, start, n, p))
-        for (settings, fidelity, open_loop), items in groups.items():
-            width = max(n - start for _, start, n, _ in items)
-            cmd = np.zeros((len(items), width, 4))
-            en = np.zeros((len(items), width, 2), dtype=bool)
-            force = np.zeros((len(items), width))
-            for j, (i, start, n, p) in enumerate(items):
-                drive = self._open_loop_voltages(specs[i], p["cmd"]) if open_loop else p["cmd"]
-                cmd[j, : n - start] = drive[start:]
-                en[j, : n - start] = p["enable"][start:]
-                force[j, : n - start] = p["force"][start:]
-            hz = np.array([specs[i].drive_frequency_hz for i, *_ in items])
-            res = simulate(self.plate, cmd, enable=en, force_n=force, drive_frequency_hz=hz,
-                           settings=settings, controller_plate=self.controller_plate,
-                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop)
-            mu_w, _, stim_w = tactile_traces(res.u_m_s, force, hz, self.tactile)
-            for j, (i, start, n, p) in enumerate(items):
-                # before the first drive sample the plate is at rest: mu = mu0, no stimulus
-                mu = np.full(n, self.tactile.mu0)
-                stim = np.zeros(n)
-                mu[start:] = mu_w[j, : n - start]
-                stim[start:] = stim_w[j, : n - start]
-                out[i] = self._feature_result(specs[i], seeds[i], p, mu, stim, presses[i])
-        return out  # type: ignore[return-value]
+        noise = self.press_model.sensor_noise_n
+        si = np.asarray(spec_index, dtype=np.int64)
+        seeds = np.asarray(seeds, dtype=np.int64)
+        if not (len(si) == len(presses) == len(seeds)):
+            raise DeviceError(f"feature_arrays needs as many presses and seeds as trials (got "
+                              f"{len(si)}, {len(presses)}, {len(seeds)})")
+        n_trials = len(si)
+        sp = _spec_table(specs, self, period)
+        f1, f2, rel = sp["f1"][si], sp["f2"][si], sp["release"][si]
+        bounds = read_bounds(presses, f2, rel, noise, click.DEBOUNCE_SAMPLES, period)
+        n_all, k_rise, k_low, k_need, k_stop = bounds.T
+        # the sensor read over the rise (segment 0) and the low fall (segment 2) only
+        rows = np.arange(n_trials)
+        off_rise = _offsets(k_need)
+        off_low = off_rise[-1] + k_need[-1] + _offsets(k_stop) if n_trials else off_rise
+        total = int(k_need.sum() + k_stop.sum())
+        force = np.empty(total)
+        force_ranges(presses, np.r_[rows, rows], np.r_[np.zeros_like(k_low), k_low],
+                     np.r_[k_need, k_stop], np.r_[off_rise, off_low], force, period)
+        z = np.empty(total)
+        child_normals(seeds, 0, k_need, off_rise, noise, z)
+        child_normals(seeds, 2, k_stop, off_low, noise, z)
+        meas = force + z
+        ev = click.detect_events_batch(meas, off_rise, k_need, f1_n=f1, f2_n=f2, release_n=rel)
+        k_rel = click.find_release_batch(meas, off_low, k_stop, rel)
+        k_f1, k_f2, flags = ev[:, 0].copy(), ev[:, 1].copy(), np.zeros(n_trials, dtype=np.int64)
+        k_release = np.where(k_rel >= 0, k_rel + k_low, -1)
+        redo = np.flatnonzero((k_f2 < 0) | (k_rel < 0))
+        if redo.size:
+            # f2 not reached in the rise (or no release found): the whole press, as in run_batch
+            ev_full = self._full_press_events(presses, redo, seeds, bounds, f1, f2, rel)
+            k_f1[redo], k_f2[redo], k_release[redo], flags[redo] = ev_full.T
+        window = int(round(WINDOW_S / period))
+        last = np.where(k_f2 >= 0, k_f2, np.where(k_f1 >= 0, k_f1, 0))
+        n = np.minimum(last + window + 1, n_all)
+        win = click.drive_windows(k_f1, k_f2, k_release, n, sp["b_on"][si], sp["l_on"][si],
+                                  sp["inv_at"][si], sp["inv_delay"][si])
+        start = win[:, 4]
+        feats = np.empty((n_trials, len(FEATURE_COLUMNS)))
+        hz = sp["hz"][si]
+        idle = np.flatnonzero(start >= n)
+        if idle.size:  # nothing driven: the plate stays at rest, no stimulus
+            feats[idle] = window_features(np.zeros((idle.size, 1, 4)), np.zeros((idle.size, 1)),
+                                          hz[idle], n[idle], n[idle], k_f1[idle], k_f2[idle],
+                                          period, self.tactile)
+        driven = np.flatnonzero(start < n)
+        group = sp["group"][si[driven]]
+        for g in np.unique(group):
+            settings, fidelity, open_loop = sp["groups"][g]
+            for rows_b in _buckets(driven[group == g], n - start):
+                m, w = rows_b.size, int((n[rows_b] - start[rows_b]).max())
+                cmd = np.zeros((m, w, 4))
+                en = np.zeros((m, w, 2), dtype=bool)
+                click.fill_drive(win[rows_b], start[rows_b], n[rows_b],
+                                 sp["drive_open" if open_loop else "drive"][si[rows_b]], cmd, en)
+                f_win = np.zeros((m, w))
+                force_ranges(presses, rows_b, start[rows_b], n[rows_b] - start[rows_b],
+                             np.arange(m) * w, f_win.reshape(-1), period)
+                res = simulate(self.plate, cmd, enable=en, force_n=f_win,
+                               drive_frequency_hz=hz[rows_b], settings=settings,
+                               controller_plate=self.controller_plate, finger=self.finger,
+                               fidelity=fidelity, closed_loop=not open_loop)
+                feats[rows_b] = window_features(res.u_m_s, f_win, hz[rows_b], start[rows_b],
+                                                n[rows_b], k_f1[rows_b], k_f2[rows_b], period,
+                                                self.tactile)
+        return FeatureArrays(k_f1=k_f1, k_f2=k_f2, k_release=k_release, flags=flags,
+                             features=feats)
 
-    def _feature_result(self, spec, seed, p, mu, stim, press) -> FeatureResult:
-        ev = p["ev"]
-        feats = features(mu, stim, ev.k_f1, ev.k_f2, self.sample_period_s, self.tactile)
-        return FeatureResult(spec=spec, seed=int(seed), events=self._events(ev), features=feats,
-                             peak_force_n=float(press.peak_force_n))
+    def _full_press_events(self, presses, rows, seeds, bounds, f1, f2, rel) -> np.ndarray:
+        """detect_events on the whole sensor trace of the presses ``rows`` (the three noise
+        segments in full, :func:`~psychoclick.press.sensor_reading`)."""
+        n_all, k_rise, k_low = bounds[rows, 0], bounds[rows, 1], bounds[rows, 2]
+        off = _offsets(n_all)
+        force = np.empty(int(n_all.sum()))
+        force_ranges(presses, rows, np.zeros_like(n_all), n_all, off, force, self.sample_period_s)
+        z = np.empty_like(force)
+        noise = self.press_model.sensor_noise_n
+        for s, (a, b) in enumerate(((0, k_rise), (k_rise, k_low), (k_low, n_all))):
+            child_normals(seeds[rows], s, b - a, off + a, noise, z)
+        return click.detect_events_batch(force + z, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
+                                         release_n=rel[rows])
 
     def _events(self, ev: click.ClickEvents) -> TrialEvents:
         def t(k):
@@ -332,3 +376,84 @@ class SimulatedDevice:
             events=self._events(ev),
             features=feats,
         )
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class FeatureArrays:
+    """Events (sample indices, -1 for None; flags as :data:`click.FLAG_BITS`) and tactile
+    features ((N, 6), :data:`~psychoclick.tactile.FEATURE_COLUMNS`) of many presses."""
+
+    k_f1: np.ndarray
+    k_f2: np.ndarray
+    k_release: np.ndarray
+    flags: np.ndarray
+    features: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.features[:, FEATURE_COLUMNS.index(name)]
+
+    def features_of(self, j: int, sample_period_s: float) -> TactileFeatures:
+        k2 = int(self.k_f2[j])
+        return TactileFeatures(**{c: float(v) for c, v in zip(FEATURE_COLUMNS, self.features[j],
+                                                              strict=True)},
+                               t_stimulus_s=None if k2 < 0 else k2 * sample_period_s)
+
+
+def _offsets(counts: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(counts), dtype=np.int64)
+    np.cumsum(counts[:-1], out=out[1:])
+    return out
+
+
+#: a batch of the plate kernel holds trials whose lengths are within this ratio of the
+#: longest (padding costs kernel steps), and at most this many trials
+_BUCKET_RATIO = 0.8
+_BUCKET_SIZE = 256
+
+
+def _buckets(rows: np.ndarray, widths: np.ndarray) -> list[np.ndarray]:
+    """``rows`` in batches of similar width, longest first (the result does not depend on
+    the batching: the kernel is per trial)."""
+    rows = rows[np.argsort(-widths[rows], kind="stable")]
+    out, i = [], 0
+    while i < rows.size:
+        w0 = widths[rows[i]]
+        j = i + 1
+        while j < rows.size and j - i < _BUCKET_SIZE and widths[rows[j]] >= _BUCKET_RATIO * w0:
+            j += 1
+        out.append(rows[i:j])
+        i = j
+    return out
+
+
+def _spec_table(specs: Sequence[TrialSpec], device: SimulatedDevice, period: float) -> dict:
+    """Per distinct spec, the numbers the compiled stages need (click.drive_commands'
+    set-points, and the open-loop voltages of :meth:`SimulatedDevice._open_loop_voltages`)."""
+    codes = click.THRESHOLD_CODES
+    groups: dict[tuple, int] = {}
+    t: dict[str, list] = {k: [] for k in ("f1", "f2", "release", "b_on", "l_on", "inv_at",
+                                          "inv_delay", "hz", "group", "drive", "drive_open")}
+    for spec in specs:
+        cond = spec.condition
+        t["f1"].append(spec.f1_n)
+        t["f2"].append(spec.f2_n)
+        t["release"].append(spec.release_n)
+        t["b_on"].append(codes[cond.bending_on])
+        t["l_on"].append(codes[cond.longitudinal_on])
+        t["inv_at"].append(codes[cond.invert_bending_at])
+        t["inv_delay"].append(int(round(spec.inversion_delay_s / period)))
+        t["hz"].append(spec.drive_frequency_hz)
+        t["group"].append(groups.setdefault((spec.controller, spec.fidelity, spec.open_loop),
+                                            len(groups)))
+        ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
+        # the rows drive_commands writes: U_B, then U_B * -1 after the inversion
+        rows = np.array([[ub.real, ub.imag, ul.real, ul.imag],
+                         [ub.real * -1.0, ub.imag * -1.0, ul.real, ul.imag]])
+        volts = device._open_loop_voltages(spec, rows)
+        for key, r in (("drive", rows), ("drive_open", volts)):
+            t[key].append([r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[0, 2], r[0, 3], 0.0, 0.0])
+    out = {k: np.array(v, dtype=np.float64 if k in ("f1", "f2", "release", "hz", "drive",
+                                                      "drive_open") else np.int64)
+           for k, v in t.items()}
+    out["groups"] = list(groups)
+    return out

@@ -123,6 +123,23 @@ def _run_mode(
     g_r = 0.0
     g_i = 0.0
     for k in range(n):
+        if (not enable[k] and vp_d == 0.0 and vp_q == 0.0 and um_d == 0.0 and um_q == 0.0
+                and ua_d == 0.0 and ua_q == 0.0 and w_pos == 0.0 and w_vel == 0.0):
+            # drive off and plate exactly at rest: the period changes nothing (0 stays 0
+            # whatever the finger's load), so skip its arithmetic; the carrier still turns
+            i_d = 0.0
+            i_q = 0.0
+            u_d_out[k] = 0.0
+            u_q_out[k] = 0.0
+            v_d_out[k] = 0.0
+            v_q_out[k] = 0.0
+            if carrier:
+                k_phase += 1
+                if k_phase & 1023 == 0:
+                    rot0 = cmath.exp(1j * ((w_drive * period * k_phase) % TWO_PI))
+                else:
+                    rot0 = rot0 * rot_carrier
+            continue
         f = force[k]
         if f != f_last:
             f_last = f

@@ -164,7 +164,8 @@ def trace_table(result: TrialResult, participant: str, trial_index: int) -> pa.T
         "lateral_force_n": result.lateral_force_n[sl],
     }
     m = k1 - k0
-    arrays = [pa.array(np.full(m, participant)).dictionary_encode(),
+    arrays = [pa.DictionaryArray.from_arrays(pa.array(np.zeros(m, dtype=np.int32)),
+                                             pa.array([participant])),
               pa.array(np.full(m, trial_index, dtype=np.int32)),
               pa.array((np.arange(k0, k1) * period).astype(np.float32)),
               pa.array(result.state[sl].astype(np.int8))]

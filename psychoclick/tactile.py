@@ -91,20 +91,44 @@ def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
     return (mu[0], lat[0], stim[0]) if single else (mu, lat, stim)
 
 
-def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
+@nb.njit(cache=True, inline="always")
+def _tactile_sample(ubd, ubq, uld, ulq, fk, w, mu0, red, a_c, k_lat, a_s, c_s
                     ):  # pragma: no cover - compiled; checked against the formulas in tests
+    """(mu, lateral force, stimulus) of one sample (module docstring)."""
+    ub2 = ubd * ubd + ubq * ubq
+    amp_pp = 2.0 * math.sqrt(ub2) / w
+    mu = mu0 * (1.0 - red * (1.0 - math.exp(-amp_pp / a_c)))
+    power = ub2 + uld * uld + ulq * ulq
+    # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2)
+    ellipse = 2.0 * (uld * ubq - ulq * ubd) / power if power > 1e-12 else 0.0
+    fn = fk if fk > 0.0 else 0.0
+    lat = k_lat * mu * fn * ellipse * (1.0 - math.exp(-amp_pp / a_s))
+    return mu, lat, lat + c_s * fn * (1.0 - mu / mu0)
+
+
+def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
+                    ):  # pragma: no cover - compiled
     n, steps = f.shape
+    same_scale = a_c == a_s
     for i in nb.prange(n):
         for k in range(steps):
             ubd, ubq, uld, ulq = u[i, k, 0], u[i, k, 1], u[i, k, 2], u[i, k, 3]
             ub2 = ubd * ubd + ubq * ubq
+            if ub2 == 0.0:
+                # no normal motion: full friction, no push, nothing released
+                mu_out[i, k] = mu0
+                lat_out[i, k] = 0.0
+                stim_out[i, k] = 0.0
+                continue
             amp_pp = 2.0 * math.sqrt(ub2) / w[i]
-            mu = mu0 * (1.0 - red * (1.0 - math.exp(-amp_pp / a_c)))
+            e_c = math.exp(-amp_pp / a_c)
+            e_s = e_c if same_scale else math.exp(-amp_pp / a_s)
+            mu = mu0 * (1.0 - red * (1.0 - e_c))
             power = ub2 + uld * uld + ulq * ulq
             # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2)
-            ellipse = 2.0 * (uld * ubq - ulq * ubd) / power if power > 1e-12 else 0.0
+            ellipse = 2.0 * (uld * ubq - ulq * ubd) / power
             fn = f[i, k] if f[i, k] > 0.0 else 0.0
-            lat = k_lat * mu * fn * ellipse * (1.0 - math.exp(-amp_pp / a_s))
+            lat = k_lat * mu * fn * ellipse * (1.0 - e_s)
             mu_out[i, k] = mu
             lat_out[i, k] = lat
             stim_out[i, k] = lat + c_s * fn * (1.0 - mu / mu0)
@@ -180,3 +204,74 @@ def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | Non
         onset_step_n=onset,
         t_stimulus_s=None if k_f2 is None else k_f2 * period_s,
     )
+
+
+#: columns of :func:`window_features`' output (the float fields of TactileFeatures)
+FEATURE_COLUMNS = ("lateral_step_n", "lateral_step_duration_s", "lateral_step_rate_n_s",
+                   "friction_drop", "max_friction_drop", "onset_step_n")
+
+
+@nb.njit(cache=True)
+def _window_features_kernel(u, force, w, starts, ns, k_f1, k_f2, period, pre, window, mu0, red,
+                            a_c, k_lat, a_s, c_s, out):  # pragma: no cover - compiled
+    n_max = 1
+    for j in range(ns.size):
+        n_max = max(n_max, ns[j])
+    mu = np.empty(n_max)
+    stim = np.empty(n_max)
+    for j in range(ns.size):
+        n = ns[j]
+        start = starts[j]
+        # before the first drive sample the plate is at rest: mu = mu0, no stimulus
+        for k in range(start):
+            mu[k] = mu0
+            stim[k] = 0.0
+        for k in range(start, n):
+            r = k - start
+            mu[k], _, stim[k] = _tactile_sample(u[j, r, 0], u[j, r, 1], u[j, r, 2], u[j, r, 3],
+                                                force[j, r], w[j], mu0, red, a_c, k_lat, a_s, c_s)
+        s = stim[:n]
+        m = mu[:n]
+        # features(): the change at f2 and at f1 (_change_at), the friction drops
+        size = 0.0
+        dur = 0.0
+        if k_f2[j] >= 0 and k_f2[j] < n:
+            size, n_dur, _ = _change_kernel(s, k_f2[j], pre, window)
+            dur = n_dur * period
+        onset = 0.0
+        if k_f1[j] >= 0 and k_f1[j] < n:
+            onset, _, _ = _change_kernel(s, k_f1[j], pre, window)
+        fdrop = 0.0
+        if k_f2[j] >= 0:
+            k0 = max(k_f2[j] - pre, 0)
+            k1 = min(k_f2[j] + window, n - 1)
+            fdrop = 1 - m[k0:k1 + 1].min() / m[k0]
+        last = k_f2[j] if k_f2[j] >= 0 else (k_f1[j] if k_f1[j] >= 0 else 0)
+        k_end = min(last + window, n - 1)
+        out[j, 0] = size
+        out[j, 1] = dur
+        out[j, 2] = size / dur if dur > 0 else (size / period if size > 0 else 0.0)
+        out[j, 3] = 0.0 if 0.0 > fdrop else fdrop  # Python's max(fdrop, 0.0)
+        out[j, 4] = 1 - m[:k_end + 1].min() / mu0
+        out[j, 5] = onset
+
+
+def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: np.ndarray,
+                    starts: np.ndarray, ns: np.ndarray, k_f1: np.ndarray, k_f2: np.ndarray,
+                    period_s: float, model: TactileModel) -> np.ndarray:
+    """:func:`features` of presses simulated from sample ``starts[j]`` to ``ns[j]``: u_m_s
+    (N, W, 4) and force_n (N, W) hold samples start ... n - 1 (the plate is at rest before
+    start), k_f1/k_f2 are -1 for None. Returns (N, 6) in :data:`FEATURE_COLUMNS` order, the
+    numbers :func:`tactile_traces` then :func:`features` give on the whole trace."""
+    out = np.empty((len(ns), len(FEATURE_COLUMNS)))
+    w = 2 * math.pi * np.asarray(drive_frequency_hz, dtype=np.float64)
+    _window_features_kernel(np.ascontiguousarray(u_m_s, dtype=np.float64),
+                            np.ascontiguousarray(force_n, dtype=np.float64),
+                            np.ascontiguousarray(w), *(np.ascontiguousarray(a, dtype=np.int64)
+                                                       for a in (starts, ns, k_f1, k_f2)),
+                            float(period_s), int(round(PRE_S / period_s)),
+                            int(round(WINDOW_S / period_s)), model.mu0,
+                            model.friction_reduction, model.friction_amplitude_m,
+                            model.lateral_gain, model.lateral_amplitude_m,
+                            model.shear_coefficient, out)
+    return out
