@@ -71,6 +71,6 @@ def test_report_of_a_real_session(session):
         assert r.std_pct == pytest.approx(rates[r.condition].std(ddof=1), nan_ok=True)
     html = (session / "report" / "report.html").read_text()
     # self-contained: figures embedded, nothing fetched from a network
-    assert ("data:image/png;base64," in html) or ("<svg" in html)
+    assert "data:image/svg+xml;base64," in html or "data:image/png;base64," in html
     for attr in ('src="http', "src='http", 'href="http', "url(http", "@import"):
         assert attr not in html
