@@ -73,7 +73,8 @@ class AdaptiveTrial:
 def trials(design: AdaptiveDesign, study: Study, participant: Participant,
            done: Sequence[dict]) -> Iterator[tuple[AdaptiveTrial, Interleaved]]:
     """Yield the participant's next trials; the caller must ``send`` the answer (bool)
-    back after each. ``done`` holds the rows already recorded (resume)."""
+    back after each. ``done`` holds the rows already recorded (resume). The generator
+    returns the final :class:`Interleaved` state (``StopIteration.value``)."""
     i = study.participant_index(participant.id)
     history = [(r["procedure"], float(r["stimulus_level"]), str(r["response"]) == "yes")
                for r in done if r.get("procedure")]
@@ -99,7 +100,7 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
             else:
                 nxt = inter.next_trial()
                 if nxt is None:
-                    return
+                    return inter
                 proc, level = nxt
                 spec = apply_level(study.conditions[design.condition], design.parameter, level)
                 trial = AdaptiveTrial(draw=_draw(study, participant, i, t, design.condition, spec,

@@ -477,11 +477,37 @@ def _resolve(path: Path, ref: str) -> Path:
     return p if p.is_absolute() else path.parent / p
 
 
-def validate_file(path: str | Path) -> tuple[LoadedProtocol | None, list[str], list[str]]:
-    """(protocol or None, errors, warnings); errors are formatted ``FILE:LINE: ...`` lines."""
+def parse_overrides(items: list[str] | None) -> dict[str, object]:
+    """``["stimulus.f2_n=0.5", ...]`` -> {"stimulus.f2_n": 0.5} (values parsed as YAML)."""
+    out: dict[str, object] = {}
+    for item in items or []:
+        key, sep, value = item.partition("=")
+        if not sep or not key:
+            raise ProtocolError(f"--set {item!r}: expected FIELD.PATH=VALUE, e.g. stimulus.f2_n=0.5")
+        out[key.strip()] = yaml.safe_load(value)
+    return out
+
+
+def _apply_overrides(data: dict, overrides: dict[str, object]) -> None:
+    for key, value in overrides.items():
+        node = data
+        parts = key.split(".")
+        for p in parts[:-1]:
+            node = node.setdefault(p, {})
+            if not isinstance(node, dict):
+                raise ProtocolError(f"--set {key}: {p!r} is not a mapping in the protocol")
+        node[parts[-1]] = value
+
+
+def validate_file(path: str | Path, *, overrides: dict[str, object] | None = None
+                  ) -> tuple[LoadedProtocol | None, list[str], list[str]]:
+    """(protocol or None, errors, warnings); errors are formatted ``FILE:LINE: ...`` lines.
+    ``overrides`` ({"stimulus.f2_n": 0.5, ...}) are applied before validation."""
     path = Path(path)
     try:
         data, lines = load_yaml_with_lines(path)
+        if overrides and isinstance(data, dict):
+            _apply_overrides(data, overrides)
     except ProtocolError as exc:
         return None, [str(exc)], []
     if not isinstance(data, dict):
@@ -530,9 +556,9 @@ def _population(path: Path, pop: str | dict) -> Population:
     return load_population(_resolve(path, pop))
 
 
-def load_protocol(path: str | Path) -> LoadedProtocol:
+def load_protocol(path: str | Path, *, overrides: dict[str, object] | None = None) -> LoadedProtocol:
     """Validate; raise ProtocolError with every error (one per line) if invalid."""
-    loaded, errors, _ = validate_file(path)
+    loaded, errors, _ = validate_file(path, overrides=overrides)
     if loaded is None:
         raise ProtocolError("\n".join(errors), issues=errors)
     return loaded
@@ -602,9 +628,10 @@ def reference_table(loaded: LoadedProtocol) -> dict:
     return {c: {k: v for k, v in row.model_dump().items() if v is not None} for c, row in ref.table.items()}
 
 
-def load_study(path: str | Path, *, seed: int | None = None) -> tuple[Study, dict]:
+def load_study(path: str | Path, *, seed: int | None = None,
+               overrides: dict[str, object] | None = None) -> tuple[Study, dict]:
     """(Study, reference table) of a protocol file; raises ProtocolError if invalid."""
-    loaded = load_protocol(path)
+    loaded = load_protocol(path, overrides=overrides)
     return to_study(loaded, seed=seed), reference_table(loaded)
 
 
