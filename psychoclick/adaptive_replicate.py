@@ -15,15 +15,14 @@ step is one batched call of the device's feature path; the numbers do not depend
 
 from __future__ import annotations
 
-import math
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
-import numpy as np
 import pandas as pd
 
 from .adaptive import Quest, Staircase
 from .adaptive_run import apply_level, trials
+from .calibration import replicate_seed
 from .device import SimulatedDevice
 from .study import Study, answer, participants
 
@@ -32,10 +31,6 @@ from .study import Study, answer, participants
 class AdaptivePrediction:
     table: pd.DataFrame  # one row per replication x participant x procedure
     summary: dict
-
-
-def _replicate_seed(seed: int, r: int) -> int:
-    return int(np.random.SeedSequence([seed, r]).generate_state(2, np.uint64)[0] >> np.uint64(1))
 
 
 def _target_p(proc) -> float:
@@ -84,7 +79,7 @@ def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | N
     rows: list[dict] = []
     runs = []
     for r in reps:
-        st = replace(study, seed=_replicate_seed(seed, r))
+        st = replace(study, seed=replicate_seed(seed, r))
         if n_participants is not None:
             st = replace(st, participant_ids=tuple(f"P{i:02d}" for i in range(1, n_participants + 1)))
         for person in participants(st):
@@ -161,6 +156,3 @@ def summarise(table: pd.DataFrame) -> dict:
                      "no_estimate": int(g["estimate"].isna().sum())}
     return out
 
-
-def finite_or_none(x):
-    return x if isinstance(x, float) and math.isfinite(x) else None
