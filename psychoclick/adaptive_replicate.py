@@ -15,6 +15,7 @@ step is one batched call of the device's feature path; the numbers do not depend
 
 from __future__ import annotations
 
+import multiprocessing as mp
 from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
@@ -128,7 +129,8 @@ def predict(study: Study, replicates: int, seed: int, *, participants_per_replic
             if progress:
                 progress(len(c))
     else:
-        with ProcessPoolExecutor(max_workers=workers) as pool:
+        # spawn, not fork: numba's OpenMP threads make fork() unsafe once a kernel has run
+        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
             futures = [pool.submit(_run_chunk, study, seed, c, participants_per_replicate) for c in chunks]
             for c, f in zip(chunks, futures, strict=True):
                 rows += f.result()
