@@ -22,9 +22,9 @@ from .participant import Population, paper_population, save_population
 from .progress import progress_bar
 
 
-def _bank(study, n, seed, label):
+def _bank(study, n, seed, label, workers):
     with progress_bar(label, total=n) as advance:
-        return build_bank(study, n, seed, progress=advance)
+        return build_bank(study, n, seed, progress=advance, workers=workers)
 
 
 def _cmd(args: argparse.Namespace) -> int:
@@ -35,7 +35,7 @@ def _cmd(args: argparse.Namespace) -> int:
     if args.check:
         pop = paper_population()
         study = paper_study(population=pop)
-        bank = _bank(study, args.replicates, args.seed, "simulating replications")
+        bank = _bank(study, args.replicates, args.seed, "simulating replications", args.workers)
         summary = quantile_summary(replicate_stats(success_rates(bank, pop), bank.conditions), table)
         report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
                   "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
@@ -47,12 +47,12 @@ def _cmd(args: argparse.Namespace) -> int:
         return 0
     start = Population()
     study = paper_study(population=start)
-    fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank")
+    fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank", args.workers)
     before = loss(fit_bank, start, table)
     pop, after = fit(fit_bank, start, table)
     # judge the fit on fresh replications, not the ones it was fitted on
     check_bank = _bank(paper_study(population=pop), args.replicates, args.seed + 1,
-                       "checking on fresh replications")
+                       "checking on fresh replications", args.workers)
     summary = quantile_summary(replicate_stats(success_rates(check_bank, pop), check_bank.conditions), table)
     save_population(pop, out / "population.yaml", header=(
         f"psychoclick calibrate --replicates {args.replicates} --seed {args.seed}\n"
@@ -87,6 +87,8 @@ def add_parser(sub) -> None:
     p.add_argument("--target", help="YAML target table (default: the paper's Table 1)")
     p.add_argument("--replicates", type=int, default=200)
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes simulating the replications (default 2)")
     p.add_argument("--check", action="store_true",
                    help="do not fit: simulate the default population and compare")
     p.add_argument("--out", required=True)

@@ -1,7 +1,9 @@
 """Calibrating the participant population on a target table (the paper's Table 1).
 
 The simulated study is the real one: presses through the device's feature path, answers
-from the participant model (:func:`psychoclick.study.simulate_study` gives the same rows).
+from the participant model (:func:`psychoclick.study.simulate_study` gives the same rows),
+computed on arrays for whole replications (:func:`psychoclick.study.draw_arrays`,
+:meth:`psychoclick.device.SimulatedDevice.feature_arrays`) and on several processes.
 What the fit may change are the population's psychometric parameters; the physics (the
 tactile features of each press) does not depend on them. So a *bank* of R replications is
 simulated once (features, the standard normals that make each participant, the uniforms
@@ -18,7 +20,10 @@ simulated distribution, which is what the acceptance (target within [q05, q95]) 
 from __future__ import annotations
 
 import json
+import math
+import multiprocessing
 from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -30,9 +35,9 @@ from scipy.special import betaincinv, ndtr
 from .conditions import PAPER_CONDITIONS, TrialSpec
 from .design import DesignSettings
 from .device import SimulatedDevice
-from .errors import ParameterError
+from .errors import ParameterError, require
 from .participant import Population, paper_population
-from .study import Study, participants, trial_draws
+from .study import Study, draw_arrays, participant_normals, participants
 
 #: The paper's Table 1 (success %, 10 participants x 10 presentations) and the text's 95 %.
 PAPER_TABLE = {
@@ -77,42 +82,92 @@ class Bank:
 
 
 def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice | None = None,
-               *, progress=None, start: int = 0) -> Bank:
-    """Simulate the physics of ``replicates`` replications (r = start, start + 1, ...)."""
+               *, progress=None, start: int = 0, workers: int = 1,
+               chunk_size: int | None = None) -> Bank:
+    """Simulate the physics of ``replicates`` replications (r = start, start + 1, ...).
+
+    Replication r is the study with seed :func:`replicate_seed` (seed, r), whatever else runs,
+    so the bank does not depend on ``workers`` or ``chunk_size``: with workers > 1, chunks
+    of replications are built in that many processes (``concurrent.futures``, forkserver
+    start: a calling script needs the ``if __name__ == "__main__":`` guard) and joined in
+    order. ``progress(n)`` is called as replications complete."""
+    require(replicates >= 0, f"'replicates' must be >= 0 (got replicates={replicates})")
+    require(workers >= 1, f"'workers' must be >= 1 (got workers={workers})")
+    if workers == 1 or replicates <= 1:
+        return _build_chunk(study, start, replicates, seed, device, progress)
+    if chunk_size is None:
+        chunk_size = min(max(math.ceil(replicates / (4 * workers)), 1), 25)
+    chunks = [(r, min(chunk_size, start + replicates - r))
+              for r in range(start, start + replicates, chunk_size)]
+    ctx = multiprocessing.get_context("forkserver")
+    # workers fork from a server that has imported psychoclick once (no effect if the
+    # server already runs; the workers then import it themselves)
+    ctx.set_forkserver_preload(["psychoclick.calibration"])
+    banks: dict[int, Bank] = {}
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
+                             initializer=_init_worker) as pool:
+        futures = {pool.submit(_build_chunk, study, r, n, seed, device): (r, n) for r, n in chunks}
+        for fut in as_completed(futures):
+            r, n = futures[fut]
+            banks[r] = fut.result()
+            if progress:
+                progress(n)
+    return concat_banks([banks[r] for r, _ in chunks])
+
+
+def _init_worker() -> None:
+    # one compiled thread per process: the processes already use the cores
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def _build_chunk(study: Study, start: int, count: int, seed: int,
+                 device: SimulatedDevice | None = None, progress=None) -> Bank:
     device = device or SimulatedDevice()
     device.reset(seed=seed)
     names = tuple(study.conditions)
+    specs = [study.conditions[c] for c in names]
+    tau = study.population.integration_time_s
     zs, stims, us, conds, analysed = [], [], [], [], []
-    for r in range(start, start + replicates):
+    for r in range(start, start + count):
         st = replace(study, seed=replicate_seed(seed, r))
         people = participants(st)
-        z = np.array([np.random.default_rng(np.random.SeedSequence(st.seed, spawn_key=(0, i)))
-                      .standard_normal(4) for i in range(len(people))])
-        draws = [trial_draws(st, p) for p in people]
-        flat = [d for ds in draws for d in ds]
-        res = device.run_features([d.spec for d in flat], [d.press for d in flat],
-                                  [d.device_seed for d in flat])
-        k = len(draws[0])
-        tau = study.population.integration_time_s
-        s = np.array([r_.features.lateral_step_n / (1 + r_.features.lateral_step_duration_s / tau)
-                      for r_ in res]).reshape(len(people), k)
-        zs.append(z)
-        stims.append(s)
-        us.append(np.array([d.answer_u for d in flat]).reshape(len(people), k))
-        conds.append(np.array([names.index(d.planned.condition) for d in flat]).reshape(len(people), k))
-        analysed.append(np.array([not d.planned.is_practice for d in flat]).reshape(len(people), k))
+        d = draw_arrays(st, people)
+        fa = device.feature_arrays(specs, d.condition, d.presses, d.device_seed)
+        shape = (len(people), len(d) // max(len(people), 1))
+        # Participant.stimulus, element-wise
+        s = fa.column("lateral_step_n") / (1 + fa.column("lateral_step_duration_s") / tau)
+        zs.append(participant_normals(st))
+        stims.append(s.reshape(shape))
+        us.append(d.answer_u.reshape(shape))
+        conds.append(d.condition.reshape(shape))
+        analysed.append(~d.is_practice.reshape(shape))
         if progress:
-            progress()
-    return Bank(conditions=names, z=np.array(zs), stim_n=np.array(stims), u=np.array(us),
-                cond=np.array(conds),
-                catch=np.array([study.conditions[c].condition.catch for c in names]),
-                analysed=np.array(analysed))
+            progress(1)
+    n_p = len(study.participant_ids)
+
+    def stack(parts, dtype):
+        return (np.array(parts, dtype=dtype) if parts
+                else np.zeros((0, n_p, 0), dtype=dtype))
+
+    return Bank(conditions=names, z=np.array(zs).reshape(count, n_p, 4),
+                stim_n=stack(stims, np.float64), u=stack(us, np.float64),
+                cond=stack(conds, np.int64), analysed=stack(analysed, bool),
+                catch=np.array([study.conditions[c].condition.catch for c in names]))
 
 
-def success_rates(bank: Bank, pop: Population) -> np.ndarray:
-    """(R, P, n_conditions) success rates in %, for population ``pop`` on the bank.
+def concat_banks(banks: list[Bank]) -> Bank:
+    """Replications of several banks of the same study, in order."""
+    first = banks[0]
+    return Bank(conditions=first.conditions, catch=first.catch,
+                **{k: np.concatenate([getattr(b, k) for b in banks])
+                   for k in ("z", "stim_n", "u", "cond", "analysed")})
 
-    The same arithmetic as :meth:`Participant.p_yes` and the answer ``u < p``."""
+
+def answers(bank: Bank, pop: Population) -> tuple[np.ndarray, np.ndarray]:
+    """(P(yes), yes) per trial, (R, P, K), for population ``pop`` on the bank: the
+    arithmetic of :meth:`Participant.p_yes` and the answer ``u < p``."""
     z = bank.z
     thr = pop.threshold_median_n * np.exp(pop.threshold_log_sd * z[..., 0])
     wid = pop.width_median * np.exp(pop.width_log_sd * z[..., 1])
@@ -124,9 +179,15 @@ def success_rates(bank: Bank, pop: Population) -> np.ndarray:
     with np.errstate(divide="ignore"):
         zz = (np.log(np.where(s > 0, s, 1.0)) - np.log(thr)[..., None]) / wid[..., None]
     p = fa[..., None] + (1 - fa - la)[..., None] * np.where(s > 0, ndtr(zz), 0.0)
-    yes = bank.u < p
+    return p, bank.u < p
+
+
+def success_rates(bank: Bank, pop: Population) -> np.ndarray:
+    """(R, P, n_conditions) success rates in %, for population ``pop`` on the bank: "yes"
+    on the stimulus conditions, "no" on the catch ones, over the analysed trials."""
+    _, yes = answers(bank, pop)
     correct = np.where(bank.catch[bank.cond], ~yes, yes)
-    out = np.empty(z.shape[:2] + (len(bank.conditions),))
+    out = np.empty(bank.z.shape[:2] + (len(bank.conditions),))
     for c in range(len(bank.conditions)):
         m = (bank.cond == c) & bank.analysed
         out[..., c] = 100.0 * (correct & m).sum(-1) / np.maximum(m.sum(-1), 1)

@@ -115,3 +115,168 @@ def drive_commands(spec: TrialSpec, ev: ClickEvents, n: int, sample_period_s: fl
         if k_inv < end:
             cmd[k_inv:end, 0:2] *= -1.0
     return cmd, enable
+
+
+#: bits of the event flags in the batch functions (the order of ClickEvents.flags)
+FLAG_BITS = (("no_f1", 1), ("no_f2", 2), ("no_release", 4))
+THRESHOLD_CODES = {"f1": 0, "f2": 1, "never": 2}
+
+
+def flags_from_bits(bits: int) -> tuple[str, ...]:
+    return tuple(name for name, b in FLAG_BITS if bits & b)
+
+
+@nb.njit(cache=True, inline="always")
+def _first_run_above(x, start, stop, threshold, length):  # pragma: no cover - compiled
+    """_first_run(x > threshold, start, length) on x[:stop], or -1."""
+    run = 0
+    for k in range(start, stop):
+        run = run + 1 if x[k] > threshold else 0
+        if run >= length:
+            return k
+    return -1
+
+
+@nb.njit(cache=True, inline="always")
+def _first_run_below(x, start, stop, threshold, length):  # pragma: no cover - compiled
+    run = 0
+    for k in range(start, stop):
+        run = run + 1 if x[k] < threshold else 0
+        if run >= length:
+            return k
+    return -1
+
+
+@nb.njit(cache=True)
+def _detect_kernel(force, offsets, lengths, f1, f2, release, debounce,
+                   out):  # pragma: no cover - compiled; equal to detect_events (tested)
+    for j in range(offsets.size):
+        x = force[offsets[j]:offsets[j] + lengths[j]]
+        m = x.size
+        k_f1 = _first_run_above(x, 0, m, f1[j], debounce)
+        k_f2 = -1
+        k_rel = -1
+        flags = 0
+        if k_f1 < 0:
+            flags = 1 | 2
+        else:
+            k_cand = _first_run_below(x, k_f1 + 1, m, release[j], debounce)
+            k_f2 = _first_run_above(x, k_f1, m, f2[j], debounce)
+            if k_f2 >= 0 and k_cand >= 0 and k_f2 > k_cand:
+                k_f2 = -1
+            if k_f2 < 0:
+                flags |= 2
+            k_rel = _first_run_below(x, (k_f2 if k_f2 >= 0 else k_f1) + 1, m, release[j], debounce)
+            if k_rel < 0:
+                flags |= 4
+        out[j, 0] = k_f1
+        out[j, 1] = k_f2
+        out[j, 2] = k_rel
+        out[j, 3] = flags
+
+
+def detect_events_batch(force_n: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, *,
+                        f1_n: np.ndarray, f2_n: np.ndarray, release_n: np.ndarray,
+                        debounce: int = DEBOUNCE_SAMPLES) -> np.ndarray:
+    """:func:`detect_events` on many traces stored end to end in ``force_n`` (trace j is
+    ``force_n[offsets[j]:][:lengths[j]]``). Returns (N, 4) int64: k_f1, k_f2, k_release
+    (-1 for None) and the flags as :data:`FLAG_BITS`."""
+    out = np.empty((len(offsets), 4), dtype=np.int64)
+    _detect_kernel(force_n, np.ascontiguousarray(offsets, dtype=np.int64),
+                   np.ascontiguousarray(lengths, dtype=np.int64),
+                   *(np.ascontiguousarray(a, dtype=np.float64) for a in (f1_n, f2_n, release_n)),
+                   int(debounce), out)
+    return out
+
+
+@nb.njit(cache=True)
+def _release_kernel(force, offsets, lengths, release, debounce, out):  # pragma: no cover
+    for j in range(offsets.size):
+        o = offsets[j]
+        out[j] = _first_run_below(force[o:o + lengths[j]], 0, lengths[j], release[j], debounce)
+
+
+def find_release_batch(force_n: np.ndarray, offsets: np.ndarray, lengths: np.ndarray,
+                       release_n: np.ndarray, debounce: int = DEBOUNCE_SAMPLES) -> np.ndarray:
+    """:func:`find_release` from the start of each trace (-1 for None, no offset added)."""
+    out = np.empty(len(offsets), dtype=np.int64)
+    _release_kernel(force_n, np.ascontiguousarray(offsets, dtype=np.int64),
+                    np.ascontiguousarray(lengths, dtype=np.int64),
+                    np.ascontiguousarray(release_n, dtype=np.float64), int(debounce), out)
+    return out
+
+
+@nb.njit(cache=True)
+def _window_kernel(k_f1, k_f2, k_rel, n, b_on, l_on, inv_at, inv_delay,
+                   out):  # pragma: no cover - compiled; equal to drive_commands (tested)
+    for j in range(n.size):
+        at0 = k_f1[j]
+        at1 = k_f2[j]
+        end = k_rel[j] if k_rel[j] >= 0 else n[j]
+        first = -1
+        for m in range(2):
+            code = b_on[j] if m == 0 else l_on[j]
+            k_on = at0 if code == 0 else (at1 if code == 1 else -1)
+            if k_on < 0 or k_on >= end:
+                k_on = -1
+            elif first < 0 or k_on < first:
+                first = k_on
+            out[j, m] = k_on
+        k_inv = -1
+        code = inv_at[j]
+        k = at0 if code == 0 else (at1 if code == 1 else -1)
+        if k >= 0 and b_on[j] != 2:
+            k += inv_delay[j]
+            if k < end:
+                k_inv = k
+        out[j, 2] = end
+        out[j, 3] = k_inv
+        # the plate is simulated from one sample before the first drive sample
+        # (SimulatedDevice.run_features); nothing driven within the n samples: n
+        if first < 0 or first >= n[j]:
+            out[j, 4] = n[j]
+        else:
+            out[j, 4] = max(first - 1, 0)
+
+
+def drive_windows(k_f1: np.ndarray, k_f2: np.ndarray, k_release: np.ndarray, n: np.ndarray,
+                  bending_on: np.ndarray, longitudinal_on: np.ndarray,
+                  invert_at: np.ndarray, inversion_delay_samples: np.ndarray) -> np.ndarray:
+    """What :func:`drive_commands` does in n samples, as indices: (N, 5) int64 of the
+    bending and longitudinal switch-on samples (-1: not on), the end of the drive, the
+    inversion sample (-1: none) and the first sample to simulate (n: nothing driven).
+    Threshold codes: :data:`THRESHOLD_CODES`."""
+    out = np.empty((len(n), 5), dtype=np.int64)
+    _window_kernel(*(np.ascontiguousarray(a, dtype=np.int64) for a in (
+        k_f1, k_f2, k_release, n, bending_on, longitudinal_on, invert_at,
+        inversion_delay_samples)), out)
+    return out
+
+
+@nb.njit(cache=True)
+def _fill_kernel(windows, starts, ns, drive, cmd, enable):  # pragma: no cover - compiled
+    for j in range(starts.size):
+        start = starts[j]
+        stop = min(windows[j, 2], ns[j])
+        for m in range(2):
+            k_on = windows[j, m]
+            if k_on < 0:
+                continue
+            k_inv = windows[j, 3] if m == 0 else -1
+            for k in range(max(k_on, start), stop):
+                r = k - start
+                inverted = k_inv >= 0 and k >= k_inv
+                cmd[j, r, 2 * m] = drive[j, 4 * m + (2 if inverted else 0)]
+                cmd[j, r, 2 * m + 1] = drive[j, 4 * m + (3 if inverted else 1)]
+                enable[j, r, m] = True
+
+
+def fill_drive(windows: np.ndarray, starts: np.ndarray, ns: np.ndarray, drive: np.ndarray,
+               cmd: np.ndarray, enable: np.ndarray) -> None:
+    """Write the drive of samples [starts[j], ns[j]) into cmd[j] (zeroed beforehand) and
+    enable[j]. drive (N, 8): per mode the (d, q) command while on and after the inversion
+    ([B, B inverted, L, L (unused)]): set-points in closed loop, voltages open loop."""
+    _fill_kernel(np.ascontiguousarray(windows, dtype=np.int64),
+                 np.ascontiguousarray(starts, dtype=np.int64),
+                 np.ascontiguousarray(ns, dtype=np.int64),
+                 np.ascontiguousarray(drive, dtype=np.float64), cmd, enable)

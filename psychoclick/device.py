@@ -34,7 +34,7 @@ from .press import (
     read_bounds,
     sensor_reading,
 )
-from .seedtree import child_normals
+from .seedtree import child_normals, seed_array
 from .tactile import (
     FEATURE_COLUMNS,
     WINDOW_S,
@@ -233,7 +233,7 @@ class SimulatedDevice:
         table: dict[TrialSpec, int] = {}
         index = np.array([table.setdefault(s, len(table)) for s in specs], dtype=np.int64)
         fa = self.feature_arrays(list(table), index, PressArrays.from_profiles(presses),
-                                 np.array([int(s) for s in seeds], dtype=np.int64))
+                                 np.array([int(s) for s in seeds], dtype=object))
         events = [self._events(click.ClickEvents(
             k_f1=None if a < 0 else int(a), k_f2=None if b < 0 else int(b),
             k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))))
@@ -247,7 +247,7 @@ class SimulatedDevice:
     def feature_arrays(self, specs: Sequence[TrialSpec], spec_index: np.ndarray,
                        presses: PressArrays, seeds: np.ndarray) -> FeatureArrays:
         """:meth:`run_features` on arrays: trial j runs ``specs[spec_index[j]]`` with press j
-        and device seed ``seeds[j]`` (0 <= seed < 2^63). Every stage is a compiled loop over
+        and device seed ``seeds[j]`` (0 <= seed < 2^64). Every stage is a compiled loop over
         the trials (press bounds, sensor noise, click logic, drive windows, tactile features);
         the plate runs in batches of trials of similar length through
         :func:`~psychoclick.closed_loop.simulate`, as :meth:`run_batch` runs it."""
@@ -256,7 +256,10 @@ class SimulatedDevice:
         period = self.sample_period_s
         noise = self.press_model.sensor_noise_n
         si = np.asarray(spec_index, dtype=np.int64)
-        seeds = np.asarray(seeds, dtype=np.int64)
+        try:
+            seeds = seed_array(seeds)
+        except ValueError as exc:
+            raise DeviceError(str(exc)) from exc
         if not (len(si) == len(presses) == len(seeds)):
             raise DeviceError(f"feature_arrays needs as many presses and seeds as trials (got "
                               f"{len(si)}, {len(presses)}, {len(seeds)})")
@@ -269,14 +272,11 @@ class SimulatedDevice:
         rows = np.arange(n_trials)
         off_rise = _offsets(k_need)
         off_low = off_rise[-1] + k_need[-1] + _offsets(k_stop) if n_trials else off_rise
-        total = int(k_need.sum() + k_stop.sum())
-        force = np.empty(total)
+        meas = np.empty(int(k_need.sum() + k_stop.sum()))
+        child_normals(seeds, 0, k_need, off_rise, noise, meas)
+        child_normals(seeds, 2, k_stop, off_low, noise, meas)
         force_ranges(presses, np.r_[rows, rows], np.r_[np.zeros_like(k_low), k_low],
-                     np.r_[k_need, k_stop], np.r_[off_rise, off_low], force, period)
-        z = np.empty(total)
-        child_normals(seeds, 0, k_need, off_rise, noise, z)
-        child_normals(seeds, 2, k_stop, off_low, noise, z)
-        meas = force + z
+                     np.r_[k_need, k_stop], np.r_[off_rise, off_low], meas, period, add=True)
         ev = click.detect_events_batch(meas, off_rise, k_need, f1_n=f1, f2_n=f2, release_n=rel)
         k_rel = click.find_release_batch(meas, off_low, k_stop, rel)
         k_f1, k_f2, flags = ev[:, 0].copy(), ev[:, 1].copy(), np.zeros(n_trials, dtype=np.int64)
@@ -327,13 +327,13 @@ class SimulatedDevice:
         segments in full, :func:`~psychoclick.press.sensor_reading`)."""
         n_all, k_rise, k_low = bounds[rows, 0], bounds[rows, 1], bounds[rows, 2]
         off = _offsets(n_all)
-        force = np.empty(int(n_all.sum()))
-        force_ranges(presses, rows, np.zeros_like(n_all), n_all, off, force, self.sample_period_s)
-        z = np.empty_like(force)
+        meas = np.empty(int(n_all.sum()))
         noise = self.press_model.sensor_noise_n
         for s, (a, b) in enumerate(((0, k_rise), (k_rise, k_low), (k_low, n_all))):
-            child_normals(seeds[rows], s, b - a, off + a, noise, z)
-        return click.detect_events_batch(force + z, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
+            child_normals(seeds[rows], s, b - a, off + a, noise, meas)
+        force_ranges(presses, rows, np.zeros_like(n_all), n_all, off, meas,
+                     self.sample_period_s, add=True)
+        return click.detect_events_batch(meas, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
                                          release_n=rel[rows])
 
     def _events(self, ev: click.ClickEvents) -> TrialEvents:
@@ -405,24 +405,23 @@ def _offsets(counts: np.ndarray) -> np.ndarray:
     return out
 
 
-#: a batch of the plate kernel holds trials whose lengths are within this ratio of the
-#: longest (padding costs kernel steps), and at most this many trials
-_BUCKET_RATIO = 0.8
+#: a batch of the plate kernel holds trials whose lengths are within this ratio (padding
+#: costs kernel steps), and at most this many trials
+_BUCKET_RATIO = 1.25
 _BUCKET_SIZE = 256
 
 
 def _buckets(rows: np.ndarray, widths: np.ndarray) -> list[np.ndarray]:
-    """``rows`` in batches of similar width, longest first (the result does not depend on
-    the batching: the kernel is per trial)."""
-    rows = rows[np.argsort(-widths[rows], kind="stable")]
-    out, i = [], 0
-    while i < rows.size:
-        w0 = widths[rows[i]]
-        j = i + 1
-        while j < rows.size and j - i < _BUCKET_SIZE and widths[rows[j]] >= _BUCKET_RATIO * w0:
-            j += 1
-        out.append(rows[i:j])
-        i = j
+    """``rows`` in batches of similar width (geometric bins of ratio 1.25). The result does
+    not depend on the batching: the kernel is per trial."""
+    if rows.size == 0:
+        return []
+    rows = rows[np.argsort(widths[rows], kind="stable")]
+    bins = np.floor(np.log(widths[rows]) / np.log(_BUCKET_RATIO)).astype(np.int64)
+    cuts = np.flatnonzero(np.diff(bins)) + 1
+    out = []
+    for part in np.split(rows, cuts):
+        out += [part[i:i + _BUCKET_SIZE] for i in range(0, part.size, _BUCKET_SIZE)]
     return out
 
 

@@ -146,30 +146,37 @@ class Population:
 
 
 _POP_KEYS = {f.name for f in fields(Population)}
+_PRESS_KEYS = {f.name for f in fields(PressModel)}
+
+
+def _check_keys(data: dict, known: set[str], what: str, source: str) -> None:
+    """Unknown keys are an error naming each, with the closest known key."""
+    import difflib
+
+    unknown = sorted(map(str, set(data) - known))
+    if unknown:
+        hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, known, 1))
+                 else repr(k) for k in unknown]
+        raise ParameterError(f"{source}: unknown {what} key(s) {', '.join(hints)}")
 
 
 def population_from_dict(data: object, *, source: str = "<dict>") -> Population:
     if not isinstance(data, dict):
         raise ParameterError(f"{source}: a population must be a mapping (got {type(data).__name__})")
-    unknown = set(data) - _POP_KEYS
-    if unknown:
-        import difflib
-
-        hints = [f"{k!r} (did you mean {difflib.get_close_matches(k, _POP_KEYS, 1)[0]!r}?)"
-                 if difflib.get_close_matches(k, _POP_KEYS, 1) else repr(k) for k in sorted(unknown)]
-        raise ParameterError(f"{source}: unknown population key(s) {', '.join(hints)}")
+    _check_keys(data, _POP_KEYS, "population", source)
     kw = dict(data)
     if "press" in kw:
         press = kw.pop("press")
         if not isinstance(press, dict):
             raise ParameterError(f"{source}: 'press' must be a mapping (got {press!r})")
+        _check_keys(press, _PRESS_KEYS, "press", source)
         try:
             kw["press"] = PressModel(**press)
-        except TypeError as exc:
+        except (TypeError, ParameterError) as exc:
             raise ParameterError(f"{source}: press: {exc}") from exc
     try:
         return Population(**kw)
-    except TypeError as exc:
+    except (TypeError, ParameterError) as exc:
         raise ParameterError(f"{source}: {exc}") from exc
 
 

@@ -23,7 +23,8 @@ from .conditions import TrialSpec
 from .design import DesignSettings, PlannedTrial, plan
 from .device import FeatureResult, SimulatedDevice, TrialResult
 from .participant import Participant, Population
-from .press import PressProfile
+from .press import PressArrays, PressProfile
+from .seedtree import keys_array, trial_streams
 
 SEED_BITS = 2**63
 
@@ -60,26 +61,78 @@ class TrialDraw:
 
 
 def participants(study: Study, ids: Sequence[str] | None = None) -> list[Participant]:
+    """The participants ``ids`` (default: all), each from its node (0, i)."""
     ids = list(ids or study.participant_ids)
-    out = []
-    for pid in ids:
-        i = study.participant_index(pid)
-        out += study.population.draw([pid], [np.random.SeedSequence(study.seed, spawn_key=(0, i))])
-    return out
+    return study.population.draw(ids, [np.random.SeedSequence(study.seed, spawn_key=(0, i))
+                                       for i in map(study.participant_index, ids)])
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class DrawArrays:
+    """The random inputs of many trials as arrays, one row per trial: the batch form of
+    :class:`TrialDraw` (same numbers), in the order of :func:`trial_draws` participant by
+    participant."""
+
+    person: np.ndarray  # index into the participant list drawn for
+    planned: tuple[PlannedTrial, ...]
+    condition: np.ndarray  # index into the study's conditions, in their order
+    is_practice: np.ndarray
+    presses: PressArrays
+    device_seed: np.ndarray  # int64, in [0, 2^63)
+    answer_u: np.ndarray
+
+    def __len__(self) -> int:
+        return self.person.size
+
+
+def participant_normals(study: Study, ids: Sequence[str] | None = None) -> np.ndarray:
+    """(P, 4) the standard normals that make each participant (the first four draws of node
+    (0, i), :meth:`Population.draw`), without building the participants."""
+    idx = [study.participant_index(pid) for pid in (ids or study.participant_ids)]
+    z, _, _ = trial_streams(study.seed, keys_array([(0, i) for i in idx]))
+    return z
+
+
+def draw_arrays(study: Study, people: Sequence[Participant]) -> DrawArrays:
+    """Every trial of ``people``: the plan from node (1, i), then press, device seed and
+    answer uniform from node (2, i, t), drawn for all trials at once by
+    :func:`psychoclick.seedtree.trial_streams` (numpy's own algorithms, compiled)."""
+    names = list(study.conditions)
+    person, planned, keys = [], [], []
+    for j, p in enumerate(people):
+        i = study.participant_index(p.id)
+        order_rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, i)))
+        for pt in plan(study.design, order_rng):
+            person.append(j)
+            planned.append(pt)
+            keys.append((2, i, pt.trial_index))
+    z, device_seed, answer_u = trial_streams(study.seed, keys_array(keys))
+    person_arr = np.array(person, dtype=np.int64)
+    typical = np.array([(p.press.peak_force_n, p.press.press_rate_n_s, p.press.hold_s,
+                         p.press.release_rate_n_s) for p in people], dtype=np.float64
+                       ).reshape(-1, 4)[person_arr]
+    m = study.population.press
+    # PressModel.press, element-wise: typical * exp(within sigma * z)
+    presses = PressArrays(
+        peak_force_n=typical[:, 0] * np.exp(m.peak_force_within_sigma * z[:, 0]),
+        press_rate_n_s=typical[:, 1] * np.exp(m.press_rate_within_sigma * z[:, 1]),
+        hold_s=typical[:, 2] * np.exp(m.hold_within_sigma * z[:, 2]),
+        release_rate_n_s=typical[:, 3] * np.exp(m.release_rate_within_sigma * z[:, 3]))
+    return DrawArrays(person=person_arr, planned=tuple(planned),
+                      condition=np.array([names.index(pt.condition) for pt in planned],
+                                         dtype=np.int64),
+                      is_practice=np.array([pt.is_practice for pt in planned], dtype=bool),
+                      presses=presses, device_seed=device_seed, answer_u=answer_u)
 
 
 def trial_draws(study: Study, participant: Participant) -> list[TrialDraw]:
-    i = study.participant_index(participant.id)
-    order_rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, i)))
-    draws = []
-    for pt in plan(study.design, order_rng):
-        rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(2, i, pt.trial_index)))
-        press = study.population.press.press(participant.press, rng)
-        device_seed = int(rng.integers(SEED_BITS))
-        answer_u = float(rng.random())
-        draws.append(TrialDraw(planned=pt, spec=study.conditions[pt.condition], press=press,
-                               device_seed=device_seed, answer_u=answer_u))
-    return draws
+    """The trials of one participant: node (1, i) orders them, node (2, i, t) draws trial
+    t's press (``rng.standard_normal(4)`` around the typical press), device seed
+    (``rng.integers(2**63)``) and answer uniform (``rng.random()``), in that order."""
+    d = draw_arrays(study, [participant])
+    return [TrialDraw(planned=pt, spec=study.conditions[pt.condition], press=d.presses.profile(j),
+                      device_seed=int(d.device_seed[j]), answer_u=float(d.answer_u[j]))
+            for j, pt in enumerate(d.planned)]
 
 
 def _num(x):

@@ -94,44 +94,32 @@ def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
 @nb.njit(cache=True, inline="always")
 def _tactile_sample(ubd, ubq, uld, ulq, fk, w, mu0, red, a_c, k_lat, a_s, c_s
                     ):  # pragma: no cover - compiled; checked against the formulas in tests
-    """(mu, lateral force, stimulus) of one sample (module docstring)."""
+    """(mu, lateral force, stimulus) of one sample (module docstring); the one formula of
+    :func:`tactile_traces` and :func:`window_features`."""
     ub2 = ubd * ubd + ubq * ubq
+    if ub2 == 0.0:
+        # no normal motion: full friction, no push, nothing released
+        return mu0, 0.0, 0.0
     amp_pp = 2.0 * math.sqrt(ub2) / w
-    mu = mu0 * (1.0 - red * (1.0 - math.exp(-amp_pp / a_c)))
+    e_c = math.exp(-amp_pp / a_c)
+    e_s = e_c if a_c == a_s else math.exp(-amp_pp / a_s)
+    mu = mu0 * (1.0 - red * (1.0 - e_c))
     power = ub2 + uld * uld + ulq * ulq
-    # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2)
-    ellipse = 2.0 * (uld * ubq - ulq * ubd) / power if power > 1e-12 else 0.0
+    # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2); power >= ub2 > 0
+    ellipse = 2.0 * (uld * ubq - ulq * ubd) / power
     fn = fk if fk > 0.0 else 0.0
-    lat = k_lat * mu * fn * ellipse * (1.0 - math.exp(-amp_pp / a_s))
+    lat = k_lat * mu * fn * ellipse * (1.0 - e_s)
     return mu, lat, lat + c_s * fn * (1.0 - mu / mu0)
 
 
 def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
                     ):  # pragma: no cover - compiled
     n, steps = f.shape
-    same_scale = a_c == a_s
     for i in nb.prange(n):
         for k in range(steps):
-            ubd, ubq, uld, ulq = u[i, k, 0], u[i, k, 1], u[i, k, 2], u[i, k, 3]
-            ub2 = ubd * ubd + ubq * ubq
-            if ub2 == 0.0:
-                # no normal motion: full friction, no push, nothing released
-                mu_out[i, k] = mu0
-                lat_out[i, k] = 0.0
-                stim_out[i, k] = 0.0
-                continue
-            amp_pp = 2.0 * math.sqrt(ub2) / w[i]
-            e_c = math.exp(-amp_pp / a_c)
-            e_s = e_c if same_scale else math.exp(-amp_pp / a_s)
-            mu = mu0 * (1.0 - red * (1.0 - e_c))
-            power = ub2 + uld * uld + ulq * ulq
-            # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2)
-            ellipse = 2.0 * (uld * ubq - ulq * ubd) / power
-            fn = f[i, k] if f[i, k] > 0.0 else 0.0
-            lat = k_lat * mu * fn * ellipse * (1.0 - e_s)
-            mu_out[i, k] = mu
-            lat_out[i, k] = lat
-            stim_out[i, k] = lat + c_s * fn * (1.0 - mu / mu0)
+            mu_out[i, k], lat_out[i, k], stim_out[i, k] = _tactile_sample(
+                u[i, k, 0], u[i, k, 1], u[i, k, 2], u[i, k, 3], f[i, k], w[i], mu0, red, a_c,
+                k_lat, a_s, c_s)
 
 
 # threads pay off on batches only; one trial runs serially (prange is range there)
