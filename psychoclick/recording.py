@@ -763,14 +763,25 @@ def _spatial_extents(trials: pd.DataFrame, traces: pd.DataFrame) -> tuple[float,
     return u_max or 1.0, v_max or 1.0, w_max_um or 1.0
 
 
+_INT_COLUMNS = {"trial_index", "block", "seed"}
+_BOOL_COLUMNS = {"is_practice", "is_catch", "correct"}
+_FLOAT_SUFFIXES = ("_n", "_s", "_m_s", "_hz", "_deg", "_pct", "_n_s", "_v")
+_FLOAT_COLUMNS = {"stimulus_level", "p_yes", "friction_drop", "max_friction_drop"}
+
+
 def _column_values(series: pd.Series) -> np.ndarray | list[str]:
-    """A trials.csv column as a typed array for AnyValues (missing text -> "")."""
-    if pd.api.types.is_bool_dtype(series) and not series.isna().any():
-        return series.to_numpy(dtype=bool)
-    if pd.api.types.is_integer_dtype(series) and not series.isna().any():
-        return series.to_numpy(dtype=np.int64)
-    if pd.api.types.is_numeric_dtype(series) and not pd.api.types.is_bool_dtype(series):
-        return series.to_numpy(dtype=np.float64, na_value=np.nan)
+    """A trials.csv column as a typed array for AnyValues.
+
+    The type follows the column's *name* (docs/data-format.md), never the values found:
+    rerun registers one type per AnyValues field for the whole process, so a column that
+    is empty in one session (text) and numeric in the next must not change type."""
+    name = str(series.name)
+    if name in _BOOL_COLUMNS:
+        return series.astype(str).str.lower().isin(("true", "1")).to_numpy(dtype=bool)
+    if name in _INT_COLUMNS:
+        return pd.to_numeric(series, errors="coerce").fillna(-1).to_numpy(dtype=np.int64)
+    if name in _FLOAT_COLUMNS or name.endswith(_FLOAT_SUFFIXES):
+        return pd.to_numeric(series, errors="coerce").to_numpy(dtype=np.float64, na_value=np.nan)
     return ["" if pd.isna(v) else str(v) for v in series]
 
 
