@@ -6,11 +6,15 @@ Models and constants (paper-notes section 5; all estimates, ours, unless marked)
   A = 2 |U_B| / w:  mu(A) = mu0 (1 - R (1 - exp(-A / A_c))), R = 0.8, A_c = 1 um, mu0 = 1.0
   (shape after Biet et al. 2007 and Wiertlewski et al., PNAS 2016).
 * Elliptical motion pushes the pulp sideways (paper section 1; Fig. 1):
-  F_lat = k mu F_N e s(A), with the ellipse factor e = 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2),
+  F_lat = k mu0 F_N e s(A), with the ellipse factor e = 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2),
   which is +1 for the paper's quadrature at equal amplitudes, -1 after the inversion, and 0
   for a standing wave (one mode alone, or the modes in phase); s(A) = 1 - exp(-A / A_s),
-  A_s = 1 um, makes the push vanish with the normal motion that drives it; k = 0.3.
-  0.3 m/s on both modes at 0.7 N gives 49 mN, so the reversal is a ~100 mN step, within
+  A_s = 0.3 um, makes the push grow with the normal motion that drives it and saturate
+  once the pulp is lifted off each cycle. The push is delivered while in contact, so its
+  scale is the dry friction mu0 F_N, not the squeeze-film average mu(A) F_N (which would
+  make a larger ellipse push less: the intermittent contact that lowers mean friction is the
+  same one that transmits the push, Vezzoli et al. 2017, Ghenna et al. 2017); k = 0.08.
+  0.3 m/s on both modes at 0.7 N gives 56 mN, so the reversal is a ~110 mN step, within
   what comparable devices produce (UltraShiver up to 400 mN, eShiver +-300 mN).
 * Pressing stores shear in the pulp, c_s F_N with c_s = 0.05; when friction drops, the
   part above the new friction is released: F_rel = c_s F_N (1 - mu/mu0). This is the only
@@ -42,8 +46,8 @@ class TactileModel:
     mu0: float = 1.0
     friction_reduction: float = 0.8
     friction_amplitude_m: float = 1e-6
-    lateral_gain: float = 0.3
-    lateral_amplitude_m: float = 1e-6
+    lateral_gain: float = 0.08
+    lateral_amplitude_m: float = 0.3e-6
     shear_coefficient: float = 0.05
 
     def __post_init__(self) -> None:
@@ -108,7 +112,7 @@ def _tactile_sample(ubd, ubq, uld, ulq, fk, w, mu0, red, a_c, k_lat, a_s, c_s
     # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2); power >= ub2 > 0
     ellipse = 2.0 * (uld * ubq - ulq * ubd) / power
     fn = fk if fk > 0.0 else 0.0
-    lat = k_lat * mu * fn * ellipse * (1.0 - e_s)
+    lat = k_lat * mu0 * fn * ellipse * (1.0 - e_s)
     return mu, lat, lat + c_s * fn * (1.0 - mu / mu0)
 
 

@@ -228,7 +228,7 @@ def test_tactile_traces_follow_the_documented_formulas():
     mu_ref = m.mu0 * (1 - m.friction_reduction * (1 - np.exp(-a / m.friction_amplitude_m)))
     e = 2 * np.imag(np.conj(ul) * ub) / (np.abs(ub) ** 2 + np.abs(ul) ** 2)
     fn = np.maximum(f, 0)
-    lat_ref = m.lateral_gain * mu_ref * fn * e * (1 - np.exp(-a / m.lateral_amplitude_m))
+    lat_ref = m.lateral_gain * m.mu0 * fn * e * (1 - np.exp(-a / m.lateral_amplitude_m))
     np.testing.assert_allclose(mu, mu_ref, rtol=1e-12)
     np.testing.assert_allclose(lat, lat_ref, rtol=1e-10, atol=1e-15)
     np.testing.assert_allclose(stim, lat_ref + m.shear_coefficient * fn * (1 - mu_ref / m.mu0),

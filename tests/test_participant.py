@@ -67,26 +67,26 @@ def stimulus(presses, spec, device=None):
 # --- what the physics implies ---
 
 def test_detection_rises_with_setpoint_amplitude(presses):
-    """Up to ~0.1 m/s a larger ellipse gives a larger reversal step. (Beyond it the squeeze
-    film's friction reduction mu(A) lowers the friction that transmits the push: the model's
-    F_lat ~ mu(A) s(A) peaks at A ~ 1 um peak-to-peak, U ~ 0.1 m/s.)"""
-    levels = [0.02, 0.05, 0.1]
+    """A larger ellipse gives a larger reversal step (F_lat ~ mu0 F_N s(A)), hence more
+    detections; s saturates once the pulp lifts off each cycle (A_s = 0.3 um), so from
+    ~0.2 m/s on the step stays flat (within 0.5 %) instead of growing."""
+    levels = [0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
     s, p = zip(*(stimulus(presses, TrialSpec(condition=C1, u_b_m_s=u, u_l_m_s=u))
                  for u in levels), strict=True)
-    assert all(np.diff(s) > 0) and all(np.diff(p) > 0), (s, p)
+    assert all(np.diff(s[:4]) > 0) and all(np.diff(p[:4]) > 0), (s, p)
+    assert min(s[3:]) >= 0.995 * max(s), s
+    assert s[-1] > 2 * s[0] and p[-1] > p[0] + 0.2
 
 
 def test_equal_amplitudes_are_best_at_the_papers_level(presses):
-    """At the paper's U_L = 0.3 m/s, U_B = U_L is within 2 % of the best U_B and clearly
-    better than unequal ellipses (the ellipse factor 2 U_B U_L / (U_B^2 + U_L^2) is 1 at
-    equality). The optimum is not exactly there: the bending amplitude also sets the
-    friction reduction, and the best U_B moves from ~1.5 U_L at 0.05 m/s to ~0.8 U_L at
-    0.2 m/s; at 0.3 m/s it is flat between 0.75 and 1 U_L."""
+    """At the paper's U_L = 0.3 m/s, U_B = U_L is the best U_B (within 0.5 %: the optimum is
+    flat between 0.9 and 1.1 U_L) and clearly better than unequal ellipses (the ellipse
+    factor 2 U_B U_L / (U_B^2 + U_L^2) is 1 at equality; the amplitude term is saturated)."""
     ul = 0.3
-    ratios = [1 / 3, 0.5, 0.75, 1.0, 1.5, 2.0]
+    ratios = [1 / 3, 0.5, 0.75, 0.9, 1.0, 1.1, 1.5, 2.0]
     s = {r: stimulus(presses, TrialSpec(condition=C1, u_b_m_s=r * ul, u_l_m_s=ul))[0]
          for r in ratios}
-    assert s[1.0] >= 0.98 * max(s.values()), s
+    assert s[1.0] >= 0.995 * max(s.values()), s
     for r in (1 / 3, 0.5, 2.0):
         assert s[r] < 0.95 * s[1.0], s
 

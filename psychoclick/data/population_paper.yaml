@@ -1,12 +1,12 @@
-# psychoclick calibrate --replicates 150 --seed 0
-# fitted to the paper Table 1; loss 2.34 -> 0.208
-threshold_median_n: 0.03447847174995909
-threshold_log_sd: 0.23825687212677465
-width_median: 0.5093916879365127
+# psychoclick calibrate --replicates 300 --seed 0
+# fitted to the paper Table 1; loss 1.94 -> 0.225
+threshold_median_n: 0.034800772171656266
+threshold_log_sd: 0.24503925324114334
+width_median: 0.5303083566939962
 width_log_sd: 0.2
-false_alarm_mean: 0.031732651910000506
+false_alarm_mean: 0.03154107516490539
 false_alarm_concentration: 8.0
-lapse_mean: 0.00959059360862471
+lapse_mean: 0.011107815299774884
 lapse_concentration: 8.0
 integration_time_s: 0.01
 press:
