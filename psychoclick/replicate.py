@@ -166,15 +166,52 @@ def _summary(study: Study, table: pd.DataFrame, seed: int, k: int,
 
 
 def _cmd(args: argparse.Namespace) -> int:
-    from .protocol import load_study
+    from .protocol import load_study, parse_overrides
 
-    study, reference = load_study(args.protocol, seed=args.seed)
+    study, reference = load_study(args.protocol, seed=args.seed,
+                                  overrides=parse_overrides(args.set))
+    if study.adaptive is not None:
+        return _cmd_adaptive(args, study)
     with progress_bar("replications", total=args.replicates) as advance:
         result = replicate(study, args.replicates, study.seed, participants=args.participants,
                            workers=args.workers, progress=advance, reference=reference)
     csv, js = result.write(args.out)
     _print(result)
     print(f"wrote {csv} and {js}")
+    return 0
+
+
+def _cmd_adaptive(args: argparse.Namespace, study) -> int:
+    """An adaptive protocol: predicted thresholds and trial counts (adaptive_replicate)."""
+    import json
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from .adaptive_replicate import predict
+
+    with progress_bar("replications", total=args.replicates) as advance:
+        pred = predict(study, args.replicates, study.seed, participants_per_replicate=args.participants,
+                       workers=args.workers, progress=advance)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pred.table.to_csv(out / "thresholds.csv", index=False)
+    (out / "summary.json").write_text(json.dumps(
+        {"study": study.name, "replicates": args.replicates, "seed": study.seed,
+         "parameter": study.adaptive.parameter, "procedures": pred.summary}, indent=2) + "\n")
+    t = Table(title=f"{study.name}: predicted {study.adaptive.parameter} thresholds "
+                    f"({args.replicates} replications)")
+    for col in ("procedure", "P", "estimate (q05 q50 q95)", "true q50", "trials q50"):
+        t.add_column(col, justify="right")
+    nan = float("nan")
+    for name, q in pred.summary.items():
+        th, tr, nt = q["threshold"], q["true_threshold"], q["n_trials"]
+        t.add_row(name, f"{q['target_p']:.3f}",
+                  f"{th.get('q05', nan):.3g} {th.get('q50', nan):.3g} {th.get('q95', nan):.3g}",
+                  f"{tr.get('q50', nan):.3g}", f"{nt.get('q50', nan):.0f}")
+    Console().print(t)
+    print(f"wrote {out / 'thresholds.csv'} and {out / 'summary.json'}")
     return 0
 
 
@@ -215,5 +252,7 @@ def add_parser(sub) -> None:
                    help="new participants per replication (default: the protocol's count)")
     p.add_argument("--seed", type=int, help="default: the protocol's seed")
     p.add_argument("--workers", type=_positive, default=2, help="processes (default 2)")
+    p.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="override a protocol field, e.g. --set stimulus.f2_n=0.5 (repeatable)")
     p.add_argument("--out", required=True, help="output directory")
     p.set_defaults(func=_cmd)
