@@ -290,10 +290,16 @@ def _run_mode(
                 rot0 = rot1
 
 
-_run_mode_jit = nb.njit(cache=True, nogil=True)(_run_mode)
+# fastmath limited to fused multiply-add and x/y as x*(1/y) (within an ulp of the exact
+# division): 30 % faster and no approximate functions. Results are identical run to run on a
+# machine; across CPUs with and without FMA the last bits of a trace may differ.
+_run_mode_jit = nb.njit(cache=True, nogil=True, error_model="numpy",
+                        fastmath={"arcp", "contract"})(_run_mode)
 
 
-@nb.njit(cache=True, parallel=True, nogil=True)
+# error_model="numpy": no zero-division checks on the hot path (no divisor here is ever 0:
+# masses, damping and alpha^2 + dw^2 > 0), identical results otherwise
+@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 def _run_batch(
     cmd, enable, force, w_drive,
     plate_true, finger, gains, finger_ctrl,
