@@ -365,6 +365,15 @@ class SensorNoise:
 
 def sensor_reading(force_n: np.ndarray, press: PressProfile, noise_n: float, seed: int,
                    release_n: float, sample_period_s: float = SAMPLE_PERIOD_S) -> np.ndarray:
-    """What the 10 kHz force sensor reports for a whole press: the force plus white noise."""
-    bounds = segment_bounds(press, release_n, noise_n, sample_period_s)
-    return force_n + SensorNoise(seed=seed, noise_n=noise_n, bounds=bounds).full()
+    """What the 10 kHz force sensor reports for a whole press: the force plus white noise,
+    the numbers of :class:`SensorNoise` (drawn by the compiled copy of numpy's generator,
+    :func:`psychoclick.seedtree.child_normals`, which is tested equal to numpy's)."""
+    from .seedtree import child_normals
+
+    edges = (0, *segment_bounds(press, release_n, noise_n, sample_period_s))
+    noise = np.empty(force_n.size)
+    seeds = np.array([seed], dtype=np.uint64)
+    for s in range(3):
+        child_normals(seeds, s, np.array([edges[s + 1] - edges[s]]), np.array([edges[s]]),
+                      noise_n, noise)
+    return force_n + noise

@@ -266,3 +266,12 @@ def test_feature_path_equals_full_simulation():
         assert a.features == b.features
         assert a.peak_force_n == b.peak_force_n
 
+
+
+def test_sensor_reading_is_the_segmented_numpy_noise():
+    from psychoclick.press import SensorNoise, force_trace, segment_bounds, sensor_reading
+
+    f = force_trace(PRESS)
+    bounds = segment_bounds(PRESS, 0.2, 0.005)
+    ref = f + SensorNoise(seed=123456789, noise_n=0.005, bounds=bounds).full()
+    np.testing.assert_array_equal(sensor_reading(f, PRESS, 0.005, 123456789, 0.2), ref)
