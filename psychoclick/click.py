@@ -96,25 +96,36 @@ def state_trace(ev: ClickEvents, n: int) -> np.ndarray:
 def drive_commands(spec: TrialSpec, ev: ClickEvents, n: int, sample_period_s: float
                    ) -> tuple[np.ndarray, np.ndarray]:
     """Set-points (n, 4) [U_Bd, U_Bq, U_Ld, U_Lq] and drive enable (n, 2) [B, L]."""
-    cmd = np.zeros((n, 4))
-    enable = np.zeros((n, 2), dtype=bool)
     at = {"f1": ev.k_f1, "f2": ev.k_f2, "never": None}
     end = ev.k_release if ev.k_release is not None else n
     cond = spec.condition
     ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
-    for m, (on, vec) in enumerate(((cond.bending_on, ub), (cond.longitudinal_on, ul))):
-        k_on = at[on]
-        if k_on is None or k_on >= end:
-            continue
-        cmd[k_on:end, 2 * m] = vec.real
-        cmd[k_on:end, 2 * m + 1] = vec.imag
-        enable[k_on:end, m] = True
+    k_on = [at[cond.bending_on], at[cond.longitudinal_on]]
+    k_on = [-1 if k is None or k >= end else k for k in k_on]
     k_inv = at[cond.invert_bending_at]
-    if k_inv is not None and cond.bending_on != "never":
+    if k_inv is None or cond.bending_on == "never":
+        k_inv = -1
+    else:
         k_inv += int(round(spec.inversion_delay_s / sample_period_s))
-        if k_inv < end:
-            cmd[k_inv:end, 0:2] *= -1.0
+        k_inv = k_inv if k_inv < end else -1
+    cmd = np.empty((n, 4))
+    enable = np.empty((n, 2), dtype=np.bool_)
+    _drive_kernel(cmd, enable, k_on[0], k_on[1], end, k_inv, ub.real, ub.imag, ul.real, ul.imag)
     return cmd, enable
+
+
+@nb.njit(cache=True)
+def _drive_kernel(cmd, enable, k_b, k_l, end, k_inv, ubr, ubi, ulr, uli):  # pragma: no cover
+    for k in range(cmd.shape[0]):
+        on_b = k_b >= 0 and k_b <= k < end
+        on_l = k_l >= 0 and k_l <= k < end
+        sign = -1.0 if (k_inv >= 0 and k >= k_inv and on_b) else 1.0
+        cmd[k, 0] = sign * ubr if on_b else 0.0
+        cmd[k, 1] = sign * ubi if on_b else 0.0
+        cmd[k, 2] = ulr if on_l else 0.0
+        cmd[k, 3] = uli if on_l else 0.0
+        enable[k, 0] = on_b
+        enable[k, 1] = on_l
 
 
 #: bits of the event flags in the batch functions (the order of ClickEvents.flags)

@@ -104,8 +104,9 @@ class TrialSpec:
 
     @property
     def bending_setpoint(self) -> complex:
+        # rounded so that 90 deg gives exactly U_Bd = 0 (cos(pi/2) is 6e-17 in floating point)
         phi = math.radians(self.ellipse_phase_deg)
-        return self.u_b_m_s * complex(math.cos(phi), math.sin(phi))
+        return self.u_b_m_s * complex(round(math.cos(phi), 15), round(math.sin(phi), 15))
 
     @property
     def longitudinal_setpoint(self) -> complex:

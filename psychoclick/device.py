@@ -192,14 +192,19 @@ class SimulatedDevice:
                   for k in range(0, len(idx), self.CHUNK)]
         for (settings, fidelity, open_loop), idx in chunks:
             n_max = max(prepared[i]["n"] for i in idx)
-            cmd = np.zeros((len(idx), n_max, 4))
-            en = np.zeros((len(idx), n_max, 2), dtype=bool)
-            force = np.zeros((len(idx), n_max))
+            cmd = np.empty((len(idx), n_max, 4))
+            en = np.empty((len(idx), n_max, 2), dtype=bool)
+            force = np.empty((len(idx), n_max))
             for j, i in enumerate(idx):
                 p = prepared[i]
-                cmd[j, : p["n"]] = p["drive"]
-                en[j, : p["n"]] = p["enable"]
-                force[j, : p["n"]] = p["force_true"]
+                n = p["n"]
+                cmd[j, :n] = p["drive"]
+                en[j, :n] = p["enable"]
+                force[j, :n] = p["force_true"]
+                # padding after a shorter trial: drive off, no force (changes nothing before it)
+                cmd[j, n:] = 0.0
+                en[j, n:] = False
+                force[j, n:] = 0.0
             res = simulate(self.plate, cmd, enable=en, force_n=force,
                            drive_frequency_hz=np.array([specs[i].drive_frequency_hz for i in idx]),
                            settings=settings, controller_plate=self.controller_plate,
