@@ -53,7 +53,7 @@ def test_levels_follow_the_answers(protocol, tmp_path):
     s = run_session(protocol, out=tmp_path, rerun=False, progress=False)
     df = _trials(s.path)
     st = df[df.procedure == "s1"]
-    for pid, g in st.groupby("participant"):
+    for _pid, g in st.groupby("participant"):
         levels = g.stimulus_level.astype(float).tolist()
         answers = (g.response == "yes").tolist()
         assert levels[0] == 0.3
