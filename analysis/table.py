@@ -21,17 +21,8 @@ RATE_COLUMNS = (
     "wilson_low",
     "wilson_high",
 )
-TABLE1_COLUMNS = (
-    "condition",
-    "n_participants",
-    "median_pct",
-    "std_pct",
-    "mean_pct",
-    "q1_pct",
-    "q3_pct",
-    "min_pct",
-    "max_pct",
-)
+# Table 1's columns: the condition, then exactly the statistics a reference table may give
+TABLE1_COLUMNS = ("condition", *REFERENCE_STATISTICS)
 
 
 def participant_rates(trials: pd.DataFrame, conditions: Sequence[str]) -> pd.DataFrame:
