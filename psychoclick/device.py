@@ -150,7 +150,7 @@ class SimulatedDevice:
     press_model: PressModel = field(default_factory=PressModel)
     sample_period_s: float = SAMPLE_PERIOD_S
     name: str = "simulated"
-    CHUNK = 32
+    CHUNK = 8
     _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)
     _closed: bool = field(default=False, repr=False)
 
