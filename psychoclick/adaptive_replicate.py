@@ -22,7 +22,7 @@ from dataclasses import dataclass, replace
 import pandas as pd
 
 from .adaptive import Quest, Staircase
-from .adaptive_run import apply_level, trials
+from .adaptive_run import apply_level, procedure_condition, trials
 from .calibration import replicate_seed
 from .device import SimulatedDevice
 from .study import Study, answer, participants
@@ -43,11 +43,12 @@ def _target_p(proc) -> float:
 
 
 def true_threshold(study: Study, person, p_target: float, device: SimulatedDevice,
-                   lo: float, hi: float, iterations: int = 18) -> float | None:
+                   lo: float, hi: float, iterations: int = 18, condition: str | None = None
+                   ) -> float | None:
     """The adapted parameter's level where the participant's P(yes) = p_target, on a press at
     the participant's typical force (deterministic: seed 0). None if outside [lo, hi]."""
     design = study.adaptive
-    base = study.conditions[design.condition]
+    base = study.conditions[condition or design.condition]
 
     def p_at(level: float) -> float:
         spec = apply_level(base, design.parameter, level)
@@ -108,8 +109,10 @@ def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | N
             est = proc.estimate() if (proc.reversals or isinstance(proc, Quest)) else None
             p_t = _target_p(proc)
             lo, hi = _bounds(proc)
-            true = true_threshold(a["study"], a["person"], p_t, device, lo, hi)
+            true = true_threshold(a["study"], a["person"], p_t, device, lo, hi,
+                                  condition=procedure_condition(design, name))
             rows.append({"replicate": a["r"], "participant": a["person"].id, "procedure": name,
+                         "condition": procedure_condition(design, name),
                          "method": "quest" if isinstance(proc, Quest) else "staircase",
                          "target_p": p_t, "n_trials": len(proc.history),
                          "estimate": None if est is None else est.threshold,

@@ -2,7 +2,9 @@
 
 A participant's run: the practice trials first, then the interleaved procedures
 (:class:`~psychoclick.adaptive.Interleaved`, one staircase or QUEST per name) on one numeric
-trial parameter of one condition, with a catch trial every ``catch_every`` trials. Trial t
+trial parameter, each procedure on the design's condition or on its own (a ``condition``
+key in its config: interleaved staircases per condition, as PsychoPy's MultiStairHandler),
+with a catch trial every ``catch_every`` trials. Trial t
 takes its press, sensor seed and answer uniform from seed-tree node (2, i, t), like a fixed
 design; the interleaving order from node (1, i). Because the state of every procedure is a
 function of its history, a resumed session rebuilds it from the rows of ``trials.csv``.
@@ -40,15 +42,25 @@ def apply_level(spec, parameter: str, level: float):
     return replace(spec, **{parameter: level})
 
 
+def procedure_condition(design: AdaptiveDesign, name: str) -> str:
+    """The condition a procedure adapts: its own ``condition`` key, else the design's."""
+    return design.procedures[name].get("condition", design.condition)
+
+
+def _procedures(design: AdaptiveDesign) -> dict:
+    return {name: procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
+            for name, cfg in design.procedures.items()}
+
+
 def fresh(design: AdaptiveDesign, study: Study, participant_index: int) -> Interleaved:
-    procs = {name: procedure_from_config(dict(cfg)) for name, cfg in design.procedures.items()}
+    procs = _procedures(design)
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, participant_index)))
     return Interleaved(procs, order=design.interleave, rng=rng)
 
 
 def rebuild(design: AdaptiveDesign, study: Study, participant_index: int,
             history: Sequence[tuple[str, float, bool]]) -> Interleaved:
-    procs = {name: procedure_from_config(dict(cfg)) for name, cfg in design.procedures.items()}
+    procs = _procedures(design)
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, participant_index)))
     return Interleaved.from_history(procs, list(history), order=design.interleave, rng=rng)
 
@@ -102,9 +114,10 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
                 if nxt is None:
                     return inter
                 proc, level = nxt
-                spec = apply_level(study.conditions[design.condition], design.parameter, level)
-                trial = AdaptiveTrial(draw=_draw(study, participant, i, t, design.condition, spec,
-                                                 0, False), procedure=proc, level=level)
+                cond = procedure_condition(design, proc)
+                spec = apply_level(study.conditions[cond], design.parameter, level)
+                trial = AdaptiveTrial(draw=_draw(study, participant, i, t, cond, spec, 0, False),
+                                      procedure=proc, level=level)
                 response = yield trial, inter
                 inter = inter.update(proc, level, bool(response))
         t += 1

@@ -365,8 +365,12 @@ def _physical_issues(model: ProtocolModel, lines, plate: PlateParameters | None)
                              message="needs 'catch_condition'", value=ad.catch_every))
         for name, cfg in ad.procedures.items():
             loc = ("design", "adaptive", "procedures", name)
+            own = cfg.get("condition") if isinstance(cfg, dict) else None
+            if own is not None and own not in model.conditions:
+                out.append(Issue(line=_line(lines, loc + ("condition",)), loc=loc + ("condition",),
+                                 message="names no condition", value=own))
             try:
-                procedure_from_config(cfg)
+                procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
             except (ParameterError, TypeError, ValueError) as exc:
                 out.append(Issue(line=_line(lines, loc), loc=loc, message=str(exc)))
     f = model.device.drive_frequency_hz

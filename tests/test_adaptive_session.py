@@ -93,3 +93,18 @@ def test_adaptive_errors_are_reported(tmp_path):
     text = "\n".join(errors)
     assert "design.adaptive.catch_condition: names no condition (got 'C9')" in text
     assert "design.adaptive.procedures.s1" in text and "n_dwn" in text and "did you mean" in text
+
+
+def test_interleaved_staircases_per_condition(tmp_path):
+    text = SMALL.replace("  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}\n",
+                         "  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}\n"
+                         "  C1_60: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2,"
+                         " ellipse_phase_deg: 60}\n")
+    text = text.replace("      q1: {method: quest,", "      q1: {condition: C1_60, method: quest,")
+    f = tmp_path / "multi.yaml"
+    f.write_text(text)
+    s = run_session(f, out=tmp_path, rerun=False, progress=False)
+    df = _trials(s.path)
+    assert set(df[df.procedure == "q1"].condition) == {"C1_60"}
+    assert set(df[df.procedure == "s1"].condition) == {"C1"}
+    assert set(df[df.procedure == "q1"].ellipse_phase_deg) == {60.0}
