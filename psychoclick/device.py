@@ -31,6 +31,7 @@ from .press import (
     PressProfile,
     force_ranges,
     force_trace,
+    n_samples,
     read_bounds,
     sensor_reading,
 )
@@ -181,16 +182,20 @@ class SimulatedDevice:
             raise DeviceError(f"run_batch needs as many presses and seeds as specs (got "
                               f"{len(specs)}, {len(presses)}, {len(seeds)})")
         seeds = [int(self._rng.integers(2**63)) if s is None else int(s) for s in seeds]
-        prepared = [self._prepare(s, p, sd) for s, p, sd in zip(specs, presses, seeds, strict=True)]
         out: list[TrialResult | None] = [None] * len(specs)
         groups: dict[tuple, list[int]] = {}
         for i, s in enumerate(specs):
             groups.setdefault((s.controller, s.fidelity, s.open_loop), []).append(i)
-        # kernel calls of at most CHUNK trials: the arrays of a chunk stay in cache, which
-        # is faster than one huge batch (and uses far less memory)
+        # trials of similar length share a chunk (little padding), and each chunk is prepared
+        # just before it runs: its arrays are still in cache when the kernels read them
+        lengths = [n_samples(p, self.sample_period_s) for p in presses]
+        groups = {key: sorted(idx, key=lambda i: lengths[i]) for key, idx in groups.items()}
         chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
                   for k in range(0, len(idx), self.CHUNK)]
+        prepared: dict[int, dict] = {}
         for (settings, fidelity, open_loop), idx in chunks:
+            for i in idx:
+                prepared[i] = self._prepare(specs[i], presses[i], seeds[i])
             n_max = max(prepared[i]["n"] for i in idx)
             cmd = np.empty((len(idx), n_max, 4))
             en = np.empty((len(idx), n_max, 2), dtype=bool)
@@ -214,7 +219,7 @@ class SimulatedDevice:
             for j, i in enumerate(idx):
                 n = prepared[i]["n"]
                 # views into the batch arrays: no copy on the hot path
-                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared[i],
+                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared.pop(i),
                                       res.u_m_s[j, :n], res.v_v[j, :n], mu[j, :n],
                                       lateral[j, :n], stim[j, :n])
         return out  # type: ignore[return-value]
