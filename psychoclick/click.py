@@ -37,7 +37,7 @@ class ClickEvents:
     flags: tuple[str, ...]
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _first_run_kernel(mask, start, length):  # pragma: no cover - compiled
     run = 0
     for k in range(start, mask.size):
@@ -114,7 +114,7 @@ def drive_commands(spec: TrialSpec, ev: ClickEvents, n: int, sample_period_s: fl
     return cmd, enable
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _drive_kernel(cmd, enable, k_b, k_l, end, k_inv, ubr, ubi, ulr, uli):  # pragma: no cover
     for k in range(cmd.shape[0]):
         on_b = k_b >= 0 and k_b <= k < end

@@ -81,13 +81,15 @@ def simulate(
     controller_finger: FingerLoad | None = None,
     fidelity: Fidelity = "averaged",
     closed_loop: bool = True,
+    parallel: bool = True,
 ) -> LoopResult:
     """Run the plate under the (d,q) PI controller (or open loop) for a batch of trials.
 
     command: (T, 4) or (n, T, 4) set-points [U_Bd, U_Bq, U_Ld, U_Lq] in m/s (closed loop) or
     voltages in V (open loop). enable: (.., T, 2) drive on/off per mode (default: on when the
     mode's command is non-zero... no: always on). force_n: (.., T) normal force (finger load).
-    drive_frequency_hz: scalar or (n,).
+    drive_frequency_hz: scalar or (n,). parallel: the trials on numba's threads (False: one
+    thread, for a caller that runs several batches at once).
     """
     require(fidelity in FIDELITIES, f"'fidelity' must be one of {FIDELITIES} (got {fidelity!r})")
     cmd = _batch(command, 3, np.float64)
@@ -120,7 +122,7 @@ def simulate(
         closed_loop=closed_loop, decouple=settings.decoupling,
         load_comp=settings.load_compensation, delay=settings.computation_delay,
         anti_windup=settings.anti_windup, carrier=(fidelity == "carrier"),
-        vmax=settings.voltage_limit_v, period=settings.sample_period_s,
+        vmax=settings.voltage_limit_v, period=settings.sample_period_s, parallel=parallel,
     )
     return LoopResult(sample_period_s=settings.sample_period_s, command=cmd, enable=en,
                       force_n=force, u_m_s=u, v_v=v, closed_loop=closed_loop)

@@ -12,6 +12,7 @@ ignores it. ``tests/test_device.py`` holds the conformance check every backend m
 from __future__ import annotations
 
 from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 from typing import Protocol, Self, runtime_checkable
 
@@ -152,6 +153,7 @@ class SimulatedDevice:
     sample_period_s: float = SAMPLE_PERIOD_S
     name: str = "simulated"
     CHUNK = 8
+    THREADS = 2
     _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)
     _closed: bool = field(default=False, repr=False)
 
@@ -192,10 +194,9 @@ class SimulatedDevice:
         groups = {key: sorted(idx, key=lambda i: lengths[i]) for key, idx in groups.items()}
         chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
                   for k in range(0, len(idx), self.CHUNK)]
-        prepared: dict[int, dict] = {}
-        for (settings, fidelity, open_loop), idx in chunks:
-            for i in idx:
-                prepared[i] = self._prepare(specs[i], presses[i], seeds[i])
+        def run_chunk(chunk) -> None:
+            (settings, fidelity, open_loop), idx = chunk
+            prepared = {i: self._prepare(specs[i], presses[i], seeds[i]) for i in idx}
             n_max = max(prepared[i]["n"] for i in idx)
             cmd = np.empty((len(idx), n_max, 4))
             en = np.empty((len(idx), n_max, 2), dtype=bool)
@@ -210,18 +211,29 @@ class SimulatedDevice:
                 cmd[j, n:] = 0.0
                 en[j, n:] = False
                 force[j, n:] = 0.0
-            res = simulate(self.plate, cmd, enable=en, force_n=force,
-                           drive_frequency_hz=np.array([specs[i].drive_frequency_hz for i in idx]),
-                           settings=settings, controller_plate=self.controller_plate,
-                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop)
             drive_hz = np.array([specs[i].drive_frequency_hz for i in idx])
-            mu, lateral, stim = tactile_traces(res.u_m_s, force, drive_hz, self.tactile)
+            res = simulate(self.plate, cmd, enable=en, force_n=force, drive_frequency_hz=drive_hz,
+                           settings=settings, controller_plate=self.controller_plate,
+                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop,
+                           parallel=False)
+            mu, lateral, stim = tactile_traces(res.u_m_s, force, drive_hz, self.tactile,
+                                               parallel=False)
             for j, i in enumerate(idx):
                 n = prepared[i]["n"]
                 # views into the batch arrays: no copy on the hot path
-                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared.pop(i),
+                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared[i],
                                       res.u_m_s[j, :n], res.v_v[j, :n], mu[j, :n],
                                       lateral[j, :n], stim[j, :n])
+
+        # two chunks at a time on two threads: the compiled stages release the GIL, and a
+        # chunk's arrays stay in its core's cache (numba's own threads inside one chunk lost
+        # to cache misses and spinning here). Results do not depend on the order.
+        if len(chunks) > 1 and self.THREADS > 1:
+            with ThreadPoolExecutor(max_workers=self.THREADS) as pool:
+                list(pool.map(run_chunk, chunks))
+        else:
+            for chunk in chunks:
+                run_chunk(chunk)
         return out  # type: ignore[return-value]
 
     def run_features(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],

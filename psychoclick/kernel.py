@@ -299,8 +299,7 @@ _run_mode_jit = nb.njit(cache=True, nogil=True, error_model="numpy",
 
 # error_model="numpy": no zero-division checks on the hot path (no divisor here is ever 0:
 # masses, damping and alpha^2 + dw^2 > 0), identical results otherwise
-@nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
-def _run_batch(
+def _run_batch_py(
     cmd, enable, force, w_drive,
     plate_true, finger, gains, finger_ctrl,
     closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
@@ -326,19 +325,27 @@ def _run_batch(
             )
 
 
+_run_batch = nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")(_run_batch_py)
+#: one thread, for callers that parallelise over chunks themselves (the GIL is released)
+_run_batch_serial = nb.njit(cache=True, nogil=True, error_model="numpy")(_run_batch_py)
+
+
 def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
-              closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period):
+              closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
+              parallel=True):
     """Allocate outputs and run the compiled batch kernel; returns (u, v), each (n, T, 4)."""
     u = np.empty(cmd.shape, dtype=np.float64)
     v = np.empty(cmd.shape, dtype=np.float64)
-    _run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
+    (_run_batch if parallel else _run_batch_serial)(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
                decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v)
     return u, v
 
 
 def run_python(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
-               closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period):
-    """The same computation in the plain Python interpreter (reference and baseline)."""
+               closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
+               parallel=True):
+    """The same computation in the plain Python interpreter (reference and baseline;
+    ``parallel`` is accepted for the same signature and ignored)."""
     u = np.empty(cmd.shape, dtype=np.float64)
     v = np.empty(cmd.shape, dtype=np.float64)
     for i in range(cmd.shape[0]):

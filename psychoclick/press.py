@@ -138,7 +138,7 @@ def _force_value(t, peak, approach, rise, t_hold, t_down, fall):  # pragma: no c
     return peak * f
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _force_kernel(out, k0, period, peak, approach, rise, hold, fall):  # pragma: no cover
     t_hold = approach + rise
     t_down = t_hold + hold

@@ -299,7 +299,7 @@ def trial_streams(seed: int, keys: np.ndarray, n_normals: int = 4
     return z, seeds, u
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _child_normals(seeds, child, counts, offsets, scale, out):  # pragma: no cover - compiled
     st = np.empty(4, dtype=np.uint64)
     words = np.empty(2, dtype=np.uint64)

@@ -75,7 +75,8 @@ class TactileFeatures:
 
 
 def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
-                   model: TactileModel) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+                   model: TactileModel, *, parallel: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(friction coefficient, lateral force, stimulus tangential force) per sample.
 
     u_m_s: (T, 4) or (n, T, 4) [U_Bd, U_Bq, U_Ld, U_Lq]; force_n: (T,) or (n, T), the true
@@ -88,7 +89,7 @@ def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
     mu = np.empty(f.shape)
     lat = np.empty(f.shape)
     stim = np.empty(f.shape)
-    kernel = _tactile_parallel if u.shape[0] > 4 else _tactile_serial
+    kernel = _tactile_parallel if parallel and u.shape[0] > 4 else _tactile_serial
     kernel(u, f, np.ascontiguousarray(w), model.mu0, model.friction_reduction,
                     model.friction_amplitude_m, model.lateral_gain, model.lateral_amplitude_m,
                     model.shear_coefficient, mu, lat, stim)
@@ -131,7 +132,7 @@ _tactile_parallel = nb.njit(cache=True, parallel=True, nogil=True)(_tactile_kern
 _tactile_serial = nb.njit(cache=True, nogil=True)(_tactile_kernel)
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, nogil=True)
 def _change_kernel(stim, k, pre, window):  # pragma: no cover - compiled
     k0 = max(k - pre, 0)
     k1 = min(k + window, stim.size - 1)
