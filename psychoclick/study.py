@@ -12,7 +12,6 @@ a trial's randomness depends only on (seed, participant, trial), never on what r
 
 from __future__ import annotations
 
-import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
@@ -209,6 +208,3 @@ def summary_stats(rates: pd.DataFrame) -> dict[str, dict[str, float]]:
     return {c: {"median": float(rates[c].median()), "std": float(rates[c].std(ddof=1)),
                 "mean": float(rates[c].mean())} for c in rates.columns}
 
-
-def finite(x: float) -> float | None:
-    return x if isinstance(x, float) and math.isfinite(x) else None
