@@ -50,10 +50,14 @@ def fit_parametric(
 ) -> ParametricResult:
     """Fit every (condition, parameter) group of :func:`parametric_trials`, pooled first."""
     data = parametric_trials(trials)
+    # psychoclick names the levels of a constant-stimuli factor "C1@0.05", "C1@0.1", ...:
+    # one psychometric function runs across them, so group by the name before the "@"
+    data = data.assign(condition=data["condition"].astype(str).str.split("@").str[0])
+    groups = list(dict.fromkeys(str(c).split("@")[0] for c in conditions))
     rows: list[dict[str, object]] = []
     panels: list[PsychometricPanel] = []
     notes: list[str] = []
-    for condition in conditions:
+    for condition in groups:
         in_condition = data[data["condition"] == condition]
         for parameter in sorted(in_condition["stimulus_parameter"].unique()):
             group = in_condition[in_condition["stimulus_parameter"] == parameter]

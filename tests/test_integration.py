@@ -74,3 +74,32 @@ def test_report_of_a_real_session(session):
     assert "data:image/svg+xml;base64," in html or "data:image/png;base64," in html
     for attr in ('src="http', "src='http", 'href="http', "url(http", "@import"):
         assert attr not in html
+
+
+PARAMETRIC = """name: cs
+seed: 4
+participants: {count: 2}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+design:
+  repetitions: 6
+  order: fullRandom
+  parametric: {condition: C1, parameter: u_b_m_s, levels: [0.02, 0.05, 0.1, 0.3]}
+"""
+
+
+def test_constant_stimuli_session_gets_one_psychometric_function_per_participant(tmp_path):
+    from analysis.report import main
+
+    f = tmp_path / "cs.yaml"
+    f.write_text(PARAMETRIC)
+    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False)
+    trials = pd.read_csv(s.path / "trials.csv", keep_default_na=False)
+    assert set(trials.condition) == {"C0", "C1@0.02", "C1@0.05", "C1@0.1", "C1@0.3"}
+    assert main([str(s.path)]) == 0
+    fits = pd.read_csv(s.path / "report" / "psychometric.csv")
+    # levels C1@... share one function: pooled + both participants, over all 4 levels
+    assert set(fits.condition) == {"C1"}
+    assert set(fits.participant) == {"pooled", "P01", "P02"}
+    assert (fits.n_levels == 4).all() and (fits[fits.participant == "pooled"].n_trials == 48).all()
