@@ -4,6 +4,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import interrupt_after
 
 from psychoclick.protocol import validate_file
 from psychoclick.session import run_session
@@ -69,14 +70,7 @@ def test_levels_follow_the_answers(protocol, tmp_path):
 
 
 def test_adaptive_resume_equals_uninterrupted(protocol, tmp_path):
-    calls = {"n": 0}
-
-    def stop(i, n):
-        calls["n"] += 1
-        if calls["n"] == 17:
-            raise KeyboardInterrupt
-
-    s = run_session(protocol, out=tmp_path / "a", rerun=False, progress=False, on_trial=stop)
+    s = run_session(protocol, out=tmp_path / "a", rerun=False, progress=False, on_trial=interrupt_after(17))
     assert s.status == "aborted"
     r = run_session(None, resume=s.path, rerun=False, progress=False)
     ref = run_session(protocol, out=tmp_path / "b", rerun=False, progress=False)

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from conftest import interrupt_after
 
 from psychoclick.session import run_session
 
@@ -93,14 +94,7 @@ def test_participant_subset_gives_the_same_people(protocol, tmp_path):
 def test_ctrl_c_aborts_keeps_data_and_resume_completes(protocol, tmp_path):
     from psychoclick.session import run_session as run
 
-    calls = {"n": 0}
-
-    def stop_after_five(i, n):
-        calls["n"] += 1
-        if calls["n"] == 5:
-            raise KeyboardInterrupt
-
-    s = run(protocol, out=tmp_path / "x", rerun=False, progress=False, on_trial=stop_after_five)
+    s = run(protocol, out=tmp_path / "x", rerun=False, progress=False, on_trial=interrupt_after(5))
     assert s.status == "aborted"
     assert json.loads((s.path / "session.json").read_text())["status"] == "aborted"
     assert len(pd.read_csv(s.path / "trials.csv")) == 5
@@ -149,14 +143,7 @@ def test_kill_9_loses_at_most_the_trial_in_flight_and_resume_equals_uninterrupte
 
 
 def test_resume_drops_a_torn_last_line(protocol, tmp_path):
-    calls = {"n": 0}
-
-    def stop(i, n):
-        calls["n"] += 1
-        if calls["n"] == 3:
-            raise KeyboardInterrupt
-
-    s = run_session(protocol, out=tmp_path, rerun=False, progress=False, on_trial=stop)
+    s = run_session(protocol, out=tmp_path, rerun=False, progress=False, on_trial=interrupt_after(3))
     with open(s.path / "trials.csv", "a") as fh:
         fh.write("small-x,P01,99,0,C1,Fal")  # a row cut by kill -9
     r = run_session(None, resume=s.path, rerun=False, progress=False)
