@@ -48,7 +48,7 @@ def study(args: list[str]) -> int:
     """The paper's study: a session of protocols/paper.yaml (with its rerun recording) and
     its statistics report, under sessions/."""
     py = str(ensure_env())
-    return run(py, "-m", "psychoclick.cli", "run", "protocols/paper.yaml", "--report", *args)
+    return run(py, "-m", "psychoclick", "run", "protocols/paper.yaml", "--report", *args)
 
 
 def test(args: list[str]) -> int:

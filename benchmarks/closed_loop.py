@@ -21,11 +21,11 @@ import time
 
 import numpy as np
 
-from psychoclick import kernel
-from psychoclick.closed_loop import simulate
-from psychoclick.controller import ControllerSettings, tune
-from psychoclick.finger import FingerLoad
-from psychoclick.plate import PlateParameters
+from psychoclick.physics import kernel
+from psychoclick.physics.controller import ControllerSettings, tune
+from psychoclick.physics.finger import FingerLoad
+from psychoclick.physics.loop import simulate
+from psychoclick.physics.plate import PlateParameters
 
 PLATE = PlateParameters()
 SETTINGS = ControllerSettings(decoupling=True, load_compensation=True)
@@ -139,7 +139,7 @@ def python_control_single():
 
 def startup_s() -> float:
     code = ("import time; t0 = time.perf_counter(); import numpy as np; "
-            "from psychoclick.closed_loop import simulate; from psychoclick.plate import PlateParameters; "
+            "from psychoclick.physics.loop import simulate; from psychoclick.physics.plate import PlateParameters; "
             "simulate(PlateParameters(), np.zeros((10, 4))); print(time.perf_counter() - t0)")
     subprocess.run([sys.executable, "-c", code], check=True, capture_output=True)  # warm the cache
     out = subprocess.run([sys.executable, "-c", code], check=True, capture_output=True, text=True)

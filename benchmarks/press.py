@@ -14,9 +14,9 @@ import time
 
 import numpy as np
 
-from psychoclick.conditions import PAPER_CONDITIONS, TrialSpec
-from psychoclick.device import SimulatedDevice
-from psychoclick.press import PressModel
+from psychoclick.device.press import PressModel
+from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
 
 TARGET_S = 0.3
 

@@ -1,4 +1,4 @@
-"""Benchmark of `psychoclick.recording.write_recording`: time and .rrd size.
+"""Benchmark of `psychoclick.viewer.recording.write_recording`: time and .rrd size.
 
 Builds a synthetic session in the data-format contract (default: 300 trials of ~1 s at
 10 kHz, ~3M trace rows, 10 participants) and writes its recording. The budget is <= 10 s
@@ -23,7 +23,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter
 
-from psychoclick.recording import RecordingOptions, write_recording
+from psychoclick.viewer.recording import RecordingOptions, write_recording
 
 SAMPLE_RATE_HZ = 10_000.0
 DRIVE_HZ = 34_200.0

@@ -2,7 +2,7 @@
 
 Each replication is the paper's study (10 participants x 10 presentations x C0/C1/C2 = 300
 presses) through the device's feature path and the participant model, then the Table 1
-statistics and the paired C1 vs C2 test (:func:`psychoclick.replicate.replicate`). The
+statistics and the paired C1 vs C2 test (:func:`psychoclick.simulate.replicate.replicate`). The
 total is end to end: worker start-up, simulation, answers, tests.
 
 It also times a subset on one worker (one process, one compiled thread; best of
@@ -36,8 +36,8 @@ def main(argv: list[str] | None = None) -> int:
 
     import numba
 
-    from psychoclick.calibration import paper_study
-    from psychoclick.replicate import replicate
+    from psychoclick.simulate.calibration import paper_study
+    from psychoclick.simulate.replicate import replicate
 
     study = paper_study()
     presses = len(study.participant_ids) * len(study.design.conditions) * study.design.repetitions

@@ -25,7 +25,7 @@ def size_mb(path: Path) -> float:
 
 
 def run(extra: list[str], out: Path) -> tuple[float, Path]:
-    cmd = [sys.executable, "-m", "psychoclick.cli", "run", str(ROOT / "protocols" / "paper.yaml"),
+    cmd = [sys.executable, "-m", "psychoclick.cli.main", "run", str(ROOT / "protocols" / "paper.yaml"),
            "--out", str(out), *extra]
     t0 = time.perf_counter()
     subprocess.run(cmd, check=True, capture_output=True)

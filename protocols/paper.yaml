@@ -7,7 +7,7 @@ seed: 2020
 
 participants:
   count: 10
-  population: paper          # the calibration on Table 1 (psychoclick/data/population_paper.yaml)
+  population: paper          # the calibration on Table 1 (psychoclick/participant/data/population_paper.yaml)
 
 stimulus:                    # shared by every condition unless it overrides a field
   f1_n: 0.4                  # both modes on at f1 (C1)

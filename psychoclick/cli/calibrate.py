@@ -1,0 +1,95 @@
+"""``psychoclick calibrate``: fit the participant population to a target table, or check it."""
+
+from __future__ import annotations
+
+import argparse
+import time
+from pathlib import Path
+
+from psychoclick.participant.model import Population, paper_population, save_population
+from psychoclick.progress import progress_bar
+from psychoclick.simulate.calibration import (
+    PAPER_TABLE,
+    build_bank,
+    fit,
+    load_target,
+    loss,
+    paper_study,
+    quantile_summary,
+    replicate_stats,
+    success_rates,
+    write_json,
+)
+
+
+def _bank(study, n, seed, label, workers):
+    with progress_bar(label, total=n) as advance:
+        return build_bank(study, n, seed, progress=advance, workers=workers)
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    table = load_target(args.target) if args.target else PAPER_TABLE
+    t0 = time.perf_counter()
+    if args.check:
+        pop = paper_population()
+        study = paper_study(population=pop)
+        bank = _bank(study, args.replicates, args.seed, "simulating replications", args.workers)
+        summary = quantile_summary(replicate_stats(success_rates(bank, pop), bank.conditions), table)
+        report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
+                  "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
+        write_json(out / "calibration.json", report)
+        _print(summary)
+        inside = all(q["target"] is None or q["q05"] <= q["target"] <= q["q95"]
+                     for c in summary.values() for q in c.values())
+        print(f"every target within [q05, q95]: {'yes' if inside else 'NO'}; wrote {out / 'calibration.json'}")
+        return 0
+    start = Population()
+    study = paper_study(population=start)
+    fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank", args.workers)
+    before = loss(fit_bank, start, table)
+    pop, after = fit(fit_bank, start, table)
+    # judge the fit on fresh replications, not the ones it was fitted on
+    check_bank = _bank(paper_study(population=pop), args.replicates, args.seed + 1,
+                       "checking on fresh replications", args.workers)
+    summary = quantile_summary(replicate_stats(success_rates(check_bank, pop), check_bank.conditions), table)
+    save_population(pop, out / "population.yaml", header=(
+        f"psychoclick calibrate --replicates {args.replicates} --seed {args.seed}\n"
+        f"fitted to {'the paper Table 1' if not args.target else args.target}; loss {before:.3g} -> {after:.3g}"))
+    write_json(out / "calibration.json", {
+        "replicates": args.replicates, "seed": args.seed, "method": "simulated moments, "
+        "common random numbers, Nelder-Mead", "loss_start": before, "loss_fitted": after,
+        "population": pop.to_dict(), "targets": summary, "elapsed_s": time.perf_counter() - t0})
+    _print(summary)
+    print(f"wrote {out / 'population.yaml'} and {out / 'calibration.json'}")
+    return 0
+
+
+def _print(summary: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    t = Table(title="simulated replications vs target (success %)")
+    for col in ("condition", "statistic", "target", "q05", "q50", "q95", "percentile"):
+        t.add_column(col, justify="right")
+    for c, stats in summary.items():
+        for s, q in stats.items():
+            if q["target"] is None:
+                continue
+            t.add_row(c, s, f"{q['target']:.2f}", f"{q['q05']:.2f}", f"{q['q50']:.2f}",
+                      f"{q['q95']:.2f}", f"{q['percentile']:.0f}")
+    Console().print(t)
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("calibrate", help="fit (or --check) the participant population on Table 1")
+    p.add_argument("--target", help="YAML target table (default: the paper's Table 1)")
+    p.add_argument("--replicates", type=int, default=200)
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--workers", type=int, default=2,
+                   help="processes simulating the replications (default 2)")
+    p.add_argument("--check", action="store_true",
+                   help="do not fit: simulate the default population and compare")
+    p.add_argument("--out", required=True)
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,480 @@
+"""Device backends: what runs a press and reports what happened.
+
+:class:`DeviceBackend` is the contract (a ``typing.Protocol``, like Gymnasium's ``Env``): reset
+with a seed, run one trial from a :class:`~psychoclick.device.trial_spec.TrialSpec`, close; usable
+as a context manager; it returns frozen :class:`TrialResult` objects. The simulated plate
+(:class:`SimulatedDevice`) implements it; a hardware backend would talk to the DSP over USB
+(the paper's laptop sends f1 and the set-points) and report the measured traces. The
+``press`` argument is the simulated finger: a hardware backend measures the real one and
+ignores it. ``tests/test_device.py`` holds the conformance check every backend must pass.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass, field
+from typing import Protocol, Self, runtime_checkable
+
+import numpy as np
+import pandas as pd
+
+from psychoclick.device import click
+from psychoclick.device.press import (
+    PressArrays,
+    PressModel,
+    PressProfile,
+    force_ranges,
+    force_trace,
+    n_samples,
+    read_bounds,
+    sensor_reading,
+)
+from psychoclick.device.tactile import (
+    FEATURE_COLUMNS,
+    WINDOW_S,
+    TactileFeatures,
+    TactileModel,
+    features,
+    tactile_traces,
+    window_features,
+)
+from psychoclick.device.trial_spec import TrialSpec
+from psychoclick.errors import DeviceError
+from psychoclick.physics.controller import SAMPLE_PERIOD_S
+from psychoclick.physics.finger import FingerLoad
+from psychoclick.physics.loop import COMPONENTS, simulate
+from psychoclick.physics.plate import PlateParameters
+from psychoclick.seedtree import child_normals, seed_array
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialEvents:
+    """Event times from the trial start, in s (None when not reached), and flags."""
+
+    t_f1_s: float | None
+    t_f2_s: float | None
+    t_release_s: float | None
+    flags: tuple[str, ...]
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class TrialResult:
+    """One press: traces at the force/control rate, events and tactile features."""
+
+    spec: TrialSpec
+    press: PressProfile
+    seed: int
+    sample_period_s: float
+    force_true_n: np.ndarray
+    force_n: np.ndarray  # as the sensor measured it
+    state: np.ndarray
+    setpoints_m_s: np.ndarray  # (T, 4)
+    u_m_s: np.ndarray  # (T, 4) measured (d,q) velocities
+    v_v: np.ndarray  # (T, 4) applied voltages
+    friction_coefficient: np.ndarray
+    lateral_force_n: np.ndarray
+    events: TrialEvents
+    features: TactileFeatures
+
+    @property
+    def t_s(self) -> np.ndarray:
+        return np.arange(self.force_n.size) * self.sample_period_s
+
+    @property
+    def peak_force_n(self) -> float:
+        return float(self.force_true_n.max())
+
+    def to_pandas(self) -> pd.DataFrame:
+        """The traces with the columns of docs/data-format.md."""
+        data = {"t_s": self.t_s, "force_n": self.force_n, "state": self.state}
+        for j, c in enumerate(COMPONENTS):
+            data[f"ref_{c}_m_s"] = self.setpoints_m_s[:, j]
+        for j, c in enumerate(COMPONENTS):
+            data[f"u_{c}_m_s"] = self.u_m_s[:, j]
+        for j, c in enumerate(COMPONENTS):
+            data[f"v_{c}_v"] = self.v_v[:, j]
+        data["friction_coefficient"] = self.friction_coefficient
+        data["lateral_force_n"] = self.lateral_force_n
+        return pd.DataFrame(data)
+
+    def equals(self, other: TrialResult) -> bool:
+        """Bitwise equality of every trace, event and feature."""
+        arrays = ("force_true_n", "force_n", "state", "setpoints_m_s", "u_m_s", "v_v",
+                  "friction_coefficient", "lateral_force_n")
+        return (self.spec == other.spec and self.events == other.events
+                and self.features == other.features and self.seed == other.seed
+                and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays))
+
+
+@dataclass(frozen=True, kw_only=True)
+class FeatureResult:
+    """What a participant model needs from a press, without the traces."""
+
+    spec: TrialSpec
+    seed: int
+    events: TrialEvents
+    features: TactileFeatures
+    peak_force_n: float
+
+
+@runtime_checkable
+class DeviceBackend(Protocol):
+    """The contract of a device (simulated or hardware)."""
+
+    name: str
+
+    def reset(self, *, seed: int | None = None) -> None: ...
+
+    def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None
+                  ) -> TrialResult: ...
+
+    def close(self) -> None: ...
+
+    def __enter__(self) -> Self: ...
+
+    def __exit__(self, *exc) -> None: ...
+
+
+@dataclass(kw_only=True)
+class SimulatedDevice:
+    """The paper's plate, controller, force sensor and DSP logic, simulated.
+
+    plate: the true plate; controller_plate: what the controller was tuned on (default the
+    same); finger: the finger's load on the plate; press_model: its sensor_noise_n is the
+    force sensor's noise.
+    """
+
+    plate: PlateParameters = field(default_factory=PlateParameters)
+    controller_plate: PlateParameters | None = None
+    finger: FingerLoad = field(default_factory=FingerLoad)
+    tactile: TactileModel = field(default_factory=TactileModel)
+    press_model: PressModel = field(default_factory=PressModel)
+    sample_period_s: float = SAMPLE_PERIOD_S
+    name: str = "simulated"
+    CHUNK = 8
+    THREADS = 2
+    _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)
+    _closed: bool = field(default=False, repr=False)
+
+    def reset(self, *, seed: int | None = None) -> None:
+        self._rng = np.random.default_rng(seed)
+        self._closed = False
+
+    def close(self) -> None:
+        self._closed = True
+
+    def __enter__(self) -> Self:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+    def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None
+                  ) -> TrialResult:
+        return self.run_batch([spec], [press], [seed])[0]
+
+    def run_batch(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],
+                  seeds: Sequence[int | None]) -> list[TrialResult]:
+        """Many trials in one kernel call per controller setting; identical to one at a time
+        (the kernel is causal and per-trial, so padding the shorter trials changes nothing)."""
+        if self._closed:
+            raise DeviceError("the device is closed: call reset() before running trials")
+        if not (len(specs) == len(presses) == len(seeds)):
+            raise DeviceError(f"run_batch needs as many presses and seeds as specs (got "
+                              f"{len(specs)}, {len(presses)}, {len(seeds)})")
+        seeds = [int(self._rng.integers(2**63)) if s is None else int(s) for s in seeds]
+        out: list[TrialResult | None] = [None] * len(specs)
+        groups: dict[tuple, list[int]] = {}
+        for i, s in enumerate(specs):
+            groups.setdefault((s.controller, s.fidelity, s.open_loop), []).append(i)
+        # trials of similar length share a chunk (little padding), and each chunk is prepared
+        # just before it runs: its arrays are still in cache when the kernels read them
+        lengths = [n_samples(p, self.sample_period_s) for p in presses]
+        groups = {key: sorted(idx, key=lambda i: lengths[i]) for key, idx in groups.items()}
+        chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
+                  for k in range(0, len(idx), self.CHUNK)]
+        def run_chunk(chunk) -> None:
+            (settings, fidelity, open_loop), idx = chunk
+            prepared = {i: self._prepare(specs[i], presses[i], seeds[i]) for i in idx}
+            n_max = max(prepared[i]["n"] for i in idx)
+            cmd = np.empty((len(idx), n_max, 4))
+            en = np.empty((len(idx), n_max, 2), dtype=bool)
+            force = np.empty((len(idx), n_max))
+            for j, i in enumerate(idx):
+                p = prepared[i]
+                n = p["n"]
+                cmd[j, :n] = p["drive"]
+                en[j, :n] = p["enable"]
+                force[j, :n] = p["force_true"]
+                # padding after a shorter trial: drive off, no force (changes nothing before it)
+                cmd[j, n:] = 0.0
+                en[j, n:] = False
+                force[j, n:] = 0.0
+            drive_hz = np.array([specs[i].drive_frequency_hz for i in idx])
+            res = simulate(self.plate, cmd, enable=en, force_n=force, drive_frequency_hz=drive_hz,
+                           settings=settings, controller_plate=self.controller_plate,
+                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop,
+                           parallel=False)
+            mu, lateral, stim = tactile_traces(res.u_m_s, force, drive_hz, self.tactile,
+                                               parallel=False)
+            for j, i in enumerate(idx):
+                n = prepared[i]["n"]
+                # views into the batch arrays: no copy on the hot path
+                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared[i],
+                                      res.u_m_s[j, :n], res.v_v[j, :n], mu[j, :n],
+                                      lateral[j, :n], stim[j, :n])
+
+        # two chunks at a time on two threads: the compiled stages release the GIL, and a
+        # chunk's arrays stay in its core's cache (numba's own threads inside one chunk lost
+        # to cache misses and spinning here). Results do not depend on the order.
+        if len(chunks) > 1 and self.THREADS > 1:
+            with ThreadPoolExecutor(max_workers=self.THREADS) as pool:
+                list(pool.map(run_chunk, chunks))
+        else:
+            for chunk in chunks:
+                run_chunk(chunk)
+        return out  # type: ignore[return-value]
+
+    def run_features(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],
+                     seeds: Sequence[int]) -> list[FeatureResult]:
+        """Events and features of many presses, simulating only what the features need.
+
+        Identical to ``run_batch`` (tested) but much cheaper: the sensor is read until just
+        past f2 and around the release only (:class:`~psychoclick.device.press.SensorNoise`; exact
+        but for events that need an 8-sd noise excursion, probability < 1e-15 a trial), and
+        the plate is simulated from the first drive sample, before which it is exactly at
+        rest, to 10 ms after f2 (:func:`~psychoclick.device.tactile.feature_end`). The carrier
+        fidelity's absolute carrier phase then differs, which changes its lock-in output by
+        ~1e-4 relative; the averaged fidelity is exactly time-invariant. The work is done
+        on arrays by :meth:`feature_arrays`.
+        """
+        if len(presses) != len(specs) or len(seeds) != len(specs):
+            raise DeviceError(f"run_features needs as many presses and seeds as specs (got "
+                              f"{len(specs)}, {len(presses)}, {len(seeds)})")
+        table: dict[TrialSpec, int] = {}
+        index = np.array([table.setdefault(s, len(table)) for s in specs], dtype=np.int64)
+        fa = self.feature_arrays(list(table), index, PressArrays.from_profiles(presses),
+                                 np.array([int(s) for s in seeds], dtype=object))
+        events = [self._events(click.ClickEvents(
+            k_f1=None if a < 0 else int(a), k_f2=None if b < 0 else int(b),
+            k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))))
+            for a, b, c, f in zip(fa.k_f1, fa.k_f2, fa.k_release, fa.flags, strict=True)]
+        return [FeatureResult(spec=spec, seed=int(seed), events=ev,
+                              features=fa.features_of(j, self.sample_period_s),
+                              peak_force_n=float(press.peak_force_n))
+                for j, (spec, press, seed, ev) in enumerate(zip(specs, presses, seeds, events,
+                                                                strict=True))]
+
+    def feature_arrays(self, specs: Sequence[TrialSpec], spec_index: np.ndarray,
+                       presses: PressArrays, seeds: np.ndarray) -> FeatureArrays:
+        """:meth:`run_features` on arrays: trial j runs ``specs[spec_index[j]]`` with press j
+        and device seed ``seeds[j]`` (0 <= seed < 2^64). Every stage is a compiled loop over
+        the trials (press bounds, sensor noise, click logic, drive windows, tactile features);
+        the plate runs in batches of trials of similar length through
+        :func:`~psychoclick.physics.loop.simulate`, as :meth:`run_batch` runs it."""
+        if self._closed:
+            raise DeviceError("the device is closed: call reset() before running trials")
+        period = self.sample_period_s
+        noise = self.press_model.sensor_noise_n
+        si = np.asarray(spec_index, dtype=np.int64)
+        try:
+            seeds = seed_array(seeds)
+        except ValueError as exc:
+            raise DeviceError(str(exc)) from exc
+        if not (len(si) == len(presses) == len(seeds)):
+            raise DeviceError(f"feature_arrays needs as many presses and seeds as trials (got "
+                              f"{len(si)}, {len(presses)}, {len(seeds)})")
+        n_trials = len(si)
+        sp = _spec_table(specs, self, period)
+        f1, f2, rel = sp["f1"][si], sp["f2"][si], sp["release"][si]
+        bounds = read_bounds(presses, f2, rel, noise, click.DEBOUNCE_SAMPLES, period)
+        n_all, k_rise, k_low, k_need, k_stop = bounds.T
+        # the sensor read over the rise (segment 0) and the low fall (segment 2) only
+        rows = np.arange(n_trials)
+        off_rise = _offsets(k_need)
+        off_low = off_rise[-1] + k_need[-1] + _offsets(k_stop) if n_trials else off_rise
+        meas = np.empty(int(k_need.sum() + k_stop.sum()))
+        child_normals(seeds, 0, k_need, off_rise, noise, meas)
+        child_normals(seeds, 2, k_stop, off_low, noise, meas)
+        force_ranges(presses, np.r_[rows, rows], np.r_[np.zeros_like(k_low), k_low],
+                     np.r_[k_need, k_stop], np.r_[off_rise, off_low], meas, period, add=True)
+        ev = click.detect_events_batch(meas, off_rise, k_need, f1_n=f1, f2_n=f2, release_n=rel)
+        k_rel = click.find_release_batch(meas, off_low, k_stop, rel)
+        k_f1, k_f2, flags = ev[:, 0].copy(), ev[:, 1].copy(), np.zeros(n_trials, dtype=np.int64)
+        k_release = np.where(k_rel >= 0, k_rel + k_low, -1)
+        redo = np.flatnonzero((k_f2 < 0) | (k_rel < 0))
+        if redo.size:
+            # f2 not reached in the rise (or no release found): the whole press, as in run_batch
+            ev_full = self._full_press_events(presses, redo, seeds, bounds, f1, f2, rel)
+            k_f1[redo], k_f2[redo], k_release[redo], flags[redo] = ev_full.T
+        window = int(round(WINDOW_S / period))
+        last = np.where(k_f2 >= 0, k_f2, np.where(k_f1 >= 0, k_f1, 0))
+        n = np.minimum(last + window + 1, n_all)
+        win = click.drive_windows(k_f1, k_f2, k_release, n, sp["b_on"][si], sp["l_on"][si],
+                                  sp["inv_at"][si], sp["inv_delay"][si])
+        start = win[:, 4]
+        feats = np.empty((n_trials, len(FEATURE_COLUMNS)))
+        hz = sp["hz"][si]
+        idle = np.flatnonzero(start >= n)
+        if idle.size:  # nothing driven: the plate stays at rest, no stimulus
+            feats[idle] = window_features(np.zeros((idle.size, 1, 4)), np.zeros((idle.size, 1)),
+                                          hz[idle], n[idle], n[idle], k_f1[idle], k_f2[idle],
+                                          period, self.tactile)
+        driven = np.flatnonzero(start < n)
+        group = sp["group"][si[driven]]
+        for g in np.unique(group):
+            settings, fidelity, open_loop = sp["groups"][g]
+            for rows_b in _buckets(driven[group == g], n - start):
+                m, w = rows_b.size, int((n[rows_b] - start[rows_b]).max())
+                cmd = np.zeros((m, w, 4))
+                en = np.zeros((m, w, 2), dtype=bool)
+                click.fill_drive(win[rows_b], start[rows_b], n[rows_b],
+                                 sp["drive_open" if open_loop else "drive"][si[rows_b]], cmd, en)
+                f_win = np.zeros((m, w))
+                force_ranges(presses, rows_b, start[rows_b], n[rows_b] - start[rows_b],
+                             np.arange(m) * w, f_win.reshape(-1), period)
+                res = simulate(self.plate, cmd, enable=en, force_n=f_win,
+                               drive_frequency_hz=hz[rows_b], settings=settings,
+                               controller_plate=self.controller_plate, finger=self.finger,
+                               fidelity=fidelity, closed_loop=not open_loop)
+                feats[rows_b] = window_features(res.u_m_s, f_win, hz[rows_b], start[rows_b],
+                                                n[rows_b], k_f1[rows_b], k_f2[rows_b], period,
+                                                self.tactile)
+        return FeatureArrays(k_f1=k_f1, k_f2=k_f2, k_release=k_release, flags=flags,
+                             features=feats)
+
+    def _full_press_events(self, presses, rows, seeds, bounds, f1, f2, rel) -> np.ndarray:
+        """detect_events on the whole sensor trace of the presses ``rows`` (the three noise
+        segments in full, :func:`~psychoclick.device.press.sensor_reading`)."""
+        n_all, k_rise, k_low = bounds[rows, 0], bounds[rows, 1], bounds[rows, 2]
+        off = _offsets(n_all)
+        meas = np.empty(int(n_all.sum()))
+        noise = self.press_model.sensor_noise_n
+        for s, (a, b) in enumerate(((0, k_rise), (k_rise, k_low), (k_low, n_all))):
+            child_normals(seeds[rows], s, b - a, off + a, noise, meas)
+        force_ranges(presses, rows, np.zeros_like(n_all), n_all, off, meas,
+                     self.sample_period_s, add=True)
+        return click.detect_events_batch(meas, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
+                                         release_n=rel[rows])
+
+    def _events(self, ev: click.ClickEvents) -> TrialEvents:
+        def t(k):
+            return None if k is None else k * self.sample_period_s
+
+        return TrialEvents(t_f1_s=t(ev.k_f1), t_f2_s=t(ev.k_f2), t_release_s=t(ev.k_release),
+                           flags=ev.flags)
+
+    def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int) -> dict:
+        f_true = force_trace(press, sample_period_s=self.sample_period_s)
+        f_meas = sensor_reading(f_true, press, self.press_model.sensor_noise_n, seed,
+                                spec.release_n, self.sample_period_s)
+        ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n, release_n=spec.release_n)
+        cmd, enable = click.drive_commands(spec, ev, f_true.size, self.sample_period_s)
+        drive = cmd
+        if spec.open_loop:
+            drive = self._open_loop_voltages(spec, cmd)
+        return {"n": f_true.size, "force_true": f_true, "force_meas": f_meas, "events": ev,
+                "setpoints": cmd, "drive": drive, "enable": enable}
+
+    def _open_loop_voltages(self, spec: TrialSpec, cmd: np.ndarray) -> np.ndarray:
+        """The voltages the (nominal, unloaded) plate needs for the set-points: V = U/steady."""
+        nominal = self.controller_plate or self.plate
+        v = np.zeros_like(cmd)
+        for m, mode in enumerate(nominal.modes):
+            per_volt = mode.steady_velocity(1.0, spec.drive_frequency_hz)
+            vv = (cmd[:, 2 * m] + 1j * cmd[:, 2 * m + 1]) / per_volt
+            v[:, 2 * m], v[:, 2 * m + 1] = vv.real, vv.imag
+        return v
+
+    def _finish(self, spec, press, seed, p, u, v, mu, lateral, stim) -> TrialResult:
+        ev: click.ClickEvents = p["events"]
+        feats = features(mu, stim, ev.k_f1, ev.k_f2, self.sample_period_s, self.tactile)
+        return TrialResult(
+            spec=spec, press=press, seed=seed, sample_period_s=self.sample_period_s,
+            force_true_n=p["force_true"], force_n=p["force_meas"],
+            state=click.state_trace(ev, p["n"]), setpoints_m_s=p["setpoints"], u_m_s=u, v_v=v,
+            friction_coefficient=mu, lateral_force_n=lateral,
+            events=self._events(ev),
+            features=feats,
+        )
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class FeatureArrays:
+    """Events (sample indices, -1 for None; flags as :data:`click.FLAG_BITS`) and tactile
+    features ((N, 6), :data:`~psychoclick.device.tactile.FEATURE_COLUMNS`) of many presses."""
+
+    k_f1: np.ndarray
+    k_f2: np.ndarray
+    k_release: np.ndarray
+    flags: np.ndarray
+    features: np.ndarray
+
+    def column(self, name: str) -> np.ndarray:
+        return self.features[:, FEATURE_COLUMNS.index(name)]
+
+    def features_of(self, j: int, sample_period_s: float) -> TactileFeatures:
+        k2 = int(self.k_f2[j])
+        return TactileFeatures(**{c: float(v) for c, v in zip(FEATURE_COLUMNS, self.features[j],
+                                                              strict=True)},
+                               t_stimulus_s=None if k2 < 0 else k2 * sample_period_s)
+
+
+def _offsets(counts: np.ndarray) -> np.ndarray:
+    out = np.zeros(len(counts), dtype=np.int64)
+    np.cumsum(counts[:-1], out=out[1:])
+    return out
+
+
+#: a batch of the plate kernel holds trials whose lengths are within this ratio (padding
+#: costs kernel steps), and at most this many trials
+_BUCKET_RATIO = 1.25
+_BUCKET_SIZE = 256
+
+
+def _buckets(rows: np.ndarray, widths: np.ndarray) -> list[np.ndarray]:
+    """``rows`` in batches of similar width (geometric bins of ratio 1.25). The result does
+    not depend on the batching: the kernel is per trial."""
+    if rows.size == 0:
+        return []
+    rows = rows[np.argsort(widths[rows], kind="stable")]
+    bins = np.floor(np.log(widths[rows]) / np.log(_BUCKET_RATIO)).astype(np.int64)
+    cuts = np.flatnonzero(np.diff(bins)) + 1
+    out = []
+    for part in np.split(rows, cuts):
+        out += [part[i:i + _BUCKET_SIZE] for i in range(0, part.size, _BUCKET_SIZE)]
+    return out
+
+
+def _spec_table(specs: Sequence[TrialSpec], device: SimulatedDevice, period: float) -> dict:
+    """Per distinct spec, the numbers the compiled stages need (click.drive_commands'
+    set-points, and the open-loop voltages of :meth:`SimulatedDevice._open_loop_voltages`)."""
+    codes = click.THRESHOLD_CODES
+    groups: dict[tuple, int] = {}
+    t: dict[str, list] = {k: [] for k in ("f1", "f2", "release", "b_on", "l_on", "inv_at",
+                                          "inv_delay", "hz", "group", "drive", "drive_open")}
+    for spec in specs:
+        cond = spec.condition
+        t["f1"].append(spec.f1_n)
+        t["f2"].append(spec.f2_n)
+        t["release"].append(spec.release_n)
+        t["b_on"].append(codes[cond.bending_on])
+        t["l_on"].append(codes[cond.longitudinal_on])
+        t["inv_at"].append(codes[cond.invert_bending_at])
+        t["inv_delay"].append(int(round(spec.inversion_delay_s / period)))
+        t["hz"].append(spec.drive_frequency_hz)
+        t["group"].append(groups.setdefault((spec.controller, spec.fidelity, spec.open_loop),
+                                            len(groups)))
+        ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
+        # the rows drive_commands writes: U_B, then U_B * -1 after the inversion
+        rows = np.array([[ub.real, ub.imag, ul.real, ul.imag],
+                         [ub.real * -1.0, ub.imag * -1.0, ul.real, ul.imag]])
+        volts = device._open_loop_voltages(spec, rows)
+        for key, r in (("drive", rows), ("drive_open", volts)):
+            t[key].append([r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[0, 2], r[0, 3], 0.0, 0.0])
+    out = {k: np.array(v, dtype=np.float64 if k in ("f1", "f2", "release", "hz", "drive",
+                                                      "drive_open") else np.int64)
+           for k, v in t.items()}
+    out["groups"] = list(groups)
+    return out

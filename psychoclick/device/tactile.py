@@ -1,0 +1,270 @@
+"""What the fingertip receives: friction and lateral force from the simulated vibration.
+
+Models and constants (paper-notes section 5; all estimates, ours, unless marked):
+
+* Squeeze-film friction reduction against the normal (bending) peak-to-peak displacement
+  A = 2 |U_B| / w:  mu(A) = mu0 (1 - R (1 - exp(-A / A_c))), R = 0.8, A_c = 1 um, mu0 = 1.0
+  (shape after Biet et al. 2007 and Wiertlewski et al., PNAS 2016).
+* Elliptical motion pushes the pulp sideways (paper section 1; Fig. 1):
+  F_lat = k mu0 F_N e s(A), with the ellipse factor e = 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2),
+  which is +1 for the paper's quadrature at equal amplitudes, -1 after the inversion, and 0
+  for a standing wave (one mode alone, or the modes in phase); s(A) = 1 - exp(-A / A_s),
+  A_s = 0.3 um, makes the push grow with the normal motion that drives it and saturate
+  once the pulp is lifted off each cycle. The push is delivered while in contact, so its
+  scale is the dry friction mu0 F_N, not the squeeze-film average mu(A) F_N (which would
+  make a larger ellipse push less: the intermittent contact that lowers mean friction is the
+  same one that transmits the push, Vezzoli et al. 2017, Ghenna et al. 2017); k = 0.08.
+  0.3 m/s on both modes at 0.7 N gives 56 mN, so the reversal is a ~110 mN step, within
+  what comparable devices produce (UltraShiver up to 400 mN, eShiver +-300 mN).
+* Pressing stores shear in the pulp, c_s F_N with c_s = 0.05; when friction drops, the
+  part above the new friction is released: F_rel = c_s F_N (1 - mu/mu0). This is the only
+  tangential event of bending alone (C2): a friction drop that releases the stored shear.
+
+The stimulus part of the tangential force is F_t = F_lat + F_rel (the stored shear that just
+follows the press is no stimulus). Per trial, :func:`features` measures its change at f2:
+the size (largest |F_t(t) - F_t(t_f2 - 1 ms)| within 10 ms after f2), the 10-90 % duration of
+that change, its rate, the friction drop at f2 and the largest one up to 10 ms after f2,
+and the change at f1. Nothing later than 10 ms after f2 enters a feature.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass
+
+import numba as nb
+import numpy as np
+
+from psychoclick.errors import require
+
+PRE_S = 1e-3
+WINDOW_S = 10e-3
+
+
+@dataclass(frozen=True, kw_only=True)
+class TactileModel:
+    mu0: float = 1.0
+    friction_reduction: float = 0.8
+    friction_amplitude_m: float = 1e-6
+    lateral_gain: float = 0.08
+    lateral_amplitude_m: float = 0.3e-6
+    shear_coefficient: float = 0.05
+
+    def __post_init__(self) -> None:
+        require(self.mu0 > 0, f"'mu0' must be > 0 (got mu0={self.mu0})")
+        require(0 <= self.friction_reduction <= 1,
+                f"'friction_reduction' must be in [0, 1] (got friction_reduction={self.friction_reduction})")
+        for f in ("friction_amplitude_m", "lateral_amplitude_m"):
+            require(getattr(self, f) > 0, f"'{f}' must be > 0 (got {f}={getattr(self, f)})")
+
+
+@dataclass(frozen=True, kw_only=True)
+class TactileFeatures:
+    """What a participant model may use. Forces in N, times in s from the trial start."""
+
+    lateral_step_n: float
+    lateral_step_duration_s: float
+    lateral_step_rate_n_s: float
+    friction_drop: float
+    max_friction_drop: float
+    onset_step_n: float
+    t_stimulus_s: float | None
+
+    def to_dict(self) -> dict[str, float]:
+        return asdict(self)
+
+
+def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
+                   model: TactileModel, *, parallel: bool = True
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """(friction coefficient, lateral force, stimulus tangential force) per sample.
+
+    u_m_s: (T, 4) or (n, T, 4) [U_Bd, U_Bq, U_Ld, U_Lq]; force_n: (T,) or (n, T), the true
+    normal force; drive_frequency_hz: scalar or (n,).
+    """
+    single = u_m_s.ndim == 2
+    u = np.ascontiguousarray(u_m_s[None] if single else u_m_s, dtype=np.float64)
+    f = np.ascontiguousarray(force_n[None] if single else force_n, dtype=np.float64)
+    w = 2 * math.pi * np.broadcast_to(np.asarray(drive_frequency_hz, dtype=float), (u.shape[0],))
+    mu = np.empty(f.shape)
+    lat = np.empty(f.shape)
+    stim = np.empty(f.shape)
+    kernel = _tactile_parallel if parallel and u.shape[0] > 4 else _tactile_serial
+    kernel(u, f, np.ascontiguousarray(w), model.mu0, model.friction_reduction,
+                    model.friction_amplitude_m, model.lateral_gain, model.lateral_amplitude_m,
+                    model.shear_coefficient, mu, lat, stim)
+    return (mu[0], lat[0], stim[0]) if single else (mu, lat, stim)
+
+
+@nb.njit(cache=True, inline="always")
+def _tactile_sample(ubd, ubq, uld, ulq, fk, w, mu0, red, a_c, k_lat, a_s, c_s
+                    ):  # pragma: no cover - compiled; checked against the formulas in tests
+    """(mu, lateral force, stimulus) of one sample (module docstring); the one formula of
+    :func:`tactile_traces` and :func:`window_features`."""
+    ub2 = ubd * ubd + ubq * ubq
+    if ub2 == 0.0:
+        # no normal motion: full friction, no push, nothing released
+        return mu0, 0.0, 0.0
+    amp_pp = 2.0 * math.sqrt(ub2) / w
+    e_c = math.exp(-amp_pp / a_c)
+    e_s = e_c if a_c == a_s else math.exp(-amp_pp / a_s)
+    mu = mu0 * (1.0 - red * (1.0 - e_c))
+    power = ub2 + uld * uld + ulq * ulq
+    # 2 Im(conj(U_L) U_B) / (|U_L|^2 + |U_B|^2); power >= ub2 > 0
+    ellipse = 2.0 * (uld * ubq - ulq * ubd) / power
+    fn = fk if fk > 0.0 else 0.0
+    lat = k_lat * mu0 * fn * ellipse * (1.0 - e_s)
+    return mu, lat, lat + c_s * fn * (1.0 - mu / mu0)
+
+
+def _tactile_kernel(u, f, w, mu0, red, a_c, k_lat, a_s, c_s, mu_out, lat_out, stim_out
+                    ):  # pragma: no cover - compiled
+    n, steps = f.shape
+    for i in nb.prange(n):
+        for k in range(steps):
+            mu_out[i, k], lat_out[i, k], stim_out[i, k] = _tactile_sample(
+                u[i, k, 0], u[i, k, 1], u[i, k, 2], u[i, k, 3], f[i, k], w[i], mu0, red, a_c,
+                k_lat, a_s, c_s)
+
+
+# threads pay off on batches only; one trial runs serially (prange is range there)
+_tactile_parallel = nb.njit(cache=True, parallel=True, nogil=True)(_tactile_kernel)
+_tactile_serial = nb.njit(cache=True, nogil=True)(_tactile_kernel)
+
+
+@nb.njit(cache=True, nogil=True)
+def _change_kernel(stim, k, pre, window):  # pragma: no cover - compiled
+    k0 = max(k - pre, 0)
+    k1 = min(k + window, stim.size - 1)
+    base = stim[k0]
+    best = 0.0
+    i_best = -1
+    for j in range(k, k1 + 1):
+        d = abs(stim[j] - base)
+        if d > best:
+            best = d
+            i_best = j
+    if i_best < 0 or best < 1e-12:
+        return best if i_best >= 0 else 0.0, 0, max(i_best, k)
+    i10 = -1
+    i90 = -1
+    for j in range(k, i_best + 1):
+        r = abs(stim[j] - base) / best
+        if i10 < 0 and r >= 0.1:
+            i10 = j
+        if r >= 0.9:
+            i90 = j
+            break
+    return best, i90 - i10, i_best
+
+
+def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float, float, int]:
+    """(size, 10-90 % duration, index of the largest change) of the change after sample k:
+    the largest |stim(t) - stim(t_k - 1 ms)| within 10 ms after k, and the time from 10 % to
+    90 % of it."""
+    if k is None or k >= stim.size:
+        return 0.0, 0.0, -1
+    size, n_dur, i = _change_kernel(np.ascontiguousarray(stim), int(k),
+                                    int(round(PRE_S / period_s)), int(round(WINDOW_S / period_s)))
+    return float(size), n_dur * period_s, int(i)
+
+
+def feature_end(k_f1: int | None, k_f2: int | None, period_s: float) -> int:
+    """Last sample the features look at: 10 ms after f2 (or after f1 if f2 never came)."""
+    last = k_f2 if k_f2 is not None else (k_f1 if k_f1 is not None else 0)
+    return last + int(round(WINDOW_S / period_s))
+
+
+def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | None,
+             period_s: float, model: TactileModel) -> TactileFeatures:
+    """The per-trial features. They look no further than :func:`feature_end`, so a
+    simulation that stops there gives the same features (``SimulatedDevice.run_features``)."""
+    size, dur, _ = _change_at(stim, k_f2, period_s)
+    onset, _, _ = _change_at(stim, k_f1, period_s)
+    if k_f2 is not None:
+        k0 = max(k_f2 - int(round(PRE_S / period_s)), 0)
+        k1 = min(k_f2 + int(round(WINDOW_S / period_s)), mu.size - 1)
+        fdrop = float(1 - mu[k0:k1 + 1].min() / mu[k0])
+    else:
+        fdrop = 0.0
+    k_end = min(feature_end(k_f1, k_f2, period_s), mu.size - 1)
+    return TactileFeatures(
+        lateral_step_n=size,
+        lateral_step_duration_s=dur,
+        lateral_step_rate_n_s=size / dur if dur > 0 else (size / period_s if size > 0 else 0.0),
+        friction_drop=max(fdrop, 0.0),
+        max_friction_drop=float(1 - mu[: k_end + 1].min() / model.mu0),
+        onset_step_n=onset,
+        t_stimulus_s=None if k_f2 is None else k_f2 * period_s,
+    )
+
+
+#: columns of :func:`window_features`' output (the float fields of TactileFeatures)
+FEATURE_COLUMNS = ("lateral_step_n", "lateral_step_duration_s", "lateral_step_rate_n_s",
+                   "friction_drop", "max_friction_drop", "onset_step_n")
+
+
+@nb.njit(cache=True)
+def _window_features_kernel(u, force, w, starts, ns, k_f1, k_f2, period, pre, window, mu0, red,
+                            a_c, k_lat, a_s, c_s, out):  # pragma: no cover - compiled
+    n_max = 1
+    for j in range(ns.size):
+        n_max = max(n_max, ns[j])
+    mu = np.empty(n_max)
+    stim = np.empty(n_max)
+    for j in range(ns.size):
+        n = ns[j]
+        start = starts[j]
+        # before the first drive sample the plate is at rest: mu = mu0, no stimulus
+        for k in range(start):
+            mu[k] = mu0
+            stim[k] = 0.0
+        for k in range(start, n):
+            r = k - start
+            mu[k], _, stim[k] = _tactile_sample(u[j, r, 0], u[j, r, 1], u[j, r, 2], u[j, r, 3],
+                                                force[j, r], w[j], mu0, red, a_c, k_lat, a_s, c_s)
+        s = stim[:n]
+        m = mu[:n]
+        # features(): the change at f2 and at f1 (_change_at), the friction drops
+        size = 0.0
+        dur = 0.0
+        if k_f2[j] >= 0 and k_f2[j] < n:
+            size, n_dur, _ = _change_kernel(s, k_f2[j], pre, window)
+            dur = n_dur * period
+        onset = 0.0
+        if k_f1[j] >= 0 and k_f1[j] < n:
+            onset, _, _ = _change_kernel(s, k_f1[j], pre, window)
+        fdrop = 0.0
+        if k_f2[j] >= 0:
+            k0 = max(k_f2[j] - pre, 0)
+            k1 = min(k_f2[j] + window, n - 1)
+            fdrop = 1 - m[k0:k1 + 1].min() / m[k0]
+        last = k_f2[j] if k_f2[j] >= 0 else (k_f1[j] if k_f1[j] >= 0 else 0)
+        k_end = min(last + window, n - 1)
+        out[j, 0] = size
+        out[j, 1] = dur
+        out[j, 2] = size / dur if dur > 0 else (size / period if size > 0 else 0.0)
+        out[j, 3] = 0.0 if 0.0 > fdrop else fdrop  # Python's max(fdrop, 0.0)
+        out[j, 4] = 1 - m[:k_end + 1].min() / mu0
+        out[j, 5] = onset
+
+
+def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: np.ndarray,
+                    starts: np.ndarray, ns: np.ndarray, k_f1: np.ndarray, k_f2: np.ndarray,
+                    period_s: float, model: TactileModel) -> np.ndarray:
+    """:func:`features` of presses simulated from sample ``starts[j]`` to ``ns[j]``: u_m_s
+    (N, W, 4) and force_n (N, W) hold samples start ... n - 1 (the plate is at rest before
+    start), k_f1/k_f2 are -1 for None. Returns (N, 6) in :data:`FEATURE_COLUMNS` order, the
+    numbers :func:`tactile_traces` then :func:`features` give on the whole trace."""
+    out = np.empty((len(ns), len(FEATURE_COLUMNS)))
+    w = 2 * math.pi * np.asarray(drive_frequency_hz, dtype=np.float64)
+    _window_features_kernel(np.ascontiguousarray(u_m_s, dtype=np.float64),
+                            np.ascontiguousarray(force_n, dtype=np.float64),
+                            np.ascontiguousarray(w), *(np.ascontiguousarray(a, dtype=np.int64)
+                                                       for a in (starts, ns, k_f1, k_f2)),
+                            float(period_s), int(round(PRE_S / period_s)),
+                            int(round(WINDOW_S / period_s)), model.mu0,
+                            model.friction_reduction, model.friction_amplitude_m,
+                            model.lateral_gain, model.lateral_amplitude_m,
+                            model.shear_coefficient, out)
+    return out

@@ -1,0 +1,210 @@
+"""A study as data, and its simulation: participants x planned trials x device x answers.
+
+This is the pure core the session runner, ``replicate`` and ``calibrate`` share. Every
+random number comes from one seed through a fixed tree of ``SeedSequence`` spawn keys, so
+a trial's randomness depends only on (seed, participant, trial), never on what ran before:
+
+* ``(0, i)``: participant i's parameters and typical press (i = position in the study's
+  participant list, so a subset run gives the same people);
+* ``(1, i)``: participant i's trial order;
+* ``(2, i, t)``: trial t of participant i: its press, the sensor-noise seed, the answer.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field
+
+import numpy as np
+import pandas as pd
+
+from psychoclick.device.press import PressArrays, PressProfile
+from psychoclick.device.simulated import FeatureResult, SimulatedDevice, TrialResult
+from psychoclick.device.trial_spec import TrialSpec
+from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
+from psychoclick.participant.model import Participant, Population
+from psychoclick.seedtree import keys_array, trial_streams
+
+SEED_BITS = 2**63
+
+
+@dataclass(frozen=True, kw_only=True)
+class Study:
+    """What a protocol resolves to."""
+
+    name: str
+    conditions: Mapping[str, TrialSpec]
+    design: DesignSettings
+    participant_ids: tuple[str, ...]
+    population: Population
+    seed: int
+    #: for parametric designs: the varied parameter and each condition's level
+    stimulus_parameter: str | None = None
+    stimulus_levels: Mapping[str, float] = field(default_factory=dict)
+    #: an adaptive design (psychoclick.experiment.adaptive_trials.AdaptiveDesign) or None
+    adaptive: object | None = None
+
+    def participant_index(self, pid: str) -> int:
+        return self.participant_ids.index(pid)
+
+
+@dataclass(frozen=True, kw_only=True)
+class TrialDraw:
+    """The random inputs of one trial (seed-tree node (2, i, t))."""
+
+    planned: PlannedTrial
+    spec: TrialSpec
+    press: PressProfile
+    device_seed: int
+    answer_u: float
+
+
+def participants(study: Study, ids: Sequence[str] | None = None) -> list[Participant]:
+    """The participants ``ids`` (default: all), each from its node (0, i)."""
+    ids = list(ids or study.participant_ids)
+    return study.population.draw(ids, [np.random.SeedSequence(study.seed, spawn_key=(0, i))
+                                       for i in map(study.participant_index, ids)])
+
+
+@dataclass(frozen=True, kw_only=True, eq=False)
+class DrawArrays:
+    """The random inputs of many trials as arrays, one row per trial: the batch form of
+    :class:`TrialDraw` (same numbers), in the order of :func:`trial_draws` participant by
+    participant."""
+
+    person: np.ndarray  # index into the participant list drawn for
+    planned: tuple[PlannedTrial, ...]
+    condition: np.ndarray  # index into the study's conditions, in their order
+    is_practice: np.ndarray
+    presses: PressArrays
+    device_seed: np.ndarray  # int64, in [0, 2^63)
+    answer_u: np.ndarray
+
+    def __len__(self) -> int:
+        return self.person.size
+
+
+def participant_normals(study: Study, ids: Sequence[str] | None = None) -> np.ndarray:
+    """(P, 4) the standard normals that make each participant (the first four draws of node
+    (0, i), :meth:`Population.draw`), without building the participants."""
+    idx = [study.participant_index(pid) for pid in (ids or study.participant_ids)]
+    z, _, _ = trial_streams(study.seed, keys_array([(0, i) for i in idx]))
+    return z
+
+
+def draw_arrays(study: Study, people: Sequence[Participant]) -> DrawArrays:
+    """Every trial of ``people``: the plan from node (1, i), then press, device seed and
+    answer uniform from node (2, i, t), drawn for all trials at once by
+    :func:`psychoclick.seedtree.trial_streams` (numpy's own algorithms, compiled)."""
+    names = list(study.conditions)
+    person, planned, keys = [], [], []
+    for j, p in enumerate(people):
+        i = study.participant_index(p.id)
+        order_rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, i)))
+        for pt in plan(study.design, order_rng):
+            person.append(j)
+            planned.append(pt)
+            keys.append((2, i, pt.trial_index))
+    z, device_seed, answer_u = trial_streams(study.seed, keys_array(keys))
+    person_arr = np.array(person, dtype=np.int64)
+    typical = np.array([(p.press.peak_force_n, p.press.press_rate_n_s, p.press.hold_s,
+                         p.press.release_rate_n_s) for p in people], dtype=np.float64
+                       ).reshape(-1, 4)[person_arr]
+    m = study.population.press
+    # PressModel.press, element-wise: typical * exp(within sigma * z)
+    presses = PressArrays(
+        peak_force_n=typical[:, 0] * np.exp(m.peak_force_within_sigma * z[:, 0]),
+        press_rate_n_s=typical[:, 1] * np.exp(m.press_rate_within_sigma * z[:, 1]),
+        hold_s=typical[:, 2] * np.exp(m.hold_within_sigma * z[:, 2]),
+        release_rate_n_s=typical[:, 3] * np.exp(m.release_rate_within_sigma * z[:, 3]))
+    return DrawArrays(person=person_arr, planned=tuple(planned),
+                      condition=np.array([names.index(pt.condition) for pt in planned],
+                                         dtype=np.int64),
+                      is_practice=np.array([pt.is_practice for pt in planned], dtype=bool),
+                      presses=presses, device_seed=device_seed, answer_u=answer_u)
+
+
+def trial_draws(study: Study, participant: Participant) -> list[TrialDraw]:
+    """The trials of one participant: node (1, i) orders them, node (2, i, t) draws trial
+    t's press (``rng.standard_normal(4)`` around the typical press), device seed
+    (``rng.integers(2**63)``) and answer uniform (``rng.random()``), in that order."""
+    d = draw_arrays(study, [participant])
+    return [TrialDraw(planned=pt, spec=study.conditions[pt.condition], press=d.presses.profile(j),
+                      device_seed=int(d.device_seed[j]), answer_u=float(d.answer_u[j]))
+            for j, pt in enumerate(d.planned)]
+
+
+def _num(x):
+    return "" if x is None else x
+
+
+def trial_row(study: Study, participant: Participant, draw: TrialDraw,
+              result: TrialResult | FeatureResult, response: bool, p: float | None,
+              session: str, *, level: float | None = None, procedure: str = "") -> dict:
+    """One row of trials.csv (docs/data-format.md)."""
+    spec, ev, f = draw.spec, result.events, result.features
+    catch = spec.condition.catch
+    row = {
+        "session": session,
+        "participant": participant.id,
+        "trial_index": draw.planned.trial_index,
+        "block": draw.planned.block,
+        "condition": draw.planned.condition,
+        "is_practice": draw.planned.is_practice,
+        "is_catch": catch,
+        "response": "yes" if response else "no",
+        "correct": (not response) if catch else response,
+        "stimulus_parameter": study.stimulus_parameter or "",
+        "stimulus_level": _num(level if level is not None
+                               else study.stimulus_levels.get(draw.planned.condition)),
+        "procedure": procedure,
+        "f1_n": spec.f1_n,
+        "f2_n": spec.f2_n,
+        "u_b_m_s": spec.u_b_m_s,
+        "u_l_m_s": spec.u_l_m_s,
+        "ellipse_phase_deg": spec.ellipse_phase_deg,
+        "drive_frequency_hz": spec.drive_frequency_hz,
+        "t_f1_s": _num(ev.t_f1_s),
+        "t_f2_s": _num(ev.t_f2_s),
+        "t_release_s": _num(ev.t_release_s),
+        "flags": ";".join(ev.flags),
+        "peak_force_n": result.peak_force_n,
+    }
+    for k, v in f.to_dict().items():
+        row[k] = _num(v)
+    row["stimulus_n"] = participant.stimulus(f)
+    row["p_yes"] = "" if p is None else p
+    row["seed"] = draw.device_seed
+    return row
+
+
+def answer(participant: Participant, draw: TrialDraw, result) -> tuple[bool, float]:
+    p = participant.p_yes(result.features)
+    return draw.answer_u < p, p
+
+
+def simulate_study(study: Study, device: SimulatedDevice, *, session: str = "") -> pd.DataFrame:
+    """All participants' trials through the feature path (no traces), answered by the
+    participant model. Identical rows to a session run with the same seed (tested)."""
+    people = participants(study)
+    draws = [(p, d) for p in people for d in trial_draws(study, p)]
+    results = device.run_features([d.spec for _, d in draws], [d.press for _, d in draws],
+                                  [d.device_seed for _, d in draws])
+    rows = []
+    for (person, d), r in zip(draws, results, strict=True):
+        yes, p = answer(person, d, r)
+        rows.append(trial_row(study, person, d, r, yes, p, session))
+    return pd.DataFrame(rows)
+
+
+def success_table(trials: pd.DataFrame) -> pd.DataFrame:
+    """Per participant x condition success rate (%) of the analysed (non-practice) trials."""
+    t = trials[~trials["is_practice"].astype(bool)]
+    return (t.groupby(["participant", "condition"])["correct"].mean() * 100).unstack("condition")
+
+
+def summary_stats(rates: pd.DataFrame) -> dict[str, dict[str, float]]:
+    """Median, sample std (ddof=1, the paper's convention) and mean per condition."""
+    return {c: {"median": float(rates[c].median()), "std": float(rates[c].std(ddof=1)),
+                "mean": float(rates[c].mean())} for c in rates.columns}
+

@@ -1,0 +1,154 @@
+"""The session data format: file names, the columns of ``trials.csv`` and ``traces.parquet``
+with their types and units, and the reference statistics. One definition, read by every
+writer and reader in psychoclick (runner, store, recording, replay, replications);
+``analysis/`` reads the same facts from the files. ``docs/data-format.md`` documents it and
+is tested against it (tests/session/test_format.py).
+
+Pure data: importing this module costs nothing (no numpy, no pandas).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+# ------------------------------------------------------------------ files of a session
+
+PROTOCOL_FILE = "protocol.yaml"
+"""The resolved protocol (every default applied, population inlined): what the session runs."""
+SESSION_FILE = "session.json"
+"""Seed, protocol sha256, versions, platform, times, status."""
+TRIALS_FILE = "trials.csv"
+"""One row per trial, appended and fsync'ed as each trial ends."""
+TRACE_PARTS_DIR = "traces"
+"""One Arrow file per trial while the session runs."""
+TRACES_FILE = "traces.parquet"
+"""The merged 10 kHz traces of a complete session."""
+RECORDING_FILE = "recording.rrd"
+"""The rerun recording."""
+PLATE_FILE = "plate.yaml"
+"""A copy of the protocol's plate file, when it names one."""
+
+Kind = Literal["str", "int", "float", "bool"]
+
+
+@dataclass(frozen=True, kw_only=True)
+class Column:
+    """One column: its name, type, unit ("" if none) and meaning."""
+
+    name: str
+    kind: Kind
+    unit: str = ""
+    meaning: str = ""
+
+
+def _c(name: str, kind: Kind, unit: str = "", meaning: str = "") -> Column:
+    return Column(name=name, kind=kind, unit=unit, meaning=meaning)
+
+
+# ----------------------------------------------------------------------- trials.csv
+
+#: the tactile features of a trial (psychoclick.device.tactile.TactileFeatures), in order
+FEATURE_COLUMNS: tuple[Column, ...] = (
+    _c("lateral_step_n", "float", "N", "tangential-force change at f2 (the click's size)"),
+    _c("lateral_step_duration_s", "float", "s", "10-90 % duration of that change"),
+    _c("lateral_step_rate_n_s", "float", "N/s", "its mean rate"),
+    _c("friction_drop", "float", "", "friction reduction at f2 (fraction of mu0)"),
+    _c("max_friction_drop", "float", "", "largest friction reduction of the press"),
+    _c("onset_step_n", "float", "N", "tangential-force change at f1 (switch-on)"),
+    _c("t_stimulus_s", "float", "s", "time of the change at f2 from the trial start"),
+)
+
+TRIAL_COLUMNS: tuple[Column, ...] = (
+    _c("session", "str", "", "session directory name"),
+    _c("participant", "str", "", "participant id (e.g. P01)"),
+    _c("trial_index", "int", "", "0-based index within the participant's run (practice included)"),
+    _c("block", "int", "", "repetition block (practice = -1)"),
+    _c("condition", "str", "", "condition name (C0, C1, C2, user-defined; C1@0.1 for a level)"),
+    _c("is_practice", "bool", "", "recorded but not analysed"),
+    _c("is_catch", "bool", "", "catch trial: the correct answer is no (C0 in the paper)"),
+    _c("response", "str", "", "yes / no"),
+    _c("correct", "bool", "", "response == (no if is_catch else yes)"),
+    _c("stimulus_parameter", "str", "", "the trial parameter a design varies (e.g. u_b_m_s), else empty"),
+    _c("stimulus_level", "float", "", "its value for this trial, in its unit, else empty"),
+    _c("procedure", "str", "", "adaptive designs: the staircase or QUEST that chose the level, else empty"),
+    _c("f1_n", "float", "N", "switch-on threshold f1"),
+    _c("f2_n", "float", "N", "inversion threshold f2"),
+    _c("u_b_m_s", "float", "m/s", "bending set-point amplitude"),
+    _c("u_l_m_s", "float", "m/s", "longitudinal set-point amplitude"),
+    _c("ellipse_phase_deg", "float", "deg", "phase of U_B ahead of U_L"),
+    _c("drive_frequency_hz", "float", "Hz", "drive frequency"),
+    _c("t_f1_s", "float", "s", "time f1 was crossed, from the trial start (empty if never)"),
+    _c("t_f2_s", "float", "s", "time f2 was crossed (empty if never)"),
+    _c("t_release_s", "float", "s", "time of the release (empty if never)"),
+    _c("flags", "str", "", "';'-separated flags: no_f1, no_f2, no_release; empty if none"),
+    _c("peak_force_n", "float", "N", "peak normal force of the press"),
+    *FEATURE_COLUMNS,
+    _c("stimulus_n", "float", "N", "the participant model's effective stimulus"),
+    _c("p_yes", "float", "", "the participant model's P(yes) (empty for a human)"),
+    _c("seed", "int", "", "the trial's device seed (entropy of its SeedSequence)"),
+    _c("wall_time_utc", "str", "", "wall-clock time the row was written; drop wall_* columns "
+                                   "for deterministic comparisons"),
+)
+
+TRIAL_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRIAL_COLUMNS)
+#: columns that depend on the wall clock, not on the seed
+WALL_CLOCK_PREFIX = "wall_"
+
+
+def trial_column(name: str) -> Column:
+    """The column ``name`` of trials.csv (KeyError if it is none)."""
+    return _BY_NAME[name]
+
+
+def columns_of_kind(kind: Kind) -> frozenset[str]:
+    """The trials.csv columns of one type."""
+    return frozenset(c.name for c in TRIAL_COLUMNS if c.kind == kind)
+
+
+_BY_NAME = {c.name: c for c in TRIAL_COLUMNS}
+
+TRUE_TEXT = "True"
+FALSE_TEXT = "False"
+"""How trials.csv writes booleans."""
+
+# ------------------------------------------------------------------- traces.parquet
+
+#: the (d,q) components of the two modes, in the order of every 4-vector (paper eq. 5)
+COMPONENTS: tuple[str, ...] = ("bd", "bq", "ld", "lq")
+
+SETPOINT_COLUMNS: tuple[str, ...] = tuple(f"ref_{c}_m_s" for c in COMPONENTS)
+VELOCITY_COLUMNS: tuple[str, ...] = tuple(f"u_{c}_m_s" for c in COMPONENTS)
+VOLTAGE_COLUMNS: tuple[str, ...] = tuple(f"v_{c}_v" for c in COMPONENTS)
+
+#: float32 columns of a trace, in order
+TRACE_FLOATS: tuple[str, ...] = ("force_n", *SETPOINT_COLUMNS, *VELOCITY_COLUMNS,
+                                 *VOLTAGE_COLUMNS, "friction_coefficient", "lateral_force_n")
+
+TRACE_COLUMNS: tuple[Column, ...] = (
+    _c("participant", "str", "", "participant id"),
+    _c("trial_index", "int", "", "the trial's index (a row of trials.csv)"),
+    _c("t_s", "float", "s", "time from the trial start"),
+    _c("state", "int", "", "0 idle, 1 on after f1, 2 after f2, 3 released"),
+    _c("force_n", "float", "N", "measured normal force"),
+    *(_c(n, "float", "m/s", f"set-point of U_{c[0].upper()}{c[1]}") for n, c in zip(SETPOINT_COLUMNS, COMPONENTS, strict=True)),
+    *(_c(n, "float", "m/s", f"measured U_{c[0].upper()}{c[1]}") for n, c in zip(VELOCITY_COLUMNS, COMPONENTS, strict=True)),
+    *(_c(n, "float", "V", f"voltage V_{c[0].upper()}{c[1]}") for n, c in zip(VOLTAGE_COLUMNS, COMPONENTS, strict=True)),
+    _c("friction_coefficient", "float", "", "the finger's friction coefficient"),
+    _c("lateral_force_n", "float", "N", "tangential force on the finger"),
+)
+TRACE_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRACE_COLUMNS)
+
+#: the stored window of a trial's trace: from this long before f1 to this long after the release
+TRACE_BEFORE_S = 0.02
+TRACE_AFTER_S = 0.05
+
+# --------------------------------------------------------------- the reference table
+
+#: statistics a protocol's ``reference`` block may give per condition (the Table 1 columns)
+REFERENCE_STATISTICS: tuple[str, ...] = ("n_participants", "median_pct", "std_pct", "mean_pct",
+                                         "q1_pct", "q3_pct", "min_pct", "max_pct")
+
+# --------------------------------------------------------------------------- status
+
+SESSION_STATUSES: tuple[str, ...] = ("running", "complete", "aborted")

@@ -1,0 +1,276 @@
+"""Calibrating the participant population on a target table (the paper's Table 1).
+
+The simulated study is the real one: presses through the device's feature path, answers
+from the participant model (:func:`psychoclick.experiment.study.simulate_study` gives the same rows),
+computed on arrays for whole replications (:func:`psychoclick.experiment.study.draw_arrays`,
+:meth:`psychoclick.device.simulated.SimulatedDevice.feature_arrays`) and on several processes.
+What the fit may change are the population's psychometric parameters; the physics (the
+tactile features of each press) does not depend on them. So a *bank* of R replications is
+simulated once (features, the standard normals that make each participant, the uniforms
+that make each answer) and every candidate population is evaluated on the same bank
+(common random numbers): the simulated moments are then smooth in the parameters and the
+fit is a deterministic Nelder-Mead on them (method of simulated moments).
+
+Loss: for each target statistic (median, std and mean of the participants' success rates
+per condition, as in Table 1), (mean over replications - target) / max(sd over
+replications, 2 points), squared and summed. It puts the target at the centre of the
+simulated distribution, which is what the acceptance (target within [q05, q95]) asks.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import multiprocessing
+from collections.abc import Mapping
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import yaml
+from scipy.optimize import minimize
+from scipy.special import betaincinv, ndtr
+
+from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
+from psychoclick.errors import ParameterError, require
+from psychoclick.experiment.design import DesignSettings
+from psychoclick.experiment.study import Study, draw_arrays, participant_normals, participants
+from psychoclick.participant.model import Population, paper_population
+
+#: The paper's Table 1 (success %, 10 participants x 10 presentations) and the text's 95 %.
+PAPER_TABLE = {
+    "C2": {"median": 30.0, "std": 19.11},
+    "C1": {"median": 100.0, "std": 8.49, "mean": 95.0},
+    "C0": {"median": 100.0, "std": 6.32},
+}
+STATS = ("median", "std", "mean")
+
+
+def paper_study(seed: int = 0, population: Population | None = None, *,
+                practice: bool = False) -> Study:
+    """The paper's study: 10 participants x 10 x (C0, C1, C2), randomised in blocks.
+    Replications leave out the practice trials: they are not analysed."""
+    return Study(
+        name="paper",
+        conditions={k: TrialSpec(condition=v) for k, v in PAPER_CONDITIONS.items()},
+        design=DesignSettings(conditions=("C0", "C1", "C2"), repetitions=10, order="random",
+                              practice=("C1", "C2", "C0") if practice else ()),
+        participant_ids=tuple(f"P{i:02d}" for i in range(1, 11)),
+        population=population or paper_population(),
+        seed=seed,
+    )
+
+
+def replicate_seed(seed: int, r: int) -> int:
+    """The seed of replication r: independent streams for every (seed, r)."""
+    return int(np.random.SeedSequence([seed, r]).generate_state(2, np.uint64)[0] >> np.uint64(1))
+
+
+@dataclass(frozen=True, kw_only=True)
+class Bank:
+    """R replications x P participants x K trials of physics and randomness."""
+
+    conditions: tuple[str, ...]
+    z: np.ndarray  # (R, P, 4) the normals that make each participant
+    stim_n: np.ndarray  # (R, P, K) effective stimulus size
+    u: np.ndarray  # (R, P, K) answer uniforms
+    cond: np.ndarray  # (R, P, K) condition index
+    catch: np.ndarray  # (n_conditions,) bool
+    analysed: np.ndarray  # (R, P, K) bool (not practice)
+
+
+def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice | None = None,
+               *, progress=None, start: int = 0, workers: int = 1,
+               chunk_size: int | None = None) -> Bank:
+    """Simulate the physics of ``replicates`` replications (r = start, start + 1, ...).
+
+    Replication r is the study with seed :func:`replicate_seed` (seed, r), whatever else runs,
+    so the bank does not depend on ``workers`` or ``chunk_size``: with workers > 1, chunks
+    of replications are built in that many processes (``concurrent.futures``, forkserver
+    start: a calling script needs the ``if __name__ == "__main__":`` guard) and joined in
+    order. ``progress(n)`` is called as replications complete."""
+    require(replicates >= 0, f"'replicates' must be >= 0 (got replicates={replicates})")
+    require(workers >= 1, f"'workers' must be >= 1 (got workers={workers})")
+    if workers == 1 or replicates <= 1:
+        return _build_chunk(study, start, replicates, seed, device, progress)
+    if chunk_size is None:
+        chunk_size = min(max(math.ceil(replicates / (4 * workers)), 1), 25)
+    chunks = [(r, min(chunk_size, start + replicates - r))
+              for r in range(start, start + replicates, chunk_size)]
+    ctx = multiprocessing.get_context("forkserver")
+    # workers fork from a server that has imported psychoclick once (no effect if the
+    # server already runs; the workers then import it themselves)
+    ctx.set_forkserver_preload(["psychoclick.simulate.calibration"])
+    banks: dict[int, Bank] = {}
+    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
+                             initializer=_init_worker) as pool:
+        futures = {pool.submit(_build_chunk, study, r, n, seed, device): (r, n) for r, n in chunks}
+        for fut in as_completed(futures):
+            r, n = futures[fut]
+            banks[r] = fut.result()
+            if progress:
+                progress(n)
+    return concat_banks([banks[r] for r, _ in chunks])
+
+
+def _init_worker() -> None:
+    # one compiled thread per process: the processes already use the cores
+    import numba
+
+    numba.set_num_threads(1)
+
+
+def _build_chunk(study: Study, start: int, count: int, seed: int,
+                 device: SimulatedDevice | None = None, progress=None) -> Bank:
+    device = device or SimulatedDevice()
+    device.reset(seed=seed)
+    names = tuple(study.conditions)
+    specs = [study.conditions[c] for c in names]
+    tau = study.population.integration_time_s
+    zs, stims, us, conds, analysed = [], [], [], [], []
+    for r in range(start, start + count):
+        st = replace(study, seed=replicate_seed(seed, r))
+        people = participants(st)
+        d = draw_arrays(st, people)
+        fa = device.feature_arrays(specs, d.condition, d.presses, d.device_seed)
+        shape = (len(people), len(d) // max(len(people), 1))
+        # Participant.stimulus, element-wise
+        s = fa.column("lateral_step_n") / (1 + fa.column("lateral_step_duration_s") / tau)
+        zs.append(participant_normals(st))
+        stims.append(s.reshape(shape))
+        us.append(d.answer_u.reshape(shape))
+        conds.append(d.condition.reshape(shape))
+        analysed.append(~d.is_practice.reshape(shape))
+        if progress:
+            progress(1)
+    n_p = len(study.participant_ids)
+
+    def stack(parts, dtype):
+        return (np.array(parts, dtype=dtype) if parts
+                else np.zeros((0, n_p, 0), dtype=dtype))
+
+    return Bank(conditions=names, z=np.array(zs).reshape(count, n_p, 4),
+                stim_n=stack(stims, np.float64), u=stack(us, np.float64),
+                cond=stack(conds, np.int64), analysed=stack(analysed, bool),
+                catch=np.array([study.conditions[c].condition.catch for c in names]))
+
+
+def concat_banks(banks: list[Bank]) -> Bank:
+    """Replications of several banks of the same study, in order."""
+    first = banks[0]
+    return Bank(conditions=first.conditions, catch=first.catch,
+                **{k: np.concatenate([getattr(b, k) for b in banks])
+                   for k in ("z", "stim_n", "u", "cond", "analysed")})
+
+
+def answers(bank: Bank, pop: Population) -> tuple[np.ndarray, np.ndarray]:
+    """(P(yes), yes) per trial, (R, P, K), for population ``pop`` on the bank: the
+    arithmetic of :meth:`Participant.p_yes` and the answer ``u < p``."""
+    z = bank.z
+    thr = pop.threshold_median_n * np.exp(pop.threshold_log_sd * z[..., 0])
+    wid = pop.width_median * np.exp(pop.width_log_sd * z[..., 1])
+    fa = betaincinv(pop.false_alarm_mean * pop.false_alarm_concentration,
+                    (1 - pop.false_alarm_mean) * pop.false_alarm_concentration, ndtr(z[..., 2]))
+    la = betaincinv(pop.lapse_mean * pop.lapse_concentration,
+                    (1 - pop.lapse_mean) * pop.lapse_concentration, ndtr(z[..., 3]))
+    s = bank.stim_n
+    with np.errstate(divide="ignore"):
+        zz = (np.log(np.where(s > 0, s, 1.0)) - np.log(thr)[..., None]) / wid[..., None]
+    p = fa[..., None] + (1 - fa - la)[..., None] * np.where(s > 0, ndtr(zz), 0.0)
+    return p, bank.u < p
+
+
+def success_rates(bank: Bank, pop: Population) -> np.ndarray:
+    """(R, P, n_conditions) success rates in %, for population ``pop`` on the bank: "yes"
+    on the stimulus conditions, "no" on the catch ones, over the analysed trials."""
+    _, yes = answers(bank, pop)
+    correct = np.where(bank.catch[bank.cond], ~yes, yes)
+    out = np.empty(bank.z.shape[:2] + (len(bank.conditions),))
+    for c in range(len(bank.conditions)):
+        m = (bank.cond == c) & bank.analysed
+        out[..., c] = 100.0 * (correct & m).sum(-1) / np.maximum(m.sum(-1), 1)
+    return out
+
+
+def replicate_stats(rates: np.ndarray, conditions: tuple[str, ...]) -> dict[str, dict[str, np.ndarray]]:
+    """Per condition, the (R,) arrays of median, std (ddof=1) and mean across participants."""
+    return {c: {"median": np.median(rates[..., j], axis=1),
+                "std": np.std(rates[..., j], axis=1, ddof=1),
+                "mean": np.mean(rates[..., j], axis=1)} for j, c in enumerate(conditions)}
+
+
+def percentile_of(values: np.ndarray, target: float) -> float:
+    """Mid-rank percentile of ``target`` among ``values`` (ties count half)."""
+    below = np.mean(values < target)
+    equal = np.mean(values == target)
+    return float(100 * (below + 0.5 * equal))
+
+
+def quantile_summary(stats: dict, table: Mapping) -> dict:
+    out = {}
+    for c, targets in table.items():
+        out[c] = {}
+        for s in STATS:
+            v = stats[c][s]
+            entry = {"q05": float(np.quantile(v, 0.05)), "q50": float(np.quantile(v, 0.5)),
+                     "q95": float(np.quantile(v, 0.95))}
+            if s in targets:
+                entry = {"target": float(targets[s]), **entry,
+                         "percentile": percentile_of(v, targets[s])}
+            else:
+                entry = {"target": None, **entry, "percentile": None}
+            out[c][s] = entry
+    return out
+
+
+_FIT = ("threshold_median_n", "threshold_log_sd", "width_median", "false_alarm_mean", "lapse_mean")
+
+
+def _to_x(pop: Population) -> np.ndarray:
+    logit = lambda p: np.log(p / (1 - p))  # noqa: E731
+    return np.array([np.log(pop.threshold_median_n), np.log(pop.threshold_log_sd),
+                     np.log(pop.width_median), logit(pop.false_alarm_mean), logit(pop.lapse_mean)])
+
+
+def _from_x(x: np.ndarray, base: Population) -> Population:
+    sig = lambda v: 1 / (1 + np.exp(-v))  # noqa: E731
+    return replace(base, threshold_median_n=float(np.exp(x[0])), threshold_log_sd=float(np.exp(x[1])),
+                   width_median=float(np.exp(x[2])), false_alarm_mean=float(min(sig(x[3]), 0.49)),
+                   lapse_mean=float(min(sig(x[4]), 0.49)))
+
+
+def loss(bank: Bank, pop: Population, table: Mapping) -> float:
+    st = replicate_stats(success_rates(bank, pop), bank.conditions)
+    total = 0.0
+    for c, targets in table.items():
+        for s, target in targets.items():
+            v = st[c][s]
+            total += ((v.mean() - target) / max(v.std(), 2.0)) ** 2
+    return float(total)
+
+
+def fit(bank: Bank, start: Population, table: Mapping, *, maxiter: int = 400) -> tuple[Population, float]:
+    res = minimize(lambda x: loss(bank, _from_x(x, start), table), _to_x(start),
+                   method="Nelder-Mead", options={"maxiter": maxiter, "xatol": 1e-3, "fatol": 1e-3})
+    return _from_x(res.x, start), float(res.fun)
+
+
+def load_target(path: str | Path) -> dict:
+    """A target table: ``{C2: {median: 30, std: 19.11}, C1: {...}, ...}`` (YAML)."""
+    path = Path(path)
+    try:
+        data = yaml.safe_load(path.read_text())
+    except (OSError, yaml.YAMLError) as exc:
+        raise ParameterError(f"{path}: cannot read the target table ({exc})") from exc
+    if not isinstance(data, dict) or not data:
+        raise ParameterError(f"{path}: a target table maps conditions to {{median, std, mean}}")
+    for c, v in data.items():
+        if not isinstance(v, dict) or not set(v) <= set(STATS) or not v:
+            raise ParameterError(f"{path}: condition {c!r} must map some of {STATS} to numbers (got {v!r})")
+    return {str(c): {k: float(x) for k, x in v.items()} for c, v in data.items()}
+
+
+def write_json(path: Path, obj) -> None:
+    path.write_text(json.dumps(obj, indent=2) + "\n")

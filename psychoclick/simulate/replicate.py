@@ -1,0 +1,258 @@
+"""``psychoclick replicate``: many independent replications of a study, and the power of its test.
+
+Replication r runs the whole study again with seed :func:`~psychoclick.simulate.calibration.replicate_seed`
+(seed, r): K new participants drawn from the study's population, each pressing through the
+real device feature path (:meth:`~psychoclick.device.simulated.SimulatedDevice.feature_arrays`, the
+numbers of a full session) and answering by the participant model. Per replication it
+reports what Table 1 reports, the median, sample std (ddof=1) and mean success rate (%) of
+each condition across participants, and the p-value of the paired test of the first two
+non-catch conditions on the participants' success rates (C1 vs C2 for the paper; Wilcoxon
+signed-rank, :func:`analysis.stats.paired_success_test`). The summary gives each statistic's
+5/50/95 % quantiles and mean over replications, the percentile of the protocol's reference
+value among them, and the power of the test at alpha = 0.05 (the fraction of replications
+with p < 0.05).
+
+Replications are independent given their seeds, so they run in chunks on
+``workers`` processes (:func:`~psychoclick.simulate.calibration.build_bank`) and the table does not
+depend on the number of workers or the chunking. The workers start from a fresh server
+process ("forkserver"), not by forking the caller (unsafe once numba's OpenMP threads have
+run), so a script that calls :func:`replicate` with workers > 1 needs the usual
+``if __name__ == "__main__":`` guard.
+
+On a cluster the same command maps the chunks over the cluster's workers instead of local
+processes: with Dask, ``client = dask.distributed.Client(address)``, then
+``futures = client.map(lambda c: calibration.build_bank(study, c[1], seed, start=c[0]),
+chunks)`` and ``calibration.concat_banks(client.gather(futures))``; with Ray, wrap
+``build_bank`` in ``ray.remote`` and ``ray.get`` the chunks' results in order. Because
+replication r only ever uses ``replicate_seed(seed, r)``, the concatenated bank, hence
+``replicates.csv`` and ``summary.json``, are the ones the local run writes.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from psychoclick.errors import ParameterError, require
+from psychoclick.experiment.study import Study
+from psychoclick.progress import progress_bar
+from psychoclick.simulate.calibration import (
+    STATS,
+    build_bank,
+    percentile_of,
+    replicate_seed,
+    replicate_stats,
+    success_rates,
+)
+
+ALPHA = 0.05
+TEST_METHOD = "Wilcoxon signed-rank on the participants' success rates (exact, paired)"
+
+
+def paired_test(rates_a: np.ndarray, rates_b: np.ndarray) -> float:
+    """p-value of the paired test of two conditions (one rate per participant)."""
+    from analysis.stats import paired_success_test
+
+    return float(paired_success_test(np.asarray(rates_a, float), np.asarray(rates_b, float)))
+
+
+@dataclass(frozen=True, kw_only=True)
+class ReplicationResult:
+    """``table``: one row per replication (the columns of replicates.csv); ``summary``: the
+    content of summary.json."""
+
+    table: pd.DataFrame
+    summary: dict
+
+    def write(self, out: str | Path) -> tuple[Path, Path]:
+        out = Path(out)
+        out.mkdir(parents=True, exist_ok=True)
+        csv, js = out / "replicates.csv", out / "summary.json"
+        self.table.to_csv(csv, index=False)
+        js.write_text(json.dumps(self.summary, indent=2) + "\n")
+        return csv, js
+
+
+def tested_pair(study: Study) -> tuple[str, str] | None:
+    """The conditions the replication tests: the first two non-catch ones, in study order."""
+    names = [c for c, spec in study.conditions.items() if not spec.condition.catch]
+    return (names[0], names[1]) if len(names) >= 2 else None
+
+
+def with_participants(study: Study, k: int) -> Study:
+    """The study with K participants: its own first, then new ids (every participant is
+    drawn from its position in the list, so the ids only name them)."""
+    ids = list(study.participant_ids[:k])
+    j = 1
+    while len(ids) < k:
+        pid = f"R{j:03d}"
+        if pid not in ids:
+            ids.append(pid)
+        j += 1
+    return replace(study, participant_ids=tuple(ids))
+
+
+def column(condition: str, stat: str) -> str:
+    return f"{condition}_{stat}_pct"
+
+
+def replicate(study: Study, replicates: int, seed: int, *, participants: int | None = None,
+              workers: int = 2, progress=None, reference: dict | None = None
+              ) -> ReplicationResult:
+    """``replicates`` replications of ``study`` from ``seed`` with ``participants`` new
+    participants each (default: the study's count), on ``workers`` processes.
+
+    ``progress(n)`` is called as replications complete; ``reference`` is a table
+    ``{condition: {median_pct, std_pct, mean_pct}}`` (any subset) whose values the summary
+    places among the replications."""
+    require(replicates >= 1, f"'replicates' must be >= 1 (got replicates={replicates})")
+    k = len(study.participant_ids) if participants is None else participants
+    require(k >= 2, f"'participants' must be >= 2 (got participants={k})")
+    require(workers >= 1, f"'workers' must be >= 1 (got workers={workers})")
+    if study.adaptive is not None:
+        raise ParameterError("replicate needs a fixed trial list: an adaptive design chooses "
+                             "each trial from the answers (use a parametric design)")
+    st = with_participants(study, k)
+    bank = build_bank(st, replicates, seed, workers=workers, progress=progress)
+    rates = success_rates(bank, st.population)
+    stats = replicate_stats(rates, bank.conditions)
+    table = pd.DataFrame({"replicate": np.arange(replicates),
+                          "seed": [replicate_seed(seed, r) for r in range(replicates)]})
+    for c in bank.conditions:
+        for s in STATS:
+            table[column(c, s)] = stats[c][s]
+    pair = tested_pair(st)
+    p_col = None
+    if pair is not None:
+        a, b = (bank.conditions.index(c) for c in pair)
+        p_col = f"p_{pair[0]}_vs_{pair[1]}"
+        table[p_col] = [paired_test(rates[r, :, a], rates[r, :, b]) for r in range(replicates)]
+    return ReplicationResult(table=table, summary=_summary(st, table, seed, k, pair, p_col,
+                                                            reference or {}))
+
+
+def _summary(study: Study, table: pd.DataFrame, seed: int, k: int,
+             pair: tuple[str, str] | None, p_col: str | None, reference: dict) -> dict:
+    unknown = sorted(set(reference) - set(study.conditions))
+    if unknown:
+        raise ParameterError(f"the reference table names unknown condition(s) {unknown} "
+                             f"(conditions: {list(study.conditions)})")
+    statistics = {}
+    for c in study.conditions:
+        for s in STATS:
+            col = column(c, s)
+            v = table[col].to_numpy()
+            ref = reference.get(c, {}).get(f"{s}_pct")
+            statistics[col] = {
+                "q05": float(np.quantile(v, 0.05)), "q50": float(np.quantile(v, 0.5)),
+                "q95": float(np.quantile(v, 0.95)), "mean": float(v.mean()),
+                "reference": None if ref is None else float(ref),
+                "percentile": None if ref is None else percentile_of(v, float(ref)),
+            }
+    test = None
+    if p_col is not None:
+        p = table[p_col].to_numpy()
+        test = {"conditions": list(pair), "column": p_col, "method": TEST_METHOD,
+                "alpha": ALPHA, "power": float(np.mean(p < ALPHA)),
+                "p_q05": float(np.quantile(p, 0.05)), "p_q50": float(np.quantile(p, 0.5)),
+                "p_q95": float(np.quantile(p, 0.95))}
+    return {"study": study.name, "replicates": int(len(table)), "participants": k,
+            "seed": int(seed), "statistics": statistics, "test": test}
+
+
+def _cmd(args: argparse.Namespace) -> int:
+    from psychoclick.experiment.protocol import load_study, parse_overrides
+
+    study, reference = load_study(args.protocol, seed=args.seed,
+                                  overrides=parse_overrides(args.set))
+    if study.adaptive is not None:
+        return _cmd_adaptive(args, study)
+    with progress_bar("replications", total=args.replicates) as advance:
+        result = replicate(study, args.replicates, study.seed, participants=args.participants,
+                           workers=args.workers, progress=advance, reference=reference)
+    csv, js = result.write(args.out)
+    _print(result)
+    print(f"wrote {csv} and {js}")
+    return 0
+
+
+def _cmd_adaptive(args: argparse.Namespace, study) -> int:
+    """An adaptive protocol: predicted thresholds and trial counts (adaptive_replicate)."""
+    import json
+    from pathlib import Path
+
+    from rich.console import Console
+    from rich.table import Table
+
+    from psychoclick.simulate.adaptive_replicate import predict
+
+    with progress_bar("replications", total=args.replicates) as advance:
+        pred = predict(study, args.replicates, study.seed, participants_per_replicate=args.participants,
+                       workers=args.workers, progress=advance)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    pred.table.to_csv(out / "thresholds.csv", index=False)
+    (out / "summary.json").write_text(json.dumps(
+        {"study": study.name, "replicates": args.replicates, "seed": study.seed,
+         "parameter": study.adaptive.parameter, "procedures": pred.summary}, indent=2) + "\n")
+    t = Table(title=f"{study.name}: predicted {study.adaptive.parameter} thresholds "
+                    f"({args.replicates} replications)")
+    for col in ("procedure", "P", "estimate (q05 q50 q95)", "true q50", "trials q50"):
+        t.add_column(col, justify="right")
+    nan = float("nan")
+    for name, q in pred.summary.items():
+        th, tr, nt = q["threshold"], q["true_threshold"], q["n_trials"]
+        t.add_row(name, f"{q['target_p']:.3f}",
+                  f"{th.get('q05', nan):.3g} {th.get('q50', nan):.3g} {th.get('q95', nan):.3g}",
+                  f"{tr.get('q50', nan):.3g}", f"{nt.get('q50', nan):.0f}")
+    Console().print(t)
+    print(f"wrote {out / 'thresholds.csv'} and {out / 'summary.json'}")
+    return 0
+
+
+def _print(result: ReplicationResult) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    s = result.summary
+    t = Table(title=f"{s['study']}: {s['replicates']} replications x {s['participants']} "
+                    f"participants (success %)")
+    for col in ("statistic", "q05", "q50", "q95", "mean", "reference", "percentile"):
+        t.add_column(col, justify="right")
+    for name, q in s["statistics"].items():
+        ref = "" if q["reference"] is None else f"{q['reference']:.2f}"
+        pct = "" if q["percentile"] is None else f"{q['percentile']:.0f}"
+        t.add_row(name, f"{q['q05']:.2f}", f"{q['q50']:.2f}", f"{q['q95']:.2f}",
+                  f"{q['mean']:.2f}", ref, pct)
+    Console().print(t)
+    if s["test"] is not None:
+        a, b = s["test"]["conditions"]
+        print(f"power of the paired {a} vs {b} test at alpha = {ALPHA}: "
+              f"{s['test']['power']:.3f} (median p = {s['test']['p_q50']:.3g})")
+
+
+def _positive(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
+    return v
+
+
+def add_parser(sub) -> None:
+    p = sub.add_parser("replicate", help="simulate N replications of a protocol: distributions "
+                                         "of the statistics and power of the test")
+    p.add_argument("protocol", help="protocol YAML file")
+    p.add_argument("--replicates", type=_positive, required=True)
+    p.add_argument("--participants", type=_positive,
+                   help="new participants per replication (default: the protocol's count)")
+    p.add_argument("--seed", type=int, help="default: the protocol's seed")
+    p.add_argument("--workers", type=_positive, default=2, help="processes (default 2)")
+    p.add_argument("--set", action="append", metavar="FIELD=VALUE",
+                   help="override a protocol field, e.g. --set stimulus.f2_n=0.5 (repeatable)")
+    p.add_argument("--out", required=True, help="output directory")
+    p.set_defaults(func=_cmd)

@@ -1,0 +1,137 @@
+"""Protocol files: schema, every error at once with file:line, physical checks (issue 5)."""
+
+from pathlib import Path
+
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from psychoclick.cli.main import main
+from psychoclick.experiment.protocol import load_protocol, load_study, resolved_yaml, validate_file
+
+ROOT = Path(__file__).resolve().parents[2]
+PAPER = ROOT / "protocols" / "paper.yaml"
+
+
+def test_paper_protocol_is_the_published_study():
+    study, ref = load_study(PAPER)
+    assert study.participant_ids == tuple(f"P{i:02d}" for i in range(1, 11))
+    assert study.design.repetitions == 10 and study.design.order == "random"
+    assert study.design.practice == ("C1", "C2", "C0")
+    c1 = study.conditions["C1"]
+    assert (c1.f1_n, c1.f2_n, c1.u_b_m_s, c1.u_l_m_s, c1.drive_frequency_hz) == (0.4, 0.7, 0.3, 0.3, 34200)
+    assert c1.condition.invert_bending_at == "f2" and study.conditions["C0"].condition.catch
+    assert ref["C2"] == {"median_pct": 30, "std_pct": 19.11}
+    assert ref["C1"]["mean_pct"] == 95
+
+
+def test_constant_stimuli_protocol_expands_levels():
+    study, _ = load_study(ROOT / "protocols" / "ub_threshold.yaml")
+    levels = [n for n in study.conditions if n.startswith("C1@")]
+    assert len(levels) == 6
+    assert study.stimulus_parameter == "u_b_m_s"
+    assert study.conditions["C1@0.05"].u_b_m_s == 0.05
+    assert study.stimulus_levels["C1@0.4"] == 0.4
+
+
+def _write(tmp_path, text, name="p.yaml"):
+    f = tmp_path / name
+    f.write_text(text)
+    return f
+
+
+BAD = """name: x
+participants: {count: 3}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2, u_b_m_s: 5.0}
+  C2: {bending_on: f3}
+design:
+  repetitons: 10
+  order: shuffled
+  practice: [C3]
+stimulus: {f1_n: 0.7, f2_n: 0.5}
+device: {drive_frequency_hz: 40000}
+"""
+
+
+def test_every_error_at_once_with_line_field_rule_and_value(tmp_path):
+    f = _write(tmp_path, BAD)
+    loaded, errors, warnings = validate_file(f)
+    assert loaded is None
+    text = "\n".join(errors)
+    assert f"{f}:6: conditions.C2.bending_on: Input should be 'f1', 'f2' or 'never' (got 'f3')" in text
+    assert f"{f}:8: design.repetitons: unknown key 'repetitons'; did you mean 'repetitions'?" in text
+    assert f"{f}:9: design.order:" in text and "(got 'shuffled')" in text
+    assert f"{f}:10: design.practice.0: names no condition" in text
+    assert f"{f}:11: stimulus.f2_n: 'f2_n' must be greater than 'f1_n'" in text
+    assert f"{f}:12: device.drive_frequency_hz: outside the plate's band" in text
+    assert f"{f}:5: conditions.C1.u_b_m_s: needs" in text and "150 V limit" in text
+    assert any("3 participant(s)" in w for w in warnings)
+
+
+def test_voltage_limit_at_the_drive_frequency(tmp_path):
+    text = PAPER.read_text().replace("u_b_m_s: 0.3 ", "u_b_m_s: 2.5 ")
+    _, errors, _ = validate_file(_write(tmp_path, text))
+    # C1 and C2 both drive U_B from the shared stimulus block: one error, at that line
+    assert len(errors) == 1 and "stimulus.u_b_m_s: needs 162 V at 34200 Hz" in errors[0]
+
+
+@pytest.mark.parametrize("text, words", [
+    ("", "empty"),
+    ("# only a comment\n", "empty"),
+    ("name: [x\n", "not valid YAML"),
+    ("name: x\n\tparticipants: 3\n", "tab"),
+    ("- a\n- b\n", "must be a mapping"),
+])
+def test_bad_files_give_one_clear_line(tmp_path, capsys, text, words):
+    f = _write(tmp_path, text)
+    assert main(["validate", str(f)]) == 1
+    err = capsys.readouterr().err.strip().splitlines()
+    assert words in err[0] and str(f) in err[0]
+    assert "Traceback" not in "\n".join(err)
+
+
+def test_missing_file(tmp_path, capsys):
+    assert main(["validate", str(tmp_path / "nope.yaml")]) == 1
+    assert "no such file" in capsys.readouterr().err
+
+
+def test_validate_valid_exit_0(capsys):
+    assert main(["validate", str(PAPER)]) == 0
+    assert "valid" in capsys.readouterr().out
+
+
+def test_run_validates_first(tmp_path, capsys):
+    f = _write(tmp_path, BAD)
+    assert main(["run", str(f), "--out", str(tmp_path / "s"), "--no-rerun"]) == 1
+    assert not (tmp_path / "s").exists() or not any((tmp_path / "s").iterdir())
+
+
+def _mutate(base: dict, reps: int, order: str, u: float, f1: float, seed: int) -> dict:
+    d = yaml.safe_load(yaml.safe_dump(base))
+    d["design"]["repetitions"] = reps
+    d["design"]["order"] = order
+    d["stimulus"]["u_b_m_s"] = u
+    d["stimulus"]["f1_n"] = f1
+    d["stimulus"]["f2_n"] = f1 + 0.3
+    d["seed"] = seed
+    return d
+
+
+@settings(max_examples=25, deadline=None)
+@given(reps=st.integers(1, 20), order=st.sampled_from(["random", "fullRandom", "sequential"]),
+       u=st.floats(0.05, 0.5), f1=st.floats(0.25, 1.0), seed=st.integers(0, 2**31))
+def test_protocol_survives_load_dump_load(tmp_path_factory, reps, order, u, f1, seed):
+    tmp = tmp_path_factory.mktemp("rt")
+    base = yaml.safe_load(PAPER.read_text())
+    f = tmp / "p.yaml"
+    f.write_text(yaml.safe_dump(_mutate(base, reps, order, u, f1, seed)))
+    first = load_protocol(f)
+    g = tmp / "resolved.yaml"
+    g.write_text(resolved_yaml(first, seed=first.model.seed))
+    second = load_protocol(g)
+    assert second.model == first.model.model_copy(update={"stimulus": second.model.stimulus}) or \
+        second.model.model_dump() == {**first.model.model_dump(), "stimulus": second.model.stimulus.model_dump()}
+    assert second.model.stimulus.f2_n == pytest.approx(f1 + 0.3)

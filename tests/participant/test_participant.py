@@ -1,0 +1,279 @@
+"""The participant model (paper-notes section 6): what the physics implies for the answers,
+the psychometric function's invariants, and the population file."""
+
+from dataclasses import replace
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+from psychoclick.device.press import PressModel, PressProfile
+from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.device.tactile import TactileFeatures
+from psychoclick.device.trial_spec import C1, C2, TrialSpec
+from psychoclick.errors import ParameterError
+from psychoclick.experiment.study import participants, simulate_study
+from psychoclick.participant.model import (
+    PAPER_POPULATION_FILE,
+    Participant,
+    Population,
+    effective_stimulus_n,
+    load_population,
+    p_yes,
+    paper_population,
+    population_from_dict,
+    save_population,
+)
+from psychoclick.physics.finger import FingerLoad
+from psychoclick.simulate.calibration import (
+    answers,
+    build_bank,
+    paper_study,
+    replicate_seed,
+    success_rates,
+)
+
+POP = paper_population()
+
+
+@pytest.fixture(scope="module")
+def presses():
+    """A few ordinary presses (all past f2) with their sensor seeds."""
+    model = PressModel()
+    rng = np.random.default_rng(3)
+    out = []
+    while len(out) < 8:
+        p = model.press(model.participant_typical(rng), rng)
+        if p.peak_force_n > 0.9:
+            out.append(p)
+    return out, list(range(len(out)))
+
+
+def stimulus(presses, spec, device=None):
+    """Mean effective stimulus (N) and the median participant's mean P(yes) over presses."""
+    dev = device or SimulatedDevice()
+    dev.reset(seed=0)
+    ps, seeds = presses
+    res = dev.run_features([spec] * len(ps), ps, seeds)
+    s = effective_stimulus_n([r.features.lateral_step_n for r in res],
+                             [r.features.lateral_step_duration_s for r in res],
+                             POP.integration_time_s)
+    p = p_yes(s, POP.threshold_median_n, POP.width_median, POP.false_alarm_mean, POP.lapse_mean)
+    return float(s.mean()), float(p.mean())
+
+
+# --- what the physics implies ---
+
+def test_detection_rises_with_setpoint_amplitude(presses):
+    """A larger ellipse gives a larger reversal step (F_lat ~ mu0 F_N s(A)), hence more
+    detections; s saturates once the pulp lifts off each cycle (A_s = 0.3 um), so from
+    ~0.2 m/s on the step stays flat (within 0.5 %) instead of growing."""
+    levels = [0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
+    s, p = zip(*(stimulus(presses, TrialSpec(condition=C1, u_b_m_s=u, u_l_m_s=u))
+                 for u in levels), strict=True)
+    assert all(np.diff(s[:4]) > 0) and all(np.diff(p[:4]) > 0), (s, p)
+    assert min(s[3:]) >= 0.995 * max(s), s
+    assert s[-1] > 2 * s[0] and p[-1] > p[0] + 0.2
+
+
+def test_equal_amplitudes_are_best_at_the_papers_level(presses):
+    """At the paper's U_L = 0.3 m/s, U_B = U_L is the best U_B (within 0.5 %: the optimum is
+    flat between 0.9 and 1.1 U_L) and clearly better than unequal ellipses (the ellipse
+    factor 2 U_B U_L / (U_B^2 + U_L^2) is 1 at equality; the amplitude term is saturated)."""
+    ul = 0.3
+    ratios = [1 / 3, 0.5, 0.75, 0.9, 1.0, 1.1, 1.5, 2.0]
+    s = {r: stimulus(presses, TrialSpec(condition=C1, u_b_m_s=r * ul, u_l_m_s=ul))[0]
+         for r in ratios}
+    assert s[1.0] >= 0.995 * max(s.values()), s
+    for r in (1 / 3, 0.5, 2.0):
+        assert s[r] < 0.95 * s[1.0], s
+
+
+def test_detection_falls_open_loop_under_a_heavy_finger(presses):
+    heavy = SimulatedDevice(finger=FingerLoad(bending_damping_n_s_m_at_1n=30.0))
+    normal = SimulatedDevice()
+    closed_heavy = stimulus(presses, TrialSpec(condition=C1), heavy)
+    closed = stimulus(presses, TrialSpec(condition=C1), normal)
+    open_heavy = stimulus(presses, TrialSpec(condition=C1, open_loop=True), heavy)
+    open_normal = stimulus(presses, TrialSpec(condition=C1, open_loop=True), normal)
+    # the closed loop holds the set-points whatever the finger ...
+    assert closed_heavy[0] == pytest.approx(closed[0], rel=0.02)
+    # ... open loop the finger's damping shrinks the vibration, hence the click
+    assert open_heavy[1] < open_normal[1] < closed_heavy[1]
+    assert open_heavy[1] < closed_heavy[1] - 0.2
+
+
+@pytest.fixture(scope="module")
+def matched(presses):
+    """The same presses under C1 and under C2: effective stimuli (N)."""
+    return {c.name: np.array([stimulus(([p], [s]), TrialSpec(condition=c))[0]
+                              for p, s in zip(*presses, strict=True)]) for c in (C1, C2)}
+
+
+# false-alarm and lapse means up to 0.15: with larger means a Beta draw can give g + l >= 1,
+# which Participant rejects (Population accepts means < 0.5 each)
+populations = st.builds(
+    Population,
+    threshold_median_n=st.floats(0.01, 0.1), threshold_log_sd=st.floats(0.0, 0.8),
+    width_median=st.floats(0.2, 1.0), width_log_sd=st.floats(0.0, 0.4),
+    false_alarm_mean=st.floats(0.01, 0.15), lapse_mean=st.floats(0.01, 0.15),
+    integration_time_s=st.just(POP.integration_time_s))
+
+
+@settings(max_examples=25, deadline=None)
+@given(pop=populations, seed=st.integers(0, 2**32))
+def test_c2_below_c1_in_every_population(matched, pop, seed):
+    """Bending alone (a friction drop) is a smaller tangential change than the reversal, for
+    every press: every participant of every population says yes to C1 at least as often."""
+    assert np.all(matched["C2"] < matched["C1"])
+    people = pop.draw([f"P{i}" for i in range(8)],
+                      np.random.SeedSequence(seed).spawn(8))
+    p1 = np.array([p_yes(matched["C1"], q.threshold_n, q.width, q.false_alarm, q.lapse).mean()
+                   for q in people])
+    p2 = np.array([p_yes(matched["C2"], q.threshold_n, q.width, q.false_alarm, q.lapse).mean()
+                   for q in people])
+    assert np.all(p2 <= p1) and p2.mean() < p1.mean()
+
+
+def test_c2_below_c1_in_simulated_studies():
+    bank = build_bank(paper_study(), 4, 21)
+    for pop in (POP, Population(), replace(POP, threshold_median_n=0.02, width_median=0.9),
+                replace(POP, threshold_median_n=0.06, false_alarm_mean=0.2, lapse_mean=0.1)):
+        rates = success_rates(bank, pop)
+        c = list(bank.conditions)
+        assert rates[..., c.index("C2")].mean() < rates[..., c.index("C1")].mean()
+
+
+ZERO = TactileFeatures(lateral_step_n=0.0, lateral_step_duration_s=0.0, lateral_step_rate_n_s=0.0,
+                      friction_drop=0.0, max_friction_drop=0.0, onset_step_n=0.0,
+                      t_stimulus_s=None)
+
+
+def test_c0_yes_rate_is_the_false_alarm_rate():
+    """A catch trial has no stimulus: P(yes) is exactly g, and the observed yes-rate is it."""
+    study = paper_study()
+    bank = build_bank(study, 20, 5)
+    c0 = bank.cond == list(bank.conditions).index("C0")
+    assert np.all(bank.stim_n[c0] == 0)
+    p, yes = answers(bank, study.population)
+    for r in range(3):
+        for i, q in enumerate(participants(replace(study, seed=replicate_seed(5, r)))):
+            assert q.p_yes(ZERO) == q.false_alarm
+            np.testing.assert_allclose(p[r, i][c0[r, i]], q.false_alarm, rtol=1e-12)
+    g = p[c0]
+    assert abs(yes[c0].mean() - g.mean()) < 4 * np.sqrt(g.mean() * (1 - g.mean()) / g.size)
+
+
+# --- the psychometric function ---
+
+def _participant(fa, la, thr=0.03, width=0.5):
+    press = PressProfile(peak_force_n=1.5, press_rate_n_s=5.0, hold_s=0.3, release_rate_n_s=8.0)
+    return Participant(id="P", threshold_n=thr, width=width, false_alarm=fa, lapse=la,
+                       integration_time_s=0.01, press=press)
+
+
+rates_ = st.floats(0.0, 0.45)
+sizes = st.floats(0.0, 10.0, allow_subnormal=False)
+
+
+@settings(max_examples=200, deadline=None)
+@given(fa=rates_, la=rates_, thr=st.floats(1e-3, 1.0), width=st.floats(0.05, 3.0),
+       s1=sizes, s2=sizes, dur=st.floats(0.0, 0.05))
+def test_p_yes_bounded_and_monotone(fa, la, thr, width, s1, s2, dur):
+    q = _participant(fa, la, thr, width)
+    lo, hi = sorted((s1, s2))
+
+    def feats(s):
+        return TactileFeatures(lateral_step_n=s, lateral_step_duration_s=dur,
+                               lateral_step_rate_n_s=0.0, friction_drop=0.0,
+                               max_friction_drop=0.0, onset_step_n=0.0, t_stimulus_s=None)
+
+    p_lo, p_hi = q.p_yes(feats(lo)), q.p_yes(feats(hi))
+    assert fa <= p_lo <= p_hi <= 1 - la + 1e-15
+    # the array form is the same function
+    arr = p_yes(np.array([lo, hi]) / (1 + dur / 0.01), thr, width, fa, la)
+    np.testing.assert_allclose(arr, [p_lo, p_hi], rtol=1e-12, atol=1e-15)
+
+
+@settings(max_examples=100, deadline=None)
+@given(step=st.floats(1e-4, 1.0), d1=st.floats(0.0, 0.05), d2=st.floats(0.0, 0.05))
+def test_a_sharper_step_feels_larger(step, d1, d2):
+    fast, slow = sorted((d1, d2))
+    s = effective_stimulus_n([step, step], [fast, slow], 0.01)
+    assert s[0] >= s[1]
+
+
+# --- the answer reads the stimulus, never the condition name ---
+
+def _responses(study):
+    dev = SimulatedDevice()
+    dev.reset(seed=0)
+    return simulate_study(study, dev)["response"].tolist()
+
+
+def test_answers_do_not_read_condition_names():
+    study = replace(paper_study(8), participant_ids=("P01", "P02", "P03"))
+    base = _responses(study)
+    # rename every condition (keys and Condition.name)
+    names = {"C0": "nothing", "C1": "reversal", "C2": "bending"}
+    renamed = {names[k]: replace(v, condition=replace(v.condition, name=names[k]))
+               for k, v in study.conditions.items()}
+    st_renamed = replace(study, conditions=renamed,
+                         design=replace(study.design, conditions=tuple(names.values())))
+    assert _responses(st_renamed) == base
+    # swap the names of C1 and C2: same behaviour in the same places, same answers
+    swapped = {"C0": study.conditions["C0"],
+               "C2": replace(study.conditions["C1"],
+                             condition=replace(study.conditions["C1"].condition, name="C2")),
+               "C1": replace(study.conditions["C2"],
+                             condition=replace(study.conditions["C2"].condition, name="C1"))}
+    st_swapped = replace(study, conditions=swapped,
+                         design=replace(study.design, conditions=("C0", "C2", "C1")))
+    assert _responses(st_swapped) == base
+
+
+# --- the population file ---
+
+@settings(max_examples=30, deadline=None)
+@given(pop=populations, noise=st.floats(0.0, 0.05))
+def test_population_yaml_round_trip(tmp_path_factory, pop, noise):
+    pop = replace(pop, press=replace(pop.press, sensor_noise_n=noise))
+    path = tmp_path_factory.mktemp("pop") / "population.yaml"
+    save_population(pop, path, header="a header\nover two lines")
+    assert path.read_text().startswith("# a header\n# over two lines\n")
+    assert load_population(path) == pop
+
+
+def test_paper_population_file_loads():
+    assert paper_population() == load_population(PAPER_POPULATION_FILE)
+
+
+@pytest.mark.parametrize("data, match", [
+    ({"treshold_median_n": 0.03}, r"'treshold_median_n' \(did you mean 'threshold_median_n'\?\)"),
+    ({"lapse_meen": 0.03, "zzz": 1}, r"'lapse_meen' \(did you mean 'lapse_mean'\?\), 'zzz'"),
+    ({"press": {"peak_forse_median_n": 1.0}},
+     r"unknown press key\(s\) 'peak_forse_median_n' \(did you mean 'peak_force_median_n'\?\)"),
+    ({"press": 3}, "'press' must be a mapping"),
+    ([1, 2], "must be a mapping"),
+    ({"threshold_median_n": -0.1}, "'threshold_median_n' must be > 0"),
+    ({"false_alarm_mean": 0.7}, r"'false_alarm_mean' must be in \(0, 0.5\)"),
+])
+def test_population_errors_name_the_key(tmp_path, data, match):
+    path = tmp_path / "pop.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(ParameterError, match=match) as exc:
+        load_population(path)
+    assert str(path) in str(exc.value)
+    with pytest.raises(ParameterError, match=match):
+        population_from_dict(data)
+
+
+def test_population_file_errors(tmp_path):
+    with pytest.raises(ParameterError, match="cannot read"):
+        load_population(tmp_path / "missing.yaml")
+    bad = tmp_path / "bad.yaml"
+    bad.write_text("threshold_median_n: [1, \n")
+    with pytest.raises(ParameterError, match="not valid YAML"):
+        load_population(bad)
