@@ -72,7 +72,7 @@ def _add_control(sub) -> None:
 
 #: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
 _MODULES = ["psychoclick.cli.press", "psychoclick.physics.identification", "psychoclick.cli.calibrate",
-            "psychoclick.cli.run", "psychoclick.simulate.replicate"]
+            "psychoclick.cli.run"]
 
 
 def _adders() -> list[Callable]:
@@ -86,7 +86,16 @@ def _adders() -> list[Callable]:
         except ModuleNotFoundError as exc:
             if exc.name != name:  # a missing dependency, not an optional module
                 raise
-    return adders + [run_cli.add_replay, run_cli.add_report]
+    return adders + [_add_replicate, run_cli.add_replay, run_cli.add_report]
+
+
+def _add_replicate(sub) -> None:
+    from psychoclick.cli import replicate
+
+    p = sub.add_parser("replicate", help=replicate.HELP, epilog=replicate.EXAMPLES,
+                       formatter_class=argparse.RawDescriptionHelpFormatter)
+    replicate.add_arguments(p)
+    p.set_defaults(func=replicate.run)
 
 
 def build_parser() -> argparse.ArgumentParser:

@@ -1,4 +1,4 @@
-"""``psychoclick replicate``: many independent replications of a study, and the power of its test.
+"""Many independent replications of a study, and the power of its test.
 
 Replication r runs the whole study again with seed :func:`~psychoclick.simulate.calibration.replicate_seed`
 (seed, r): K new participants drawn from the study's population, each pressing through the
@@ -30,7 +30,6 @@ replication r only ever uses ``replicate_seed(seed, r)``, the concatenated bank,
 
 from __future__ import annotations
 
-import argparse
 import json
 from dataclasses import dataclass, replace
 from pathlib import Path
@@ -40,7 +39,6 @@ import pandas as pd
 
 from psychoclick.errors import ParameterError, require
 from psychoclick.experiment.study import Study
-from psychoclick.progress import progress_bar
 from psychoclick.simulate.calibration import (
     STATS,
     build_bank,
@@ -163,96 +161,3 @@ def _summary(study: Study, table: pd.DataFrame, seed: int, k: int,
                 "p_q95": float(np.quantile(p, 0.95))}
     return {"study": study.name, "replicates": int(len(table)), "participants": k,
             "seed": int(seed), "statistics": statistics, "test": test}
-
-
-def _cmd(args: argparse.Namespace) -> int:
-    from psychoclick.experiment.protocol import load_study, parse_overrides
-
-    study, reference = load_study(args.protocol, seed=args.seed,
-                                  overrides=parse_overrides(args.set))
-    if study.adaptive is not None:
-        return _cmd_adaptive(args, study)
-    with progress_bar("replications", total=args.replicates) as advance:
-        result = replicate(study, args.replicates, study.seed, participants=args.participants,
-                           workers=args.workers, progress=advance, reference=reference)
-    csv, js = result.write(args.out)
-    _print(result)
-    print(f"wrote {csv} and {js}")
-    return 0
-
-
-def _cmd_adaptive(args: argparse.Namespace, study) -> int:
-    """An adaptive protocol: predicted thresholds and trial counts (adaptive_replicate)."""
-    import json
-    from pathlib import Path
-
-    from rich.console import Console
-    from rich.table import Table
-
-    from psychoclick.simulate.adaptive_replicate import predict
-
-    with progress_bar("replications", total=args.replicates) as advance:
-        pred = predict(study, args.replicates, study.seed, participants_per_replicate=args.participants,
-                       workers=args.workers, progress=advance)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    pred.table.to_csv(out / "thresholds.csv", index=False)
-    (out / "summary.json").write_text(json.dumps(
-        {"study": study.name, "replicates": args.replicates, "seed": study.seed,
-         "parameter": study.adaptive.parameter, "procedures": pred.summary}, indent=2) + "\n")
-    t = Table(title=f"{study.name}: predicted {study.adaptive.parameter} thresholds "
-                    f"({args.replicates} replications)")
-    for col in ("procedure", "P", "estimate (q05 q50 q95)", "true q50", "trials q50"):
-        t.add_column(col, justify="right")
-    nan = float("nan")
-    for name, q in pred.summary.items():
-        th, tr, nt = q["threshold"], q["true_threshold"], q["n_trials"]
-        t.add_row(name, f"{q['target_p']:.3f}",
-                  f"{th.get('q05', nan):.3g} {th.get('q50', nan):.3g} {th.get('q95', nan):.3g}",
-                  f"{tr.get('q50', nan):.3g}", f"{nt.get('q50', nan):.0f}")
-    Console().print(t)
-    print(f"wrote {out / 'thresholds.csv'} and {out / 'summary.json'}")
-    return 0
-
-
-def _print(result: ReplicationResult) -> None:
-    from rich.console import Console
-    from rich.table import Table
-
-    s = result.summary
-    t = Table(title=f"{s['study']}: {s['replicates']} replications x {s['participants']} "
-                    f"participants (success %)")
-    for col in ("statistic", "q05", "q50", "q95", "mean", "reference", "percentile"):
-        t.add_column(col, justify="right")
-    for name, q in s["statistics"].items():
-        ref = "" if q["reference"] is None else f"{q['reference']:.2f}"
-        pct = "" if q["percentile"] is None else f"{q['percentile']:.0f}"
-        t.add_row(name, f"{q['q05']:.2f}", f"{q['q50']:.2f}", f"{q['q95']:.2f}",
-                  f"{q['mean']:.2f}", ref, pct)
-    Console().print(t)
-    if s["test"] is not None:
-        a, b = s["test"]["conditions"]
-        print(f"power of the paired {a} vs {b} test at alpha = {ALPHA}: "
-              f"{s['test']['power']:.3f} (median p = {s['test']['p_q50']:.3g})")
-
-
-def _positive(text: str) -> int:
-    v = int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
-    return v
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("replicate", help="simulate N replications of a protocol: distributions "
-                                         "of the statistics and power of the test")
-    p.add_argument("protocol", help="protocol YAML file")
-    p.add_argument("--replicates", type=_positive, required=True)
-    p.add_argument("--participants", type=_positive,
-                   help="new participants per replication (default: the protocol's count)")
-    p.add_argument("--seed", type=int, help="default: the protocol's seed")
-    p.add_argument("--workers", type=_positive, default=2, help="processes (default 2)")
-    p.add_argument("--set", action="append", metavar="FIELD=VALUE",
-                   help="override a protocol field, e.g. --set stimulus.f2_n=0.5 (repeatable)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.set_defaults(func=_cmd)
