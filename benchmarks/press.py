@@ -14,7 +14,7 @@ import time
 
 import numpy as np
 
-from psychoclick.device.press import PressModel
+from psychoclick.device.press_model import PressModel
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
 

@@ -2,7 +2,7 @@
 
 A study draws every trial from its own ``np.random.default_rng(SeedSequence(seed,
 spawn_key=key))`` (:mod:`psychoclick.experiment.study`), and the force sensor draws each noise segment
-from a child of the trial's device seed (:class:`psychoclick.device.press.SensorNoise`). Building
+from a child of the trial's device seed (:class:`psychoclick.device.force.SensorNoise`). Building
 those objects costs ~10 us each in Python, i.e. most of a replication's time. This module
 runs the same algorithms in numba on whole batches of trials, with numpy's exact integer
 arithmetic, so the numbers are the ones numpy gives (``tests/test_replicate.py`` checks them
@@ -337,7 +337,7 @@ def child_normals(seeds: np.ndarray, child: int, counts: np.ndarray, offsets: np
                   scale: float, out: np.ndarray) -> None:
     """``out[offsets[j]:offsets[j] + counts[j]] = scale * rng.standard_normal(counts[j])`` with
     ``rng = default_rng(SeedSequence(seeds[j]).spawn(3)[child])`` (0 <= seeds < 2^64): the
-    first values of a sensor-noise segment (:class:`psychoclick.device.press.SensorNoise`)."""
+    first values of a sensor-noise segment (:class:`psychoclick.device.force.SensorNoise`)."""
     _child_normals(seed_array(seeds), int(child),
                    np.ascontiguousarray(counts, dtype=np.int64),
                    np.ascontiguousarray(offsets, dtype=np.int64), float(scale), out)

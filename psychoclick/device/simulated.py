@@ -20,16 +20,14 @@ import numpy as np
 import pandas as pd
 
 from psychoclick.device import click
-from psychoclick.device.press import (
-    PressArrays,
-    PressModel,
-    PressProfile,
+from psychoclick.device.force import (
     force_ranges,
     force_trace,
     n_samples,
     read_bounds,
     sensor_reading,
 )
+from psychoclick.device.press_model import PressArrays, PressModel, PressProfile
 from psychoclick.device.tactile import (
     FEATURE_COLUMNS,
     WINDOW_S,
@@ -241,7 +239,7 @@ class SimulatedDevice:
         """Events and features of many presses, simulating only what the features need.
 
         Identical to ``run_batch`` (tested) but much cheaper: the sensor is read until just
-        past f2 and around the release only (:class:`~psychoclick.device.press.SensorNoise`; exact
+        past f2 and around the release only (:class:`~psychoclick.device.force.SensorNoise`; exact
         but for events that need an 8-sd noise excursion, probability < 1e-15 a trial), and
         the plate is simulated from the first drive sample, before which it is exactly at
         rest, to 10 ms after f2 (:func:`~psychoclick.device.tactile.feature_end`). The carrier
@@ -346,7 +344,7 @@ class SimulatedDevice:
 
     def _full_press_events(self, presses, rows, seeds, bounds, f1, f2, rel) -> np.ndarray:
         """detect_events on the whole sensor trace of the presses ``rows`` (the three noise
-        segments in full, :func:`~psychoclick.device.press.sensor_reading`)."""
+        segments in full, :func:`~psychoclick.device.force.sensor_reading`)."""
         n_all, k_rise, k_low = bounds[rows, 0], bounds[rows, 1], bounds[rows, 2]
         off = _offsets(n_all)
         meas = np.empty(int(n_all.sum()))

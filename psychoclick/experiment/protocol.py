@@ -20,13 +20,13 @@ from typing import Any, Literal, get_args, get_origin
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
-from psychoclick.device.press import PressModel
+from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import Condition, TrialSpec
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
 from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.study import Study
 from psychoclick.experiment.yaml_lines import Loc, load_yaml_with_lines
-from psychoclick.participant.model import (
+from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
     Population,
     load_population,

@@ -18,11 +18,12 @@ from dataclasses import dataclass, field
 import numpy as np
 import pandas as pd
 
-from psychoclick.device.press import PressArrays, PressProfile
+from psychoclick.device.press_model import PressArrays, PressProfile
 from psychoclick.device.simulated import FeatureResult, SimulatedDevice, TrialResult
 from psychoclick.device.trial_spec import TrialSpec
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
-from psychoclick.participant.model import Participant, Population
+from psychoclick.participant.model import Participant
+from psychoclick.participant.population import Population
 from psychoclick.seedtree import keys_array, trial_streams
 
 SEED_BITS = 2**63

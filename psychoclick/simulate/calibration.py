@@ -30,14 +30,14 @@ from pathlib import Path
 import numpy as np
 import yaml
 from scipy.optimize import minimize
-from scipy.special import betaincinv, ndtr
 
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
 from psychoclick.errors import ParameterError, require
 from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.study import Study, draw_arrays, participant_normals, participants
-from psychoclick.participant.model import Population, paper_population
+from psychoclick.participant.model import effective_stimulus_n, p_yes
+from psychoclick.participant.population import Population, paper_population
 
 #: The paper's Table 1 (success %, 10 participants x 10 presentations) and the text's 95 %.
 PAPER_TABLE = {
@@ -137,7 +137,7 @@ def _build_chunk(study: Study, start: int, count: int, seed: int,
         fa = device.feature_arrays(specs, d.condition, d.presses, d.device_seed)
         shape = (len(people), len(d) // max(len(people), 1))
         # Participant.stimulus, element-wise
-        s = fa.column("lateral_step_n") / (1 + fa.column("lateral_step_duration_s") / tau)
+        s = effective_stimulus_n(fa.column("lateral_step_n"), fa.column("lateral_step_duration_s"), tau)
         zs.append(participant_normals(st))
         stims.append(s.reshape(shape))
         us.append(d.answer_u.reshape(shape))
@@ -167,18 +167,9 @@ def concat_banks(banks: list[Bank]) -> Bank:
 
 def answers(bank: Bank, pop: Population) -> tuple[np.ndarray, np.ndarray]:
     """(P(yes), yes) per trial, (R, P, K), for population ``pop`` on the bank: the
-    arithmetic of :meth:`Participant.p_yes` and the answer ``u < p``."""
-    z = bank.z
-    thr = pop.threshold_median_n * np.exp(pop.threshold_log_sd * z[..., 0])
-    wid = pop.width_median * np.exp(pop.width_log_sd * z[..., 1])
-    fa = betaincinv(pop.false_alarm_mean * pop.false_alarm_concentration,
-                    (1 - pop.false_alarm_mean) * pop.false_alarm_concentration, ndtr(z[..., 2]))
-    la = betaincinv(pop.lapse_mean * pop.lapse_concentration,
-                    (1 - pop.lapse_mean) * pop.lapse_concentration, ndtr(z[..., 3]))
-    s = bank.stim_n
-    with np.errstate(divide="ignore"):
-        zz = (np.log(np.where(s > 0, s, 1.0)) - np.log(thr)[..., None]) / wid[..., None]
-    p = fa[..., None] + (1 - fa - la)[..., None] * np.where(s > 0, ndtr(zz), 0.0)
+    psychometric function of every session (:func:`p_yes`) and the answer ``u < p``."""
+    thr, wid, fa, la = pop.parameters_from_normals(bank.z)
+    p = p_yes(bank.stim_n, thr[..., None], wid[..., None], fa[..., None], la[..., None])
     return p, bank.u < p
 
 

@@ -5,7 +5,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from psychoclick.device.press import PressModel, PressProfile
+from psychoclick.device.press_model import PressModel, PressProfile
 from psychoclick.device.simulated import DeviceBackend, SimulatedDevice, TrialResult, click
 from psychoclick.device.trial_spec import C0, C1, C2, Condition, TrialSpec
 from psychoclick.errors import DeviceError, ParameterError
@@ -268,12 +268,7 @@ def test_feature_path_equals_full_simulation():
 
 
 def test_sensor_reading_is_the_segmented_numpy_noise():
-    from psychoclick.device.press import (
-        SensorNoise,
-        force_trace,
-        segment_bounds,
-        sensor_reading,
-    )
+    from psychoclick.device.force import SensorNoise, force_trace, segment_bounds, sensor_reading
 
     f = force_trace(PRESS)
     bounds = segment_bounds(PRESS, 0.2, 0.005)

@@ -9,19 +9,17 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from psychoclick.device.press import PressModel, PressProfile
+from psychoclick.device.press_model import PressModel, PressProfile
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.tactile import TactileFeatures
 from psychoclick.device.trial_spec import C1, C2, TrialSpec
 from psychoclick.errors import ParameterError
 from psychoclick.experiment.study import participants, simulate_study
-from psychoclick.participant.model import (
+from psychoclick.participant.model import Participant, effective_stimulus_n, p_yes
+from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
-    Participant,
     Population,
-    effective_stimulus_n,
     load_population,
-    p_yes,
     paper_population,
     population_from_dict,
     save_population,

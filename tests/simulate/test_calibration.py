@@ -10,7 +10,7 @@ import pytest
 from psychoclick.cli.main import main
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.experiment.study import simulate_study, success_table
-from psychoclick.participant.model import PAPER_POPULATION_FILE, Population, load_population
+from psychoclick.participant.population import PAPER_POPULATION_FILE, Population, load_population
 from psychoclick.simulate.calibration import (
     PAPER_TABLE,
     answers,

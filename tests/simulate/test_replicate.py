@@ -9,10 +9,8 @@ import pandas as pd
 import pytest
 
 from psychoclick import seedtree
-from psychoclick.device.press import (
+from psychoclick.device.force import (
     MARGIN_SD,
-    PressArrays,
-    PressModel,
     force_ranges,
     force_samples,
     force_trace,
@@ -20,6 +18,7 @@ from psychoclick.device.press import (
     segment_bounds,
     sensor_reading,
 )
+from psychoclick.device.press_model import PressArrays, PressModel
 from psychoclick.device.simulated import SimulatedDevice, click
 from psychoclick.device.tactile import (
     FEATURE_COLUMNS,
@@ -349,7 +348,7 @@ def test_paired_test_matches_wilcoxon():
 
 def test_feature_path_seed_range():
     """Device seeds up to 2^64 - 1 give run_batch's numbers; others are refused."""
-    from psychoclick.device.press import PressProfile
+    from psychoclick.device.press_model import PressProfile
     from psychoclick.errors import DeviceError
 
     press = PressProfile(peak_force_n=1.5, press_rate_n_s=5.0, hold_s=0.3, release_rate_n_s=8.0)
