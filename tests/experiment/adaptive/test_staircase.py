@@ -1,4 +1,5 @@
-"""Tests of psychoclick.experiment.adaptive: staircases, QUEST, interleaving and configs."""
+"""Tests of psychoclick.experiment.adaptive.staircase: rules, stop rules, convergence, replay,
+settings and parity with PsychoPy's StairHandler."""
 
 from __future__ import annotations
 
@@ -7,36 +8,12 @@ import re
 
 import numpy as np
 import pytest
+from experiment.adaptive.support import N, Y, run, stair, until_finished
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive import (
-    Interleaved,
-    ProcedureFinishedError,
-    Quest,
-    QuestSettings,
-    Staircase,
-    StaircaseSettings,
-    p_yes,
-    procedure_from_config,
-)
-
-
-def run(proc, responses):
-    """Feed responses at the suggested levels; return the final state."""
-    for r in responses:
-        proc = proc.update(proc.next_level(), r)
-    return proc
-
-
-def stair(**kw):
-    base = dict(start=0.5, step_sizes=(0.1,), step_type="lin", n_up=1, n_down=2, n_reversals=20)
-    base.update(kw)
-    return Staircase(settings=StaircaseSettings(**base))
-
-
-Y, N = True, False
+from psychoclick.experiment.adaptive import ProcedureFinishedError, Staircase, StaircaseSettings
 
 # ----------------------------------------------------------------------------- staircase rules
 
@@ -204,102 +181,6 @@ def test_one_up_two_down_converges_near_the_70_7_percent_point():
     assert abs(np.mean(estimates) - mu) > 0.015
 
 
-def test_quest_converges_to_the_threshold_of_a_simulated_weibull_observer():
-    # Levels in log10 units (QUEST's convention). The observer follows the model QUEST
-    # assumes, with threshold T defined as P(yes) = p_threshold.
-    cfg = QuestSettings(
-        start_guess=math.log10(0.3),
-        start_sd=0.5,
-        gamma=0.02,
-        delta=0.01,
-        p_threshold=0.75,
-        n_trials=40,
-    )
-    true_t = math.log10(0.15)
-    estimates, sds = [], []
-    for child in np.random.SeedSequence(7).spawn(100):
-        rng = np.random.default_rng(child)
-        q = Quest(settings=cfg)
-        while (level := q.next_level()) is not None:
-            q = q.update(level, bool(rng.random() < p_yes(cfg, level, true_t)))
-        est = q.estimate()
-        estimates.append(est.threshold)
-        sds.append(est.sd)
-    errors = np.asarray(estimates) - true_t
-    assert np.mean(errors) == pytest.approx(0.0, abs=0.02)  # s.e. of the mean ~0.003
-    assert np.mean(sds) < 0.2 * cfg.start_sd  # posterior far narrower than the prior
-    # the posterior sd is calibrated: it matches the actual spread of the estimates
-    rms = float(np.sqrt(np.mean(errors**2)))
-    assert 0.67 < rms / np.mean(sds) < 1.5
-
-
-# ----------------------------------------------------------------------------- QUEST details
-
-
-def quest(**kw):
-    base = dict(start_guess=0.0, start_sd=0.3, gamma=0.02, delta=0.01, n_trials=20)
-    base.update(kw)
-    return Quest(settings=QuestSettings(**base))
-
-
-@pytest.mark.parametrize("psychometric", ["weibull", "normal"])
-def test_psychometric_function_passes_through_p_threshold_and_has_the_asymptotes(psychometric):
-    cfg = quest(psychometric=psychometric, p_threshold=0.7).settings
-    assert p_yes(cfg, 0.4, 0.4) == pytest.approx(0.7)
-    assert p_yes(cfg, -50.0, 0.0) == pytest.approx(cfg.gamma)
-    assert p_yes(cfg, 50.0, 0.0) == pytest.approx(cfg.gamma + (1 - cfg.gamma) * (1 - cfg.delta))
-    levels = np.linspace(-2, 2, 201)
-    assert np.all(np.diff(p_yes(cfg, levels, 0.0)) >= 0)
-
-
-def test_quest_first_trial_is_the_guess_and_one_update_is_bayes_rule():
-    q = quest(start_guess=0.2)
-    assert q.next_level() == 0.2
-    x, prior = q.posterior()
-    gauss = np.exp(-0.5 * ((x - 0.2) / 0.3) ** 2)
-    assert prior == pytest.approx(gauss / gauss.sum())
-    assert x.size == 501 and x[1] - x[0] == pytest.approx(0.01)
-    q1 = q.update(0.2, False)
-    expected = prior * (1 - p_yes(q.settings, 0.2, x))
-    _, post = q1.posterior()
-    assert post == pytest.approx(expected / expected.sum())
-    # a 'no' at the guess moves the threshold belief up (stimulus was too weak)
-    assert q1.mean() > q.mean()
-    assert q1.next_level() == pytest.approx(q1.quantile(q.settings.quantile_order))
-
-
-@pytest.mark.parametrize("method", ["mean", "mode", "quantile"])
-def test_quest_places_trials_by_method_and_clips(method):
-    q = run(quest(method=method, max_value=0.05), [Y, N, N])
-    raw = {"mean": q.mean(), "mode": q.mode(), "quantile": q.quantile()}[method]
-    assert q.next_level() == min(raw, 0.05)
-
-
-def test_quest_stops_on_n_trials_or_interval():
-    q = run(quest(n_trials=5), [Y, N, Y, N, Y])
-    assert q.finished and q.next_level() is None
-    with pytest.raises(ProcedureFinishedError):
-        q.update(0.0, True)
-    q = quest(n_trials=None, stop_interval=0.3, start_sd=0.3)
-    n = 0
-    while not q.finished:
-        level = q.next_level()
-        q = q.update(level, level > 0.1)
-        n += 1
-    assert q.interval_width() < 0.3
-    assert 1 < n < 200
-
-
-def test_quest_estimate_methods():
-    q = run(quest(), [Y, N, Y, Y, N])
-    assert q.estimate("mean").threshold == q.mean()
-    assert q.estimate("mode").threshold == q.mode()
-    assert q.estimate().threshold == q.quantile(0.5)  # default 'quantile' -> median
-    assert q.estimate().sd == q.sd() > 0
-    assert q.estimate().n == 5
-    assert q.reversals == ()
-
-
 # ----------------------------------------------------------------------------- from_history
 
 
@@ -331,14 +212,6 @@ def staircase_settings(draw):
     )
 
 
-def until_finished(proc, responses):
-    for r in responses:
-        if proc.finished:
-            break
-        proc = proc.update(proc.next_level(), r)
-    return proc
-
-
 @settings(max_examples=150, deadline=None)
 @given(cfg=staircase_settings(), responses=st.lists(st.booleans(), max_size=60))
 def test_staircase_from_history_rebuilds_the_same_state(cfg, responses):
@@ -356,30 +229,6 @@ def test_staircase_from_history_rebuilds_the_same_state(cfg, responses):
         a, b = rebuilt.estimate(), live.estimate()
         assert (a.threshold, a.n) == (b.threshold, b.n)
         assert a.sd == b.sd or (math.isnan(a.sd) and math.isnan(b.sd))
-
-
-@settings(max_examples=60, deadline=None)
-@given(
-    method=st.sampled_from(["quantile", "mean", "mode"]),
-    psychometric=st.sampled_from(["weibull", "normal"]),
-    responses=st.lists(st.booleans(), max_size=30),
-)
-def test_quest_from_history_rebuilds_the_same_state(method, psychometric, responses):
-    cfg = QuestSettings(
-        start_guess=0.0,
-        start_sd=0.5,
-        gamma=0.05,
-        n_trials=25,
-        method=method,
-        psychometric=psychometric,
-        min_value=-1.0,
-        max_value=1.0,
-    )
-    live = until_finished(Quest(settings=cfg), responses)
-    rebuilt = Quest.from_history(cfg, list(live.history))
-    assert rebuilt == live
-    assert rebuilt.next_level() == live.next_level()
-    assert np.array_equal(rebuilt.posterior()[1], live.posterior()[1])
 
 
 def test_from_history_rejects_trials_after_the_end_and_bad_items():
@@ -400,105 +249,9 @@ def test_update_returns_a_new_state_and_leaves_the_old_one_alone():
     s1 = s0.update(0.5, True)
     assert s0.history == () and s0.next_level() == 0.5
     assert s1.history == ((0.5, True),)
-    q0 = quest()
-    q1 = q0.update(0.0, True)
-    assert q0.history == () and not np.array_equal(q0.posterior()[1], q1.posterior()[1])
-    with pytest.raises(ValueError):
-        q1.posterior()[1][0] = 1.0  # read-only
 
 
-# ----------------------------------------------------------------------------- interleaving
-
-
-def three_stairs():
-    return {
-        "C0": stair(start=0.5, n_down=1, n_reversals=2),
-        "C1": stair(start=0.3, n_down=1, n_reversals=3),
-        "C2": stair(start=0.4, n_down=1, n_reversals=4),
-    }
-
-
-def run_interleaved(inter, threshold=0.35, limit=500):
-    for _ in range(limit):
-        nxt = inter.next_trial()
-        if nxt is None:
-            return inter
-        name, level = nxt
-        inter = inter.update(name, level, level > threshold)
-    raise AssertionError("did not finish")
-
-
-def test_sequential_interleaving_is_round_robin_skipping_finished():
-    done = run_interleaved(Interleaved(three_stairs(), order="sequential"))
-    names = [n for n, _, _ in done.history]
-    assert names[:6] == ["C0", "C1", "C2", "C0", "C1", "C2"]
-    assert done.finished and all(p.finished for p in done.procedures.values())
-    # C0 needs 2 reversals, so after its last trial it never appears again
-    last_c0 = max(i for i, n in enumerate(names) if n == "C0")
-    assert set(names[last_c0 + 1 :]) <= {"C1", "C2"}
-    assert done.next_trial() is None
-    with pytest.raises(ProcedureFinishedError):
-        done.update("C0", 0.5, True)
-
-
-def test_random_interleaving_is_deterministic_for_a_seed_and_passes_are_permutations():
-    a = run_interleaved(Interleaved(three_stairs(), rng=np.random.default_rng(11)))
-    b = run_interleaved(Interleaved(three_stairs(), rng=np.random.default_rng(11)))
-    c = run_interleaved(Interleaved(three_stairs(), rng=np.random.default_rng(12)))
-    assert a == b and a.history == b.history
-    assert [n for n, _, _ in a.history] != [n for n, _, _ in c.history]
-    # every pass presents each unfinished procedure exactly once
-    inter = Interleaved(three_stairs(), rng=np.random.default_rng(11))
-    while not inter.finished:
-        running = {n for n, p in inter.procedures.items() if not p.finished}
-        pass_ = inter.pending
-        assert sorted(pass_) == sorted(running)
-        for _ in pass_:
-            name, level = inter.next_trial()
-            inter = inter.update(name, level, level > 0.35)
-
-
-def test_interleaving_does_not_advance_the_callers_generator():
-    rng = np.random.default_rng(5)
-    before = rng.bit_generator.state
-    run_interleaved(Interleaved(three_stairs(), rng=rng))
-    assert rng.bit_generator.state == before
-
-
-@pytest.mark.parametrize("order", ["sequential", "random"])
-def test_interleaved_from_history_rebuilds_the_same_state(order):
-    live = Interleaved(three_stairs(), order=order, rng=np.random.default_rng(3))
-    for _ in range(9):
-        name, level = live.next_trial()
-        live = live.update(name, level, level > 0.35)
-    rebuilt = Interleaved.from_history(
-        three_stairs(), list(live.history), order=order, rng=np.random.default_rng(3)
-    )
-    assert rebuilt == live
-    assert rebuilt.next_trial() == live.next_trial()
-    assert rebuilt.pending == live.pending
-    # continuing both gives identical runs
-    assert run_interleaved(rebuilt) == run_interleaved(live)
-
-
-def test_interleaved_rejects_off_schedule_trials_and_a_missing_generator():
-    inter = Interleaved(three_stairs(), order="sequential")
-    with pytest.raises(ParameterError, match=r"scheduled procedure 'C0' \(got name='C1'\)"):
-        inter.update("C1", 0.3, True)
-    with pytest.raises(ParameterError, match="'rng' must be a numpy.random.Generator"):
-        Interleaved(three_stairs(), order="random")
-    with pytest.raises(AttributeError, match="immutable"):
-        inter._history = ()
-
-
-def test_interleaved_mixes_staircases_and_quest():
-    procs = {"stair": stair(n_down=1, n_reversals=3), "quest": quest(n_trials=6)}
-    done = run_interleaved(Interleaved(procs, rng=np.random.default_rng(0)))
-    assert done["quest"].finished and len(done["quest"].history) == 6
-    assert set(done.estimates()) == {"stair", "quest"}
-
-
-# ----------------------------------------------------------------------------- settings / config
+# ----------------------------------------------------------------------------- settings
 
 
 def test_settings_messages_name_the_field_rule_and_value():
@@ -519,10 +272,6 @@ def test_settings_messages_name_the_field_rule_and_value():
         StaircaseSettings(start=0.3, step_sizes=(0.1, 0.05), step_type="lin", n_reversals=1)
     with pytest.raises(ParameterError, match=r"'start' must be greater than 0 for step_type='db'"):
         StaircaseSettings(start=0.0, step_sizes=(2.0,), step_type="db")
-    with pytest.raises(ParameterError, match=r"'p_threshold' must lie strictly between"):
-        QuestSettings(start_guess=0.0, start_sd=1.0, gamma=0.5, p_threshold=0.4, n_trials=10)
-    with pytest.raises(ParameterError, match="at least one of 'n_trials' and 'stop_interval'"):
-        QuestSettings(start_guess=0.0, start_sd=1.0, gamma=0.0)
 
 
 def test_settings_are_frozen_and_normalised():
@@ -533,95 +282,6 @@ def test_settings_are_frozen_and_normalised():
         cfg.start = 2.0  # type: ignore[misc]
     with pytest.raises(TypeError):
         StaircaseSettings(0.3, (0.1,), "lin")  # type: ignore[misc]  # keyword-only
-
-
-BRIEF_STAIRCASE = {
-    "method": "staircase",
-    "start": 0.3,
-    "step_sizes": [0.08, 0.04, 0.02],
-    "step_type": "lin",
-    "n_up": 1,
-    "n_down": 2,
-    "min_value": 0.0,
-    "max_value": 0.5,
-    "n_reversals": 8,
-}
-
-
-def test_config_builds_a_staircase_and_a_quest():
-    s = procedure_from_config(BRIEF_STAIRCASE)
-    assert isinstance(s, Staircase)
-    assert s.settings.step_sizes == (0.08, 0.04, 0.02) and s.next_level() == 0.3
-    q = procedure_from_config(
-        {
-            "method": "quest",
-            "start_guess": -0.5,
-            "start_sd": 0.4,
-            "gamma": 0.02,
-            "n_trials": 30,
-            "quest_method": "mean",
-            "psychometric": "normal",
-        }
-    )
-    assert isinstance(q, Quest) and q.settings.method == "mean" and q.next_level() == -0.5
-
-
-@pytest.mark.parametrize(
-    ("change", "pattern"),
-    [
-        (
-            {"step_size": 0.1},
-            r"unknown key 'step_size' for method 'staircase' \(did you mean 'step_sizes'\?\)",
-        ),
-        ({"n_dwon": 2}, r"unknown key 'n_dwon'.*did you mean 'n_down'"),
-        (
-            {"method": "staricase"},
-            r"'method' must be one of 'staircase', 'quest' \(got method='staricase'\); did you mean 'staircase'",
-        ),
-        ({"method": "mean"}, r"quest_method"),
-        ({"n_up": 0}, r"'n_up' must be at least 1 \(got n_up=0\)"),
-        ({"n_down": 1.5}, r"'n_down' must be an integer \(got n_down=1.5\)"),
-        ({"n_down": True}, r"'n_down' must be an integer \(got n_down=True\)"),
-        ({"start": "0.3"}, r"'start' must be a number \(got start='0.3'\)"),
-        (
-            {"step_type": "linear"},
-            r"'step_type' must be one of 'lin', 'log', 'db' \(got step_type='linear'\)",
-        ),
-        (
-            {"step_sizes": [0.08, -0.04]},
-            r"'step_sizes\[1\]' must be greater than 0 \(got step_sizes\[1\]=-0.04\)",
-        ),
-        (
-            {"max_value": -0.1},
-            r"'max_value' must be greater than 'min_value' \(got min_value=0.0, max_value=-0.1\)",
-        ),
-        ({"start": float("nan")}, r"'start' must be finite"),
-    ],
-)
-def test_config_errors_name_field_rule_and_value(change, pattern):
-    cfg = {**BRIEF_STAIRCASE, **change}
-    with pytest.raises(ValueError, match=pattern):
-        procedure_from_config(cfg)
-
-
-def test_config_missing_keys_and_non_mapping():
-    with pytest.raises(ValueError, match="missing required key 'method'"):
-        procedure_from_config({"start": 0.3})
-    with pytest.raises(ValueError, match=r"missing required key\(s\) 'start_sd', 'gamma'"):
-        procedure_from_config({"method": "quest", "start_guess": 0.0, "n_trials": 5})
-    with pytest.raises(ValueError, match="must be a mapping"):
-        procedure_from_config([("method", "quest")])  # type: ignore[arg-type]
-    with pytest.raises(ValueError, match=r"unknown key 'quest_metod'.*did you mean 'quest_method'"):
-        procedure_from_config(
-            {
-                "method": "quest",
-                "start_guess": 0.0,
-                "start_sd": 1.0,
-                "gamma": 0.0,
-                "n_trials": 5,
-                "quest_metod": "mean",
-            }
-        )
 
 
 # ----------------------------------------------------------------------------- PsychoPy parity
@@ -699,16 +359,3 @@ def test_staircase_matches_the_psychopy_rules(cfg, responses):
         assert ours.reversals == tuple(ref.reversal_levels)
     if not ours.finished:
         assert ours.next_level() == ref.level
-
-
-def test_quest_prior_statistics_match_the_gaussian_prior():
-    # Before any trial the posterior is the N(start_guess, start_sd) prior on the grid: the
-    # Psychtoolbox quantile interpolation maps each cumulative sum to its own grid point,
-    # about half a grain low: quantiles lie within one grain below the Gaussian's.
-    q = quest(start_guess=0.2, start_sd=0.3)
-    for p, z in [(0.05, -1.6448536269514722), (0.5, 0.0), (0.95, 1.6448536269514722)]:
-        assert -q.settings.grain < q.quantile(p) - (0.2 + z * 0.3) <= 0.0
-    assert q.mean() == pytest.approx(0.2, abs=1e-12)
-    assert q.sd() == pytest.approx(0.3, rel=1e-9)
-    assert q.mode() == pytest.approx(0.2, abs=1e-12)
-    assert 0.0 < q.settings.quantile_order < 1.0
