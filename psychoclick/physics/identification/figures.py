@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import matplotlib
 
@@ -10,12 +11,13 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+if TYPE_CHECKING:
+    from psychoclick.physics.identification.procedure import ModeIdentification
 
-def plot_circle_fit(mode, path: Path) -> Path:
-    """One mode's sweep (points coloured by frequency), the eq. 11 circle and the free circle.
 
-    mode: a :class:`psychoclick.physics.identification.ModeIdentification`.
-    """
+def plot_circle_fit(mode: ModeIdentification, path: Path) -> Path:
+    """One mode's sweep (points coloured by frequency), the eq. 11 circle and the free
+    circle, drawn to the PNG ``path``."""
     data, circle = mode.data, mode.circle
     fig, ax = plt.subplots(figsize=(6, 6), layout="constrained")
     sc = ax.scatter(data.u_d_m_s, data.u_q_m_s, c=data.frequency_hz / 1e3, s=12,
