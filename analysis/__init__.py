@@ -1,8 +1,9 @@
 """Statistics report of psychoclick sessions (issue 7): Table 1, Figure 13 and inference.
 
 Public API:
-- ``from analysis.report import report, main, ReportResult`` (``psychoclick report``); the
-  function is not re-exported here, where ``analysis.report`` names the module;
+- ``from analysis.report import report, ReportResult``; the function is not re-exported
+  here, where ``analysis.report`` names the module; its command line (``psychoclick report``,
+  ``python -m analysis``) is :mod:`analysis.cli`;
 - :func:`paired_success_test`, :func:`wilson_interval` (:mod:`.stats`);
 - :func:`fit_psychometric`, :class:`PsychometricFit` (:mod:`.psychometric`);
 - :func:`detection_indices` (:mod:`.sdt`);

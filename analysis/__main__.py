@@ -2,6 +2,6 @@
 
 import sys
 
-from analysis.report import main
+from analysis.cli import main
 
 sys.exit(main())

@@ -9,8 +9,6 @@ Outputs are deterministic for identical inputs and settings: no timestamps, seed
 
 from __future__ import annotations
 
-import argparse
-import sys
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -302,79 +300,3 @@ def _source_record(index: int, source: SessionSource) -> dict[str, Any]:
         "n_analysed": source.n_analysed,
         "catch_sources": source.catch_sources,
     }
-
-
-def _formats(text: str) -> tuple[str, ...]:
-    chosen = tuple(part.strip() for part in text.split(",") if part.strip())
-    unknown = [f for f in chosen if f not in FORMATS]
-    if unknown:
-        raise argparse.ArgumentTypeError(
-            f"unknown format(s) {', '.join(unknown)} (choose from {', '.join(FORMATS)})"
-        )
-    return chosen
-
-
-def build_parser() -> argparse.ArgumentParser:
-    """The ``psychoclick report`` argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="psychoclick report",
-        description=(
-            "Statistics report of one or more session directories (pooled), or of any "
-            "directory holding a trials.csv with columns participant, condition, response."
-        ),
-    )
-    parser.add_argument("session_dirs", nargs="+", type=Path, metavar="SESSION_DIR")
-    parser.add_argument(
-        "--out", type=Path, default=None, metavar="DIR", help="default: first SESSION_DIR/report"
-    )
-    parser.add_argument(
-        "--format",
-        type=_formats,
-        default=FORMATS,
-        metavar="html,md",
-        help="documents to write (default: html,md); tables, stats.json and figures always",
-    )
-    parser.add_argument(
-        "--bootstrap",
-        type=int,
-        default=DEFAULT_BOOTSTRAP,
-        metavar="N",
-        help=f"bootstrap resamples for intervals (default: {DEFAULT_BOOTSTRAP})",
-    )
-    parser.add_argument("--seed", type=int, default=0, help="seed of the bootstraps (default: 0)")
-    parser.add_argument(
-        "--sigmoid",
-        choices=SIGMOIDS,
-        default="normal",
-        help="psychometric function for parametric protocols (default: normal)",
-    )
-    return parser
-
-
-def main(argv: list[str] | None = None) -> int:
-    """Entry point of ``psychoclick report``; returns the process exit status."""
-    parser = build_parser()
-    try:
-        args = parser.parse_args(argv)
-    except SystemExit as exc:  # --help (0) or a usage error (2): report it as a status
-        return exc.code if isinstance(exc.code, int) else 2
-    try:
-        result = report(
-            args.session_dirs,
-            out=args.out,
-            formats=args.format,
-            bootstrap=args.bootstrap,
-            seed=args.seed,
-            sigmoid=args.sigmoid,
-        )
-    except ReportError as exc:
-        print(f"psychoclick report: error: {exc}", file=sys.stderr)
-        return 1
-    print(f"report written to {result.out_dir}")
-    for name in result.files:
-        print(f"  {name}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())

@@ -3,31 +3,64 @@
 from __future__ import annotations
 
 import argparse
-import time
 from pathlib import Path
 
-from psychoclick.participant.model import Population, paper_population, save_population
-from psychoclick.progress import progress_bar
-from psychoclick.simulate.calibration import (
-    PAPER_TABLE,
-    build_bank,
-    fit,
-    load_target,
-    loss,
-    paper_study,
-    quantile_summary,
-    replicate_stats,
-    success_rates,
-    write_json,
-)
+HELP = "fit (or --check) the participant population on Table 1"
+EXAMPLES = """examples:
+  psychoclick calibrate --check --replicates 500 --out out/check
+  psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
+"""
+
+
+def _positive(text: str) -> int:
+    v = int(text)
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
+    return v
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--target", metavar="TABLE.yaml",
+                        help="YAML target table (default: the paper's Table 1)")
+    parser.add_argument("--replicates", type=_positive, default=200, metavar="N",
+                        help="simulated replications of the study per bank "
+                             "(default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0, metavar="N",
+                        help="seed of the simulated replications; a fit is judged on fresh ones "
+                             "from seed + 1 (default: %(default)s)")
+    parser.add_argument("--workers", type=_positive, default=2, metavar="N",
+                        help="processes simulating the replications (default: %(default)s)")
+    parser.add_argument("--check", action="store_true",
+                        help="do not fit: simulate the default population and compare "
+                             "(default: fit)")
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
+                        help="output directory (required; created if missing)")
 
 
 def _bank(study, n, seed, label, workers):
+    from psychoclick.progress import progress_bar
+    from psychoclick.simulate.calibration import build_bank
+
     with progress_bar(label, total=n) as advance:
         return build_bank(study, n, seed, progress=advance, workers=workers)
 
 
-def _cmd(args: argparse.Namespace) -> int:
+def run(args: argparse.Namespace) -> int:
+    import time
+
+    from psychoclick.participant.population import Population, paper_population, save_population
+    from psychoclick.simulate.calibration import (
+        PAPER_TABLE,
+        fit,
+        load_target,
+        loss,
+        paper_study,
+        quantile_summary,
+        replicate_stats,
+        success_rates,
+        write_json,
+    )
+
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     table = load_target(args.target) if args.target else PAPER_TABLE
@@ -40,7 +73,7 @@ def _cmd(args: argparse.Namespace) -> int:
         report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
                   "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
         write_json(out / "calibration.json", report)
-        _print(summary)
+        _print_summary(summary)
         inside = all(q["target"] is None or q["q05"] <= q["target"] <= q["q95"]
                      for c in summary.values() for q in c.values())
         print(f"every target within [q05, q95]: {'yes' if inside else 'NO'}; wrote {out / 'calibration.json'}")
@@ -61,12 +94,12 @@ def _cmd(args: argparse.Namespace) -> int:
         "replicates": args.replicates, "seed": args.seed, "method": "simulated moments, "
         "common random numbers, Nelder-Mead", "loss_start": before, "loss_fitted": after,
         "population": pop.to_dict(), "targets": summary, "elapsed_s": time.perf_counter() - t0})
-    _print(summary)
+    _print_summary(summary)
     print(f"wrote {out / 'population.yaml'} and {out / 'calibration.json'}")
     return 0
 
 
-def _print(summary: dict) -> None:
+def _print_summary(summary: dict) -> None:
     from rich.console import Console
     from rich.table import Table
 
@@ -80,16 +113,3 @@ def _print(summary: dict) -> None:
             t.add_row(c, s, f"{q['target']:.2f}", f"{q['q05']:.2f}", f"{q['q50']:.2f}",
                       f"{q['q95']:.2f}", f"{q['percentile']:.0f}")
     Console().print(t)
-
-
-def add_parser(sub) -> None:
-    p = sub.add_parser("calibrate", help="fit (or --check) the participant population on Table 1")
-    p.add_argument("--target", help="YAML target table (default: the paper's Table 1)")
-    p.add_argument("--replicates", type=int, default=200)
-    p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--workers", type=int, default=2,
-                   help="processes simulating the replications (default 2)")
-    p.add_argument("--check", action="store_true",
-                   help="do not fit: simulate the default population and compare")
-    p.add_argument("--out", required=True)
-    p.set_defaults(func=_cmd)

@@ -1,124 +1,145 @@
 """psychoclick: psychophysics experiments on a simulated ultrasonic haptic button.
 
-The command line has one sub-command per job (argparse).
+The command line is one table, :data:`COMMANDS`: each command is a module
+``psychoclick.cli.<name>`` with ``HELP``, ``EXAMPLES``, ``add_arguments(parser)`` and
+``run(args) -> int``. Those modules import only the standard library at module level, and
+this one imports none of them until a command is chosen, so ``psychoclick --help`` costs no
+numpy, scipy, pandas or numba, and ``psychoclick CMD --help`` imports ``psychoclick.cli.CMD``
+alone.
 
-Every sub-command returns 0 on success, 1 on invalid input (with a one-line message naming
-the file and the problem, never a traceback) and 2 on a usage error.
+Exit codes: 0 done, 1 invalid input (one line ``psychoclick CMD: error: ...``, never a
+traceback), 2 usage, 130 interrupted (Ctrl-C).
 """
 
 from __future__ import annotations
 
 import argparse
-import json
+import importlib
 import sys
-from collections.abc import Callable
-from pathlib import Path
+from collections.abc import Sequence
+from dataclasses import dataclass
+from types import ModuleType
 
 from psychoclick.errors import PsychoclickError
 
-
-def _cmd_control(args: argparse.Namespace) -> int:
-    from psychoclick.physics.control_experiments import run_all
-    from psychoclick.physics.figures import plot_dq_vectors, plot_experiment
-    from psychoclick.physics.plate import PlateParameters, load_plate
-
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    true_plate = load_plate(args.true_plate) if args.true_plate else None
-    tuned = load_plate(args.plate) if args.plate else PlateParameters()
-    # --plate: the plate the controller is tuned from (e.g. identified.yaml);
-    # --true-plate: the plate simulated (default: the same)
-    plate = true_plate or tuned
-    metrics, exps = run_all(plate, fidelity=args.fidelity, controller_plate=tuned)
-    for exp in exps:
-        plot_experiment(exp, out / f"{exp.name}.png")
-    plot_dq_vectors(next(e for e in exps if e.name == "off_resonance_coupled"),
-                    out / "dq_vectors.png")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
-    _print_control_summary(metrics)
-    print(f"wrote {len(exps) + 1} figures and {out / 'metrics.json'}")
-    return 0
+EXIT_OK = 0
+EXIT_INVALID_INPUT = 1
+EXIT_USAGE = 2
+EXIT_INTERRUPTED = 130  # 128 + SIGINT, what a shell reports for a Ctrl-C
 
 
-def _print_control_summary(metrics: dict) -> None:
-    from rich.console import Console
-    from rich.table import Table
+@dataclass(frozen=True, kw_only=True)
+class Command:
+    """One sub-command: its name, the module that implements it, its one-line help."""
 
-    table = Table(title="control experiments (5 % settling, slowest component)")
-    for col in ("experiment", "settling ms", "overshoot %", "error %", "V peak", "V steady"):
-        table.add_column(col, justify="right" if col != "experiment" else "left")
-    for group, runs in metrics.items():
-        if group == "fidelity":
-            continue
-        for name, m in runs.items():
-            table.add_row(f"{group}/{name}", f"{m['settling_time_s'] * 1e3:.2f}",
-                          f"{m['overshoot_pct']:.2f}", f"{m['steady_state_error_pct']:.3f}",
-                          f"{m['peak_voltage_v']:.1f}", f"{m['steady_voltage_v']:.1f}")
-    Console().print(table)
-    f = metrics["fidelity"]
-    print(f"averaged vs carrier (Fig. 9 run, after 0.5 ms): max error "
-          f"{f['max_relative_error'] * 100:.2f} % of the set-point, steady "
-          f"{f['steady_state_relative_error'] * 100:.4f} %")
+    name: str
+    module: str
+    help: str
 
 
-def _add_control(sub) -> None:
-    p = sub.add_parser("control", help="reproduce the paper's control experiments (Figs. 6-11)")
-    p.add_argument("--out", required=True, help="output directory")
-    p.add_argument("--plate", help="plate file the controller is tuned from (default: paper's)")
-    p.add_argument("--true-plate", help="plate file simulated (default: the --plate one)")
-    p.add_argument("--fidelity", choices=("averaged", "carrier"), default="averaged")
-    p.set_defaults(func=_cmd_control)
+#: every command, in the order of the README's table. ``help`` is the module's ``HELP``
+#: (tests/cli checks they agree): repeated here so that listing the commands imports none.
+COMMANDS: tuple[Command, ...] = (
+    Command(name="run", module="psychoclick.cli.run",
+            help="run a session of a protocol (or resume an interrupted one)"),
+    Command(name="validate", module="psychoclick.cli.validate",
+            help="check a protocol file (every error, with file:line)"),
+    Command(name="report", module="psychoclick.cli.report",
+            help="statistics report of one or more sessions (Table 1, Figure 13, tests)"),
+    Command(name="replay", module="psychoclick.cli.replay",
+            help="look at a session's trials in the rerun viewer"),
+    Command(name="replicate", module="psychoclick.cli.replicate",
+            help="simulate N replications of a protocol: distributions of the statistics "
+                 "and power of the test"),
+    Command(name="calibrate", module="psychoclick.cli.calibrate",
+            help="fit (or --check) the participant population on Table 1"),
+    Command(name="press", module="psychoclick.cli.press",
+            help="simulate one press on the device: trace, events and figure"),
+    Command(name="control", module="psychoclick.cli.control",
+            help="reproduce the paper's control experiments (Figs. 6-11)"),
+    Command(name="identify", module="psychoclick.cli.identify",
+            help="system identification by frequency sweep and circle fits (paper Fig. 5); "
+                 "writes a plate file"),
+)
+
+_BY_NAME = {c.name: c for c in COMMANDS}
 
 
-#: modules that register a sub-command with ``add_parser(subparsers)``; imported lazily
-_MODULES = ["psychoclick.cli.press", "psychoclick.physics.identification", "psychoclick.cli.calibrate",
-            "psychoclick.cli.run"]
+class HelpFormatter(argparse.RawDescriptionHelpFormatter):
+    """Keeps the line breaks of a command's EXAMPLES epilog; wraps the option help."""
 
 
-def _adders() -> list[Callable]:
-    import importlib
-
-    from psychoclick.cli import run as run_cli
-    adders = [_add_control]
-    for name in _MODULES:
-        try:
-            adders.append(importlib.import_module(name).add_parser)
-        except ModuleNotFoundError as exc:
-            if exc.name != name:  # a missing dependency, not an optional module
-                raise
-    return adders + [_add_replicate, run_cli.add_replay, run_cli.add_report]
+def command(name: str) -> Command:
+    """The command ``name`` (KeyError if there is none)."""
+    return _BY_NAME[name]
 
 
-def _add_replicate(sub) -> None:
-    from psychoclick.cli import replicate
-
-    p = sub.add_parser("replicate", help=replicate.HELP, epilog=replicate.EXAMPLES,
-                       formatter_class=argparse.RawDescriptionHelpFormatter)
-    replicate.add_arguments(p)
-    p.set_defaults(func=replicate.run)
+def load(name: str) -> ModuleType:
+    """Import the module of command ``name``."""
+    return importlib.import_module(command(name).module)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    parser = argparse.ArgumentParser(prog="psychoclick", description=__doc__.splitlines()[0])
-    parser.add_argument("--version", action="version",
-                        version=f"psychoclick {__import__('psychoclick').__version__}")
-    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
-    for add in _adders():
-        add(sub)
+def fill_parser(parser: argparse.ArgumentParser, module: ModuleType) -> None:
+    """Give ``parser`` the command's options, description and examples."""
+    parser.description = module.HELP
+    parser.epilog = module.EXAMPLES
+    parser.formatter_class = HelpFormatter
+    module.add_arguments(parser)
+    parser.set_defaults(run=module.run)
+
+
+def command_parser(name: str) -> argparse.ArgumentParser:
+    """The parser of one command on its own (``prog`` ``psychoclick NAME``)."""
+    parser = argparse.ArgumentParser(prog=f"psychoclick {name}")
+    fill_parser(parser, load(name))
     return parser
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+def build_parser(chosen: str | None = None) -> argparse.ArgumentParser:
+    """The ``psychoclick`` parser. Every command is listed; only ``chosen`` (if any) is
+    imported and given its options, which is all a command line can use."""
+    import psychoclick
+
+    parser = argparse.ArgumentParser(prog="psychoclick", description=__doc__.splitlines()[0],
+                                     epilog="psychoclick COMMAND --help: the options and "
+                                            "examples of one command")
+    parser.add_argument("--version", action="version",
+                        version=f"psychoclick {psychoclick.__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+    for c in COMMANDS:
+        p = sub.add_parser(c.name, help=c.help, description=c.help)
+        if c.name == chosen:
+            fill_parser(p, load(c.name))
+    return parser
+
+
+def _chosen(argv: Sequence[str]) -> str | None:
+    """The command named on the command line: the first word that is not an option (the
+    top-level options, --help and --version, take no value)."""
+    for word in argv:
+        if not word.startswith("-"):
+            return word if word in _BY_NAME else None
+    return None
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """Run ``psychoclick``; ``argv`` is what follows it (default ``sys.argv[1:]``).
+    Returns the exit code instead of raising SystemExit, for callers and tests."""
+    argv = list(sys.argv[1:] if argv is None else argv)
     try:
-        return int(args.func(args) or 0)
+        args = build_parser(_chosen(argv)).parse_args(argv)
+    except SystemExit as exc:  # --help, --version (0) or a usage error (2)
+        if exc.code is None:
+            return EXIT_OK
+        return exc.code if isinstance(exc.code, int) else EXIT_USAGE
+    try:
+        return int(args.run(args) or EXIT_OK)
     except PsychoclickError as exc:
         print(f"psychoclick {args.command}: error: {exc}", file=sys.stderr)
-        return 1
+        return EXIT_INVALID_INPUT
     except KeyboardInterrupt:
         print(f"psychoclick {args.command}: interrupted", file=sys.stderr)
-        return 130
+        return EXIT_INTERRUPTED
 
 
 if __name__ == "__main__":

@@ -23,20 +23,20 @@ def _positive(text: str) -> int:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("protocol", help="protocol YAML file")
-    parser.add_argument("--replicates", type=_positive, required=True,
+    parser.add_argument("protocol", metavar="PROTOCOL", help="protocol YAML file")
+    parser.add_argument("--replicates", type=_positive, required=True, metavar="N",
                         help="number of replications of the whole study (required)")
-    parser.add_argument("--participants", type=_positive,
+    parser.add_argument("--participants", type=_positive, metavar="K",
                         help="new participants per replication (default: the protocol's count)")
-    parser.add_argument("--seed", type=int,
+    parser.add_argument("--seed", type=int, metavar="S",
                         help="master seed: replication r runs from replicate_seed(seed, r) "
                              "(default: the protocol's seed)")
-    parser.add_argument("--workers", type=_positive, default=2,
+    parser.add_argument("--workers", type=_positive, default=2, metavar="N",
                         help="worker processes (default: %(default)s)")
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE",
                         help="override a protocol field, e.g. --set stimulus.f2_n=0.5 "
                              "(repeatable; default: none)")
-    parser.add_argument("--out", required=True,
+    parser.add_argument("--out", required=True, metavar="DIR",
                         help="output directory (required; created if missing)")
 
 

@@ -1,33 +1,23 @@
-"""``psychoclick replay SESSION_DIR``: look at a session, or some of its trials, in Rerun.
+"""A session, or some of its trials, in Rerun: read and select the trials, build the
+recording, and show it (native viewer, ``.rrd`` file or web viewer on localhost).
 
-::
+* :func:`build_replay` reads a session directory (``trials.csv``, ``traces.parquet``,
+  ``session.json``) and selects trials: ``trials`` (``trial_index`` values of every selected
+  participant) and ``participants``; both together select their intersection. A selection
+  is recorded from the stored traces, with the trial numbers and ``session_time`` of the
+  full session (see `psychoclick.viewer.recording`);
+* :meth:`Replay.save` writes the recording to a file and opens nothing;
+* :func:`open_in_viewer` opens an existing ``.rrd`` in the native viewer, :func:`spawn_viewer`
+  streams a replay to one, :func:`serve_web` serves it over gRPC with the web viewer over
+  HTTP on localhost until ``wait`` returns.
 
-    psychoclick replay SESSION_DIR [--trial N ...] [--participant P ...]
-                       [--save FILE.rrd] [--web [--web-port 9090] [--grpc-port 9876]]
-
-* no option: open the native viewer on the session's ``recording.rrd`` (or, if the runner
-  did not write one, on a recording built from ``trials.csv`` and ``traces.parquet``);
-* ``--trial N`` (repeatable) selects ``trial_index`` N of every selected participant,
-  ``--participant P`` (repeatable) selects participants; both together select their
-  intersection. The selection is recorded from the stored traces, with the trial numbers
-  and ``session_time`` of the full session (see `psychoclick.viewer.recording`);
-* ``--save FILE.rrd`` writes the recording and opens nothing (open it with
-  ``rerun FILE.rrd`` on a machine with a display);
-* ``--web`` serves the recording (built from the tables, selection or not) over gRPC and
-  the web viewer over HTTP on localhost, prints the URL, and serves until Ctrl-C.
-
-``--save`` and ``--web`` may be combined. Nothing here reads a clock or sleeps; tests pass
-``environ`` and ``wait`` to `replay_main` instead of a display and a Ctrl-C.
-
-Without a display (Linux with neither ``DISPLAY`` nor ``WAYLAND_DISPLAY``) the native viewer
-cannot start (it would stall), so the command says what to do instead and exits with 2.
-Exit codes: 0 done, 1 missing or unreadable session files (or an unwritable --save
-file), 2 usage (unknown trial or participant, no display).
+Without a display (Linux with neither ``DISPLAY`` nor ``WAYLAND_DISPLAY``, see
+:func:`has_display`) the native viewer cannot start (it would stall). Nothing here reads a
+clock or sleeps. The command line is :mod:`psychoclick.cli.replay`.
 """
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import subprocess
@@ -44,10 +34,10 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from psychoclick.errors import PsychoclickError, SessionError
+from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
 from psychoclick.viewer.recording import (
     RECORDING_FILENAME,
     TRACE_COLUMNS,
-    RecordingInputError,
     RecordingOptions,
     SessionSlots,
     default_recording_id,
@@ -57,20 +47,6 @@ from psychoclick.viewer.recording import (
     session_slots,
     trace_extents,
     write_recording,
-)
-
-TRIALS_FILENAME = "trials.csv"
-TRACES_FILENAME = "traces.parquet"
-SESSION_FILENAME = "session.json"
-
-EXIT_OK = 0
-EXIT_SESSION_FILES = 1
-EXIT_USAGE = 2
-
-NO_DISPLAY_MESSAGE = (
-    "psychoclick replay: no display here (neither DISPLAY nor WAYLAND_DISPLAY is set), so "
-    "the Rerun viewer cannot open; use --save FILE.rrd and open it with `rerun FILE.rrd` "
-    "on a machine with a display, or --web to serve the web viewer on localhost."
 )
 
 # Text columns of trials.csv: read as text whatever they look like ("001" is a participant
@@ -145,9 +121,9 @@ class Replay:
 
 def read_trials(session_dir: Path) -> pd.DataFrame:
     """``trials.csv`` of a session, with the contract's text columns as text."""
-    path = Path(session_dir) / TRIALS_FILENAME
+    path = Path(session_dir) / TRIALS_FILE
     if not path.is_file():
-        raise SessionError(f"'{TRIALS_FILENAME}' not found in {session_dir}")
+        raise SessionError(f"'{TRIALS_FILE}' not found in {session_dir}")
     try:
         trials = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
@@ -160,7 +136,7 @@ def read_trials(session_dir: Path) -> pd.DataFrame:
 
 def read_session_meta(session_dir: Path) -> dict[str, Any]:
     """``session.json`` of a session, or ``{}`` if the session has none."""
-    path = Path(session_dir) / SESSION_FILENAME
+    path = Path(session_dir) / SESSION_FILE
     if not path.is_file():
         return {}
     try:
@@ -230,9 +206,9 @@ def build_replay(
     all_trials = read_trials(session_dir)
     chosen = select_trials(all_trials, trial_indices=trials, participants=participants)
     selected = bool(trials) or bool(participants)
-    traces_path = session_dir / TRACES_FILENAME
+    traces_path = session_dir / TRACES_FILE
     if not traces_path.is_file():
-        raise SessionError(f"'{TRACES_FILENAME}' not found in {session_dir}")
+        raise SessionError(f"'{TRACES_FILE}' not found in {session_dir}")
     try:
         if selected:
             # Read only the selected trials' samples, but the whole session's time axis,
@@ -276,95 +252,69 @@ def web_viewer_url(grpc_uri: str, web_port: int) -> str:
     return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_uri, safe=':/')}"
 
 
-def make_parser() -> argparse.ArgumentParser:
-    """The ``psychoclick replay`` argument parser."""
-    parser = argparse.ArgumentParser(
-        prog="psychoclick replay",
-        description="Open a session, or some of its trials, in the Rerun viewer.",
-    )
-    parser.add_argument("session_dir", type=Path, metavar="SESSION_DIR")
-    parser.add_argument(
-        "--trial",
-        dest="trials",
-        type=int,
-        action="append",
-        metavar="N",
-        help="trial_index to replay (repeatable; of every selected participant)",
-    )
-    parser.add_argument(
-        "--participant",
-        dest="participants",
-        action="append",
-        metavar="P",
-        help="participant to replay (repeatable)",
-    )
-    parser.add_argument(
-        "--save", type=Path, metavar="FILE.rrd", help="write the recording, open no viewer"
-    )
-    parser.add_argument(
-        "--web", action="store_true", help="serve the web viewer on localhost and print its URL"
-    )
-    parser.add_argument("--web-port", type=int, default=9090, help="web viewer port (9090)")
-    parser.add_argument("--grpc-port", type=int, default=9876, help="gRPC data port (9876)")
-    return parser
+def describe(replay: Replay) -> str:
+    """What a replay shows, for messages: '3 trials of P01, P02'."""
+    n = len(replay.trials)
+    who = ", ".join(pd.unique(replay.trials["participant"]))
+    return f"{n} trial{'s' if n != 1 else ''} of {who}"
 
 
-def replay_main(
-    argv: Sequence[str] | None = None,
-    *,
-    environ: Mapping[str, str] | None = None,
-    wait: Callable[[], None] | None = None,
-) -> int:
-    """Run ``psychoclick replay``; ``argv`` is what follows ``replay`` on the command line.
+def open_in_viewer(path: Path) -> None:
+    """Start the native viewer on an .rrd file, detached from this process."""
+    subprocess.Popen(
+        [*_viewer_command(), str(path)],
+        start_new_session=True,
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.DEVNULL,
+    )
 
-    Args:
-        argv: arguments (default ``sys.argv[1:]``).
-        environ: environment used to detect a display (default ``os.environ``).
-        wait: called while serving ``--web``; by default blocks until Ctrl-C.
 
-    Returns:
-        The exit code (see the module docstring).
-    """
-    args = make_parser().parse_args(argv)
+def spawn_viewer(replay: Replay) -> None:
+    """Start (or reuse, if one listens on the default port) a native viewer and stream to it."""
+    rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
+    command = _viewer_command()
     try:
-        # The selection is checked first: it only needs trials.csv, and a wrong trial
-        # number is worth reporting whatever the display situation.
-        select_trials(
-            read_trials(args.session_dir),
-            trial_indices=args.trials,
-            participants=args.participants,
+        rr.spawn(
+            connect=True,
+            recording=rec,
+            default_blueprint=replay.blueprint(),
+            executable_path=command[0] if len(command) == 1 else None,
         )
-        native = args.save is None and not args.web
-        if native and not has_display(environ):
-            print(NO_DISPLAY_MESSAGE, file=sys.stderr)
-            return EXIT_USAGE
-        existing = args.session_dir / RECORDING_FILENAME
-        if native and not (args.trials or args.participants) and existing.is_file():
-            _open_in_viewer(existing)
-            print(f"opened {existing} in the Rerun viewer")
-            return EXIT_OK
-        replay = build_replay(args.session_dir, trials=args.trials, participants=args.participants)
-    except ReplayError as exc:
-        print(f"psychoclick replay: {exc}", file=sys.stderr)
-        return EXIT_USAGE
-    except (SessionError, RecordingInputError) as exc:
-        print(f"psychoclick replay: {exc}", file=sys.stderr)
-        return EXIT_SESSION_FILES
+        replay.log_to(rec)
+        rec.flush()
+    finally:
+        rec.disconnect()
 
-    what = _describe(replay)
-    if args.save is not None:
-        try:
-            path = replay.save(args.save)
-        except OSError as exc:
-            print(f"psychoclick replay: cannot write {args.save}: {exc}", file=sys.stderr)
-            return EXIT_SESSION_FILES
-        print(f"wrote {path} ({what}, {path.stat().st_size / 1e6:.1f} MB)")
-    if args.web:
-        _serve_web(replay, args.web_port, args.grpc_port, what, wait or _wait_for_interrupt)
-    elif args.save is None:
-        _spawn_viewer(replay)
-        print(f"sent {what} to the Rerun viewer")
-    return EXIT_OK
+
+def wait_for_interrupt() -> None:
+    """Block until Ctrl-C (how :func:`serve_web` serves by default)."""
+    try:
+        threading.Event().wait()
+    except KeyboardInterrupt:
+        pass
+
+
+def serve_web(
+    replay: Replay, web_port: int, grpc_port: int, what: str, wait: Callable[[], None]
+) -> None:
+    """Serve ``replay`` over gRPC (``grpc_port``) and the web viewer over HTTP (``web_port``)
+    on localhost, print the URL, and keep serving until ``wait()`` returns."""
+    rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
+    try:
+        # The gRPC server buffers everything logged, so a browser opened later sees it all.
+        uri = rec.serve_grpc(
+            grpc_port=grpc_port, default_blueprint=replay.blueprint(), server_memory_limit="4GiB"
+        )
+        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
+        replay.log_to(rec)
+        rec.flush()
+        print(
+            f"serving {what}: open {web_viewer_url(uri, web_port)} in a browser (Ctrl-C to stop)",
+            flush=True,
+        )
+        wait()
+    finally:
+        rec.disconnect()
 
 
 # --------------------------------------------------------------------------- internals
@@ -405,12 +355,6 @@ def _ranges(values: Sequence[int]) -> str:
     return ", ".join(parts)
 
 
-def _describe(replay: Replay) -> str:
-    n = len(replay.trials)
-    who = ", ".join(pd.unique(replay.trials["participant"]))
-    return f"{n} trial{'s' if n != 1 else ''} of {who}"
-
-
 def _viewer_command() -> list[str]:
     """How to start the native viewer: the ``rerun`` entry point next to this Python.
 
@@ -420,58 +364,3 @@ def _viewer_command() -> list[str]:
     suffix = ".exe" if sys.platform.startswith("win") else ""
     script = Path(sys.executable).with_name(f"rerun{suffix}")
     return [str(script)] if script.is_file() else [sys.executable, "-m", "rerun_cli"]
-
-
-def _open_in_viewer(path: Path) -> None:
-    """Start the native viewer on an .rrd file, detached from this process."""
-    subprocess.Popen(
-        [*_viewer_command(), str(path)],
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
-
-
-def _spawn_viewer(replay: Replay) -> None:
-    """Start (or reuse, if one listens on the default port) a native viewer and stream to it."""
-    rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
-    command = _viewer_command()
-    try:
-        rr.spawn(
-            connect=True,
-            recording=rec,
-            default_blueprint=replay.blueprint(),
-            executable_path=command[0] if len(command) == 1 else None,
-        )
-        replay.log_to(rec)
-        rec.flush()
-    finally:
-        rec.disconnect()
-
-
-def _wait_for_interrupt() -> None:
-    try:
-        threading.Event().wait()
-    except KeyboardInterrupt:
-        pass
-
-
-def _serve_web(
-    replay: Replay, web_port: int, grpc_port: int, what: str, wait: Callable[[], None]
-) -> None:
-    rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
-    try:
-        # The gRPC server buffers everything logged, so a browser opened later sees it all.
-        uri = rec.serve_grpc(
-            grpc_port=grpc_port, default_blueprint=replay.blueprint(), server_memory_limit="4GiB"
-        )
-        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
-        replay.log_to(rec)
-        rec.flush()
-        print(
-            f"serving {what}: open {web_viewer_url(uri, web_port)} in a browser (Ctrl-C to stop)",
-            flush=True,
-        )
-        wait()
-    finally:
-        rec.disconnect()

@@ -11,8 +11,9 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from analysis.cli import main
 from analysis.errors import ReportError, ReportWarning
-from analysis.report import main, report
+from analysis.report import report
 from analysis.synthetic import session_rows, write_session
 from analysis.table import TABLE1_COLUMNS
 

@@ -59,7 +59,7 @@ def test_recording_of_a_real_session_matches_its_tables(session):
 
 
 def test_report_of_a_real_session(session):
-    from analysis.report import main
+    from analysis.cli import main
 
     assert main([str(session)]) == 0
     t1 = pd.read_csv(session / "report" / "table1.csv")
@@ -90,7 +90,7 @@ design:
 
 
 def test_constant_stimuli_session_gets_one_psychometric_function_per_participant(tmp_path):
-    from analysis.report import main
+    from analysis.cli import main
 
     f = tmp_path / "cs.yaml"
     f.write_text(PARAMETRIC)

@@ -20,6 +20,8 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
+from psychoclick.cli import replay as replay_command
+from psychoclick.cli.main import command_parser
 from psychoclick.viewer import recording, replay
 from psychoclick.viewer.recording import (
     RecordingOptions,
@@ -33,7 +35,13 @@ from psychoclick.viewer.recording import (
 )
 
 # The real viewer entry points, before the autouse fixture replaces them.
-REAL_SPAWN_VIEWER = replay._spawn_viewer
+REAL_SPAWN_VIEWER = replay.spawn_viewer
+
+
+def replay_main(argv: list[str], **kwargs: object) -> int:
+    """``psychoclick replay ARGV`` (``environ`` and ``wait`` as psychoclick.cli.replay.run)."""
+    return replay_command.run(command_parser("replay").parse_args(argv), **kwargs)
+
 
 PARTICIPANTS = ("P01", "P02")
 TRIALS_PER_PARTICIPANT = 3
@@ -136,8 +144,8 @@ def no_viewer(monkeypatch: pytest.MonkeyPatch) -> None:
     def refuse(*args: object, **kwargs: object) -> None:
         raise AssertionError("a test tried to open a viewer")
 
-    monkeypatch.setattr(replay, "_spawn_viewer", refuse)
-    monkeypatch.setattr(replay, "_open_in_viewer", refuse)
+    monkeypatch.setattr(replay, "spawn_viewer", refuse)
+    monkeypatch.setattr(replay, "open_in_viewer", refuse)
 
 
 def _tables(directory: Path) -> tuple[pd.DataFrame, pd.DataFrame, dict]:
@@ -294,7 +302,7 @@ def test_replay_save_contains_only_the_selection(
     out = tmp_path / "sel.rrd"
     selection = ["--participant", "P02", "--trial", "1", "--trial", "2"]
     # environ={}: no display, which --save does not need.
-    code = replay.replay_main([str(session_dir), *selection, "--save", str(out)], environ={})
+    code = replay_main([str(session_dir), *selection, "--save", str(out)], environ={})
     assert code == 0
     assert "wrote" in capsys.readouterr().out
     batches = _read(out)
@@ -320,7 +328,7 @@ def test_no_display_says_what_to_do(
     session_dir: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
     monkeypatch.setattr(replay, "has_display", lambda environ=None: False)
-    assert replay.replay_main([str(session_dir), "--trial", "1"]) == 2
+    assert replay_main([str(session_dir), "--trial", "1"]) == 2
     err = capsys.readouterr().err
     assert err.count("\n") == 1
     assert "--save FILE.rrd" in err and "rerun FILE.rrd" in err and "--web" in err
@@ -334,8 +342,8 @@ def test_native_viewer_paths(
     trials, traces, meta = _tables(session_dir)
     write_recording(session_dir / "recording.rrd", trials, traces, session_meta=meta)
     opened: list[Path] = []
-    monkeypatch.setattr(replay, "_open_in_viewer", opened.append)
-    assert replay.replay_main([str(session_dir)]) == 0
+    monkeypatch.setattr(replay, "open_in_viewer", opened.append)
+    assert replay_main([str(session_dir)]) == 0
     assert opened == [session_dir / "recording.rrd"]
 
     streamed = tmp_path / "streamed.rrd"
@@ -344,9 +352,9 @@ def test_native_viewer_paths(
         # Where the viewer would be: a file sink, with the blueprint the viewer would get.
         recording.save(streamed, default_blueprint=default_blueprint)
 
-    monkeypatch.setattr(replay, "_spawn_viewer", REAL_SPAWN_VIEWER)
+    monkeypatch.setattr(replay, "spawn_viewer", REAL_SPAWN_VIEWER)
     monkeypatch.setattr(replay.rr, "spawn", fake_spawn)
-    assert replay.replay_main([str(session_dir), "--participant", "P01", "--trial", "2"]) == 0
+    assert replay_main([str(session_dir), "--participant", "P01", "--trial", "2"]) == 0
     recorded = {
         tuple(path.split("/")[2:4]) for path in _read(streamed) if path.startswith("/voltage/")
     }
@@ -364,15 +372,15 @@ def test_has_display() -> None:
 def test_unknown_selection_lists_what_exists(
     session_dir: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    assert replay.replay_main([str(session_dir), "--trial", "7", "--save", "x.rrd"]) == 2
+    assert replay_main([str(session_dir), "--trial", "7", "--save", "x.rrd"]) == 2
     err = capsys.readouterr().err
     assert "unknown trial_index 7" in err and "P01: 0-2" in err and "P02: 0-2" in err
-    assert replay.replay_main([str(session_dir), "--participant", "P9"]) == 2
+    assert replay_main([str(session_dir), "--participant", "P9"]) == 2
     assert "unknown participant 'P9': the session has 'P01', 'P02'" in capsys.readouterr().err
 
 
 def test_missing_session_files(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    assert replay.replay_main([str(tmp_path), "--save", str(tmp_path / "x.rrd")]) == 1
+    assert replay_main([str(tmp_path), "--save", str(tmp_path / "x.rrd")]) == 1
     assert "trials.csv" in capsys.readouterr().err
 
 
@@ -393,7 +401,7 @@ def test_web_prints_a_url_that_serves_the_viewer(
             pages.append(page.status)
 
     argv = [str(session_dir), "--trial", "0", "--web", "--web-port", str(web_port)]
-    code = replay.replay_main([*argv, "--grpc-port", str(grpc_port)], environ={}, wait=visit)
+    code = replay_main([*argv, "--grpc-port", str(grpc_port)], environ={}, wait=visit)
     assert code == 0 and pages == [200]
     out = capsys.readouterr().out
     assert f"http://localhost:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy" in out

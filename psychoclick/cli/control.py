@@ -1,0 +1,73 @@
+"""``psychoclick control``: the paper's control experiments (Figs. 6-11), their figures and
+``metrics.json``."""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+HELP = "reproduce the paper's control experiments (Figs. 6-11)"
+EXAMPLES = """examples:
+  psychoclick control --out out/control
+  psychoclick control --plate out/id/identified.yaml --true-plate my_plate.yaml --out out/control
+"""
+
+FIDELITIES = ("averaged", "carrier")
+
+
+def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--out", required=True, type=Path, metavar="DIR",
+                        help="output directory (required; created if missing)")
+    parser.add_argument("--plate", metavar="FILE",
+                        help="plate file the controller is tuned from, e.g. identified.yaml "
+                             "(default: the paper's plate)")
+    parser.add_argument("--true-plate", metavar="FILE",
+                        help="plate file simulated (default: the --plate one)")
+    parser.add_argument("--fidelity", choices=FIDELITIES, default="averaged",
+                        help="plate model: the averaged (d,q) envelopes or the carrier itself "
+                             "(default: %(default)s)")
+
+
+def run(args: argparse.Namespace) -> int:
+    from psychoclick.physics.control_experiments import run_all
+    from psychoclick.physics.figures import plot_dq_vectors, plot_experiment
+    from psychoclick.physics.plate import PlateParameters, load_plate
+
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    true_plate = load_plate(args.true_plate) if args.true_plate else None
+    tuned = load_plate(args.plate) if args.plate else PlateParameters()
+    # --plate: the plate the controller is tuned from (e.g. identified.yaml);
+    # --true-plate: the plate simulated (default: the same)
+    plate = true_plate or tuned
+    metrics, exps = run_all(plate, fidelity=args.fidelity, controller_plate=tuned)
+    for exp in exps:
+        plot_experiment(exp, out / f"{exp.name}.png")
+    plot_dq_vectors(next(e for e in exps if e.name == "off_resonance_coupled"),
+                    out / "dq_vectors.png")
+    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    _print_summary(metrics)
+    print(f"wrote {len(exps) + 1} figures and {out / 'metrics.json'}")
+    return 0
+
+
+def _print_summary(metrics: dict) -> None:
+    from rich.console import Console
+    from rich.table import Table
+
+    table = Table(title="control experiments (5 % settling, slowest component)")
+    for col in ("experiment", "settling ms", "overshoot %", "error %", "V peak", "V steady"):
+        table.add_column(col, justify="right" if col != "experiment" else "left")
+    for group, runs in metrics.items():
+        if group == "fidelity":
+            continue
+        for name, m in runs.items():
+            table.add_row(f"{group}/{name}", f"{m['settling_time_s'] * 1e3:.2f}",
+                          f"{m['overshoot_pct']:.2f}", f"{m['steady_state_error_pct']:.3f}",
+                          f"{m['peak_voltage_v']:.1f}", f"{m['steady_voltage_v']:.1f}")
+    Console().print(table)
+    f = metrics["fidelity"]
+    print(f"averaged vs carrier (Fig. 9 run, after 0.5 ms): max error "
+          f"{f['max_relative_error'] * 100:.2f} % of the set-point, steady "
+          f"{f['steady_state_relative_error'] * 100:.4f} %")
