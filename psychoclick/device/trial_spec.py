@@ -22,6 +22,13 @@ from psychoclick.physics.controller import ControllerSettings
 from psychoclick.physics.plate import PAPER_DRIVE_FREQUENCY_HZ
 
 Threshold = Literal["f1", "f2", "never"]
+#: the default gap between the thresholds: f2 = f1 + 0.3 N (paper section 4)
+F2_ABOVE_F1_N = 0.3
+#: trial parameters a design may vary (a parametric factor, an adaptive procedure);
+#: u_m_s sets U_B = U_L, f2_minus_f1_n sets f2 = f1 + level
+STIMULUS_PARAMETERS: tuple[str, ...] = ("u_b_m_s", "u_l_m_s", "u_m_s", "f2_minus_f1_n",
+                                        "ellipse_phase_deg", "drive_frequency_hz", "f1_n",
+                                        "inversion_delay_s")
 THRESHOLDS: tuple[str, ...] = ("f1", "f2", "never")
 
 
@@ -89,7 +96,7 @@ class TrialSpec:
 
     def __post_init__(self) -> None:
         if self.f2_n is None:
-            object.__setattr__(self, "f2_n", self.f1_n + 0.3)
+            object.__setattr__(self, "f2_n", self.f1_n + F2_ABOVE_F1_N)
         require(self.f1_n > 0, f"'f1_n' must be > 0 (got f1_n={self.f1_n})")
         require(self.f2_n > self.f1_n,
                 f"'f2_n' must be greater than 'f1_n' (got f1_n={self.f1_n}, f2_n={self.f2_n})")
@@ -111,3 +118,22 @@ class TrialSpec:
     @property
     def longitudinal_setpoint(self) -> complex:
         return complex(self.u_l_m_s, 0.0)
+
+
+def apply_level(spec: TrialSpec, parameter: str, level: float) -> TrialSpec:
+    """``spec`` with the design's varied ``parameter`` at ``level``: the one definition, for
+    the levels of a constant-stimuli factor and for adaptive procedures.
+
+    u_m_s sets U_B = U_L; f2_minus_f1_n sets f2 = f1 + level; f1_n moves f2 with it (the
+    gap f2 - f1 is kept: vary f2_minus_f1_n to change the gap)."""
+    from dataclasses import replace
+
+    if parameter == "u_m_s":
+        return replace(spec, u_b_m_s=level, u_l_m_s=level)
+    if parameter == "f2_minus_f1_n":
+        return replace(spec, f2_n=spec.f1_n + level)
+    if parameter == "f1_n":
+        return replace(spec, f1_n=level, f2_n=level + (spec.f2_n - spec.f1_n))
+    require(parameter in STIMULUS_PARAMETERS,
+            f"'parameter' must be one of {STIMULUS_PARAMETERS} (got parameter={parameter!r})")
+    return replace(spec, **{parameter: level})

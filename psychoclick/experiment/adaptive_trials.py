@@ -12,61 +12,33 @@ function of its history, a resumed session rebuilds it from the rows of ``trials
 
 from __future__ import annotations
 
-from collections.abc import Iterator, Mapping, Sequence
-from dataclasses import dataclass, replace
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
 
 import numpy as np
 
-from psychoclick.experiment.adaptive import Interleaved, procedure_from_config
+from psychoclick.device.trial_spec import apply_level
+from psychoclick.experiment.adaptive import Interleaved
+from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.design import PlannedTrial
 from psychoclick.experiment.study import SEED_BITS, Study, TrialDraw
 from psychoclick.participant.model import Participant
 
 
-@dataclass(frozen=True, kw_only=True)
-class AdaptiveDesign:
-    condition: str
-    parameter: str
-    procedures: Mapping[str, Mapping]
-    interleave: str = "random"
-    catch_condition: str | None = None
-    catch_every: int | None = None
-
-
-def apply_level(spec, parameter: str, level: float):
-    """The condition's TrialSpec with the adapted parameter set to ``level``."""
-    if parameter == "u_m_s":
-        return replace(spec, u_b_m_s=level, u_l_m_s=level)
-    if parameter == "f2_minus_f1_n":
-        return replace(spec, f2_n=spec.f1_n + level)
-    return replace(spec, **{parameter: level})
-
-
-def procedure_condition(design: AdaptiveDesign, name: str) -> str:
-    """The condition a procedure adapts: its own ``condition`` key, else the design's."""
-    return design.procedures[name].get("condition", design.condition)
-
-
-def _procedures(design: AdaptiveDesign) -> dict:
-    return {name: procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
-            for name, cfg in design.procedures.items()}
-
-
-def fresh(design: AdaptiveDesign, study: Study, participant_index: int) -> Interleaved:
-    procs = _procedures(design)
-    rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, participant_index)))
-    return Interleaved(procs, order=design.interleave, rng=rng)
-
-
 def rebuild(design: AdaptiveDesign, study: Study, participant_index: int,
             history: Sequence[tuple[str, float, bool]]) -> Interleaved:
-    procs = _procedures(design)
+    """The interleaved procedures after ``history`` ((procedure, level, yes) in order); the
+    interleaving order comes from seed-tree node (1, i)."""
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(1, participant_index)))
+    procs = dict(design.procedures)
+    if not history:
+        return Interleaved(procs, order=design.interleave, rng=rng)
     return Interleaved.from_history(procs, list(history), order=design.interleave, rng=rng)
 
 
 def _draw(study: Study, participant: Participant, i: int, t: int, condition: str, spec,
           block: int, practice: bool) -> TrialDraw:
+    # the same node (2, i, t) and draws, in the same order, as a fixed design's trial
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(2, i, t)))
     press = study.population.press.press(participant.press, rng)
     return TrialDraw(planned=PlannedTrial(trial_index=t, block=block, condition=condition,
@@ -90,7 +62,7 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
     i = study.participant_index(participant.id)
     history = [(r["procedure"], float(r["stimulus_level"]), str(r["response"]) == "yes")
                for r in done if r.get("procedure")]
-    inter = rebuild(design, study, i, history) if history else fresh(design, study, i)
+    inter = rebuild(design, study, i, history)
     t = len(done)
     practice = list(study.design.practice)
     while True:
@@ -114,7 +86,7 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
                 if nxt is None:
                     return inter
                 proc, level = nxt
-                cond = procedure_condition(design, proc)
+                cond = design.procedure_conditions[proc]
                 spec = apply_level(study.conditions[cond], design.parameter, level)
                 trial = AdaptiveTrial(draw=_draw(study, participant, i, t, cond, spec, 0, False),
                                       procedure=proc, level=level)

@@ -16,11 +16,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
 import numpy as np
-import pandas as pd
 
 from psychoclick.device.press_model import PressArrays, PressProfile
-from psychoclick.device.simulated import FeatureResult, SimulatedDevice, TrialResult
 from psychoclick.device.trial_spec import TrialSpec
+from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
 from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population
@@ -42,8 +41,8 @@ class Study:
     #: for parametric designs: the varied parameter and each condition's level
     stimulus_parameter: str | None = None
     stimulus_levels: Mapping[str, float] = field(default_factory=dict)
-    #: an adaptive design (psychoclick.experiment.adaptive_trials.AdaptiveDesign) or None
-    adaptive: object | None = None
+    #: an adaptive design, or None
+    adaptive: AdaptiveDesign | None = None
 
     def participant_index(self, pid: str) -> int:
         return self.participant_ids.index(pid)
@@ -111,13 +110,7 @@ def draw_arrays(study: Study, people: Sequence[Participant]) -> DrawArrays:
     typical = np.array([(p.press.peak_force_n, p.press.press_rate_n_s, p.press.hold_s,
                          p.press.release_rate_n_s) for p in people], dtype=np.float64
                        ).reshape(-1, 4)[person_arr]
-    m = study.population.press
-    # PressModel.press, element-wise: typical * exp(within sigma * z)
-    presses = PressArrays(
-        peak_force_n=typical[:, 0] * np.exp(m.peak_force_within_sigma * z[:, 0]),
-        press_rate_n_s=typical[:, 1] * np.exp(m.press_rate_within_sigma * z[:, 1]),
-        hold_s=typical[:, 2] * np.exp(m.hold_within_sigma * z[:, 2]),
-        release_rate_n_s=typical[:, 3] * np.exp(m.release_rate_within_sigma * z[:, 3]))
+    presses = study.population.press.presses(typical, z)
     return DrawArrays(person=person_arr, planned=tuple(planned),
                       condition=np.array([names.index(pt.condition) for pt in planned],
                                          dtype=np.int64),
@@ -135,77 +128,6 @@ def trial_draws(study: Study, participant: Participant) -> list[TrialDraw]:
             for j, pt in enumerate(d.planned)]
 
 
-def _num(x):
-    return "" if x is None else x
-
-
-def trial_row(study: Study, participant: Participant, draw: TrialDraw,
-              result: TrialResult | FeatureResult, response: bool, p: float | None,
-              session: str, *, level: float | None = None, procedure: str = "") -> dict:
-    """One row of trials.csv (docs/data-format.md)."""
-    spec, ev, f = draw.spec, result.events, result.features
-    catch = spec.condition.catch
-    row = {
-        "session": session,
-        "participant": participant.id,
-        "trial_index": draw.planned.trial_index,
-        "block": draw.planned.block,
-        "condition": draw.planned.condition,
-        "is_practice": draw.planned.is_practice,
-        "is_catch": catch,
-        "response": "yes" if response else "no",
-        "correct": (not response) if catch else response,
-        "stimulus_parameter": study.stimulus_parameter or "",
-        "stimulus_level": _num(level if level is not None
-                               else study.stimulus_levels.get(draw.planned.condition)),
-        "procedure": procedure,
-        "f1_n": spec.f1_n,
-        "f2_n": spec.f2_n,
-        "u_b_m_s": spec.u_b_m_s,
-        "u_l_m_s": spec.u_l_m_s,
-        "ellipse_phase_deg": spec.ellipse_phase_deg,
-        "drive_frequency_hz": spec.drive_frequency_hz,
-        "t_f1_s": _num(ev.t_f1_s),
-        "t_f2_s": _num(ev.t_f2_s),
-        "t_release_s": _num(ev.t_release_s),
-        "flags": ";".join(ev.flags),
-        "peak_force_n": result.peak_force_n,
-    }
-    for k, v in f.to_dict().items():
-        row[k] = _num(v)
-    row["stimulus_n"] = participant.stimulus(f)
-    row["p_yes"] = "" if p is None else p
-    row["seed"] = draw.device_seed
-    return row
-
-
 def answer(participant: Participant, draw: TrialDraw, result) -> tuple[bool, float]:
     p = participant.p_yes(result.features)
     return draw.answer_u < p, p
-
-
-def simulate_study(study: Study, device: SimulatedDevice, *, session: str = "") -> pd.DataFrame:
-    """All participants' trials through the feature path (no traces), answered by the
-    participant model. Identical rows to a session run with the same seed (tested)."""
-    people = participants(study)
-    draws = [(p, d) for p in people for d in trial_draws(study, p)]
-    results = device.run_features([d.spec for _, d in draws], [d.press for _, d in draws],
-                                  [d.device_seed for _, d in draws])
-    rows = []
-    for (person, d), r in zip(draws, results, strict=True):
-        yes, p = answer(person, d, r)
-        rows.append(trial_row(study, person, d, r, yes, p, session))
-    return pd.DataFrame(rows)
-
-
-def success_table(trials: pd.DataFrame) -> pd.DataFrame:
-    """Per participant x condition success rate (%) of the analysed (non-practice) trials."""
-    t = trials[~trials["is_practice"].astype(bool)]
-    return (t.groupby(["participant", "condition"])["correct"].mean() * 100).unstack("condition")
-
-
-def summary_stats(rates: pd.DataFrame) -> dict[str, dict[str, float]]:
-    """Median, sample std (ddof=1, the paper's convention) and mean per condition."""
-    return {c: {"median": float(rates[c].median()), "std": float(rates[c].std(ddof=1)),
-                "mean": float(rates[c].mean())} for c in rates.columns}
-

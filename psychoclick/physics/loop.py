@@ -15,6 +15,7 @@ import pandas as pd
 
 from psychoclick.errors import require
 from psychoclick.physics import kernel
+from psychoclick.physics.components import COMPONENTS
 from psychoclick.physics.controller import ControllerSettings, tune
 from psychoclick.physics.finger import NO_FINGER, FingerLoad
 from psychoclick.physics.plate import PAPER_DRIVE_FREQUENCY_HZ, PlateParameters
@@ -22,7 +23,6 @@ from psychoclick.physics.plate import PAPER_DRIVE_FREQUENCY_HZ, PlateParameters
 Fidelity = Literal["averaged", "carrier"]
 FIDELITIES: tuple[str, ...] = ("averaged", "carrier")
 #: Component order of every (..., 4) array: bending d, bending q, longitudinal d, longitudinal q.
-COMPONENTS = ("bd", "bq", "ld", "lq")
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -5,12 +5,15 @@ writer and reader in psychoclick (runner, store, recording, replay, replications
 is tested against it (tests/session/test_format.py).
 
 Pure data: importing this module costs nothing (no numpy, no pandas).
+COMPONENTS (psychoclick.physics.components) names the (d,q) columns.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass
 from typing import Literal
+
+from psychoclick.physics.components import COMPONENTS
 
 # ------------------------------------------------------------------ files of a session
 
@@ -114,8 +117,6 @@ FALSE_TEXT = "False"
 
 # ------------------------------------------------------------------- traces.parquet
 
-#: the (d,q) components of the two modes, in the order of every 4-vector (paper eq. 5)
-COMPONENTS: tuple[str, ...] = ("bd", "bq", "ld", "lq")
 
 SETPOINT_COLUMNS: tuple[str, ...] = tuple(f"ref_{c}_m_s" for c in COMPONENTS)
 VELOCITY_COLUMNS: tuple[str, ...] = tuple(f"u_{c}_m_s" for c in COMPONENTS)

@@ -22,8 +22,9 @@ from dataclasses import dataclass, replace
 import pandas as pd
 
 from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.device.trial_spec import apply_level
 from psychoclick.experiment.adaptive import Quest, Staircase
-from psychoclick.experiment.adaptive_trials import apply_level, procedure_condition, trials
+from psychoclick.experiment.adaptive_trials import trials
 from psychoclick.experiment.study import Study, answer, participants
 from psychoclick.simulate.calibration import replicate_seed
 
@@ -110,9 +111,9 @@ def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | N
             p_t = _target_p(proc)
             lo, hi = _bounds(proc)
             true = true_threshold(a["study"], a["person"], p_t, device, lo, hi,
-                                  condition=procedure_condition(design, name))
+                                  condition=design.procedure_conditions[name])
             rows.append({"replicate": a["r"], "participant": a["person"].id, "procedure": name,
-                         "condition": procedure_condition(design, name),
+                         "condition": design.procedure_conditions[name],
                          "method": "quest" if isinstance(proc, Quest) else "staircase",
                          "target_p": p_t, "n_trials": len(proc.history),
                          "estimate": None if est is None else est.threshold,

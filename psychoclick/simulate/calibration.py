@@ -1,7 +1,7 @@
 """Calibrating the participant population on a target table (the paper's Table 1).
 
 The simulated study is the real one: presses through the device's feature path, answers
-from the participant model (:func:`psychoclick.experiment.study.simulate_study` gives the same rows),
+from the participant model (:func:`psychoclick.simulate.study_table.simulate_study` gives the same rows),
 computed on arrays for whole replications (:func:`psychoclick.experiment.study.draw_arrays`,
 :meth:`psychoclick.device.simulated.SimulatedDevice.feature_arrays`) and on several processes.
 What the fit may change are the population's psychometric parameters; the physics (the

@@ -8,7 +8,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from psychoclick.cli.main import main
-from psychoclick.experiment.protocol import load_protocol, load_study, resolved_yaml, validate_file
+from psychoclick.experiment.protocol import load_protocol, load_study, validate_file
 
 ROOT = Path(__file__).resolve().parents[2]
 PAPER = ROOT / "protocols" / "paper.yaml"
@@ -130,8 +130,88 @@ def test_protocol_survives_load_dump_load(tmp_path_factory, reps, order, u, f1, 
     f.write_text(yaml.safe_dump(_mutate(base, reps, order, u, f1, seed)))
     first = load_protocol(f)
     g = tmp / "resolved.yaml"
-    g.write_text(resolved_yaml(first, seed=first.model.seed))
+    g.write_text(first.to_yaml(seed=first.model.seed))
     second = load_protocol(g)
-    assert second.model == first.model.model_copy(update={"stimulus": second.model.stimulus}) or \
-        second.model.model_dump() == {**first.model.model_dump(), "stimulus": second.model.stimulus.model_dump()}
+    # the resolved record runs exactly what the source meant
+    assert dict(second.conditions) == dict(first.conditions)
+    assert second.design == first.design and second.population == first.population
+    assert second.study() == first.study()
     assert second.model.stimulus.f2_n == pytest.approx(f1 + 0.3)
+
+
+F2_CASE = """name: f2case
+participants: {count: 5}
+stimulus: {f1_n: 0.4}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+  C1_firm: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2, f1_n: 0.5}
+  C1_late: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2, f1_n: 0.8}
+design: {repetitions: 1}
+"""
+
+
+def test_f2_default_follows_each_conditions_f1_in_validate_run_and_record(tmp_path):
+    """f2 = f1 + 0.3 N for a condition that overrides f1 (issue 12): validate, the resolved
+    record and the session all run with the same f2."""
+    from psychoclick.session.runner import run_session
+
+    f = _write(tmp_path, F2_CASE)
+    resolved, errors, _ = validate_file(f)
+    assert errors == []
+    specs = resolved.conditions
+    assert specs["C1"].f2_n == pytest.approx(0.7)
+    assert specs["C1_firm"].f2_n == pytest.approx(0.8)
+    assert specs["C1_late"].f2_n == pytest.approx(1.1)
+    summary = run_session(f, out=tmp_path / "s", rerun=False, progress=False)
+    assert summary.status == "complete"
+    record = load_protocol(summary.path / "protocol.yaml")
+    assert record.conditions["C1_firm"].f2_n == pytest.approx(0.8)
+    assert yaml.safe_load((summary.path / "protocol.yaml").read_text())["conditions"]["C1_late"]["f2_n"] \
+        == pytest.approx(1.1)
+    import pandas as pd
+
+    rows = pd.read_csv(summary.path / "trials.csv")
+    by = rows.groupby("condition")["f2_n"].unique()
+    assert by["C1_firm"] == pytest.approx([0.8]) and by["C1_late"] == pytest.approx([1.1])
+    assert by["C1"] == pytest.approx([0.7])
+
+
+def test_an_explicit_shared_f2_below_a_conditions_f1_fails_validate_not_run(tmp_path):
+    f = _write(tmp_path, F2_CASE.replace("stimulus: {f1_n: 0.4}", "stimulus: {f1_n: 0.4, f2_n: 0.7}"))
+    resolved, errors, _ = validate_file(f)
+    assert resolved is None
+    assert any("conditions.C1_late.f2_n: 'f2_n' must be greater than 'f1_n' (got f1_n=0.8, f2_n=0.7)"
+               in e for e in errors), errors
+
+
+def test_a_level_of_f1_keeps_the_gap_and_adaptive_levels_use_the_same_rule():
+    from psychoclick.device.trial_spec import TrialSpec, apply_level
+
+    spec = TrialSpec(f1_n=0.4, f2_n=0.6)
+    assert apply_level(spec, "f1_n", 0.5).f2_n == pytest.approx(0.7)
+    assert apply_level(spec, "f2_minus_f1_n", 0.1).f2_n == pytest.approx(0.5)
+    u = apply_level(spec, "u_m_s", 0.2)
+    assert (u.u_b_m_s, u.u_l_m_s) == (0.2, 0.2)
+
+
+def test_the_protocol_is_read_once_per_load(tmp_path, monkeypatch):
+    """One load reads the protocol and the population file once (it was 5 times)."""
+    import psychoclick.experiment.protocol as protocol
+    import psychoclick.experiment.yaml_lines as yl
+
+    calls = {"yaml": 0, "population": 0}
+    real_yaml, real_pop = yl.load_yaml_with_lines, protocol.load_population
+
+    def count_yaml(*a, **k):
+        calls["yaml"] += 1
+        return real_yaml(*a, **k)
+
+    def count_pop(*a, **k):
+        calls["population"] += 1
+        return real_pop(*a, **k)
+
+    monkeypatch.setattr(protocol, "load_yaml_with_lines", count_yaml)
+    monkeypatch.setattr(protocol, "load_population", count_pop)
+    load_protocol(PAPER)
+    assert calls == {"yaml": 1, "population": 1}

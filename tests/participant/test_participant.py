@@ -14,7 +14,8 @@ from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.tactile import TactileFeatures
 from psychoclick.device.trial_spec import C1, C2, TrialSpec
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.study import participants, simulate_study
+from psychoclick.experiment.study import participants
+from psychoclick.simulate.study_table import simulate_study
 from psychoclick.participant.model import Participant, effective_stimulus_n, p_yes
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,

@@ -9,7 +9,8 @@ import pytest
 
 from psychoclick.cli.main import main
 from psychoclick.device.simulated import SimulatedDevice
-from psychoclick.experiment.study import simulate_study, success_table
+from psychoclick.session.rows import success_table
+from psychoclick.simulate.study_table import simulate_study
 from psychoclick.participant.population import PAPER_POPULATION_FILE, Population, load_population
 from psychoclick.simulate.calibration import (
     PAPER_TABLE,

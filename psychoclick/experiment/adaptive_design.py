@@ -1,0 +1,28 @@
+"""An adaptive design as the protocol resolves it: which procedures (staircases, QUEST,
+parsed once from the protocol) adapt which trial parameter of which condition, how they
+interleave, and the catch trials between them. Run trial by trial by
+:mod:`psychoclick.experiment.adaptive_trials`."""
+
+from __future__ import annotations
+
+from collections.abc import Mapping
+from dataclasses import dataclass
+from typing import Literal
+
+from psychoclick.experiment.adaptive import Quest, Staircase
+
+
+@dataclass(frozen=True, kw_only=True)
+class AdaptiveDesign:
+    """``procedures``: name -> a fresh procedure (immutable; its state is rebuilt from the
+    history of answers). ``procedure_conditions``: name -> the condition it adapts (its own
+    ``condition`` key in the protocol, else ``condition``). A ``catch_condition`` trial comes
+    every ``catch_every`` trials."""
+
+    condition: str
+    parameter: str
+    procedures: Mapping[str, Staircase | Quest]
+    procedure_conditions: Mapping[str, str]
+    interleave: Literal["random", "sequential"] = "random"
+    catch_condition: str | None = None
+    catch_every: int | None = None

@@ -1,0 +1,191 @@
+"""The session store: how a session directory is written, crash-safe (docs/data-format.md).
+
+* every state change of ``session.json`` is atomic (temp file, fsync, rename);
+* ``trials.csv`` rows are appended, flushed and fsync'ed one by one, so a kill loses at
+  most the row being written (a torn last line, dropped on resume);
+* a trial's traces go to their own Arrow file in ``traces/`` (temp name, then rename)
+  *before* its row, so a row always has its traces; they are merged into
+  ``traces.parquet`` (zstd, byte-stream-split floats) when the session completes.
+
+File names and columns come from :mod:`psychoclick.session.format`.
+"""
+
+from __future__ import annotations
+
+import csv
+import datetime as dt
+import io
+import os
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from psychoclick.errors import SessionError
+from psychoclick.session.format import (
+    SETPOINT_COLUMNS,
+    TRACE_AFTER_S,
+    TRACE_BEFORE_S,
+    TRACE_FLOATS,
+    TRACE_PARTS_DIR,
+    TRACES_FILE,
+    TRIALS_FILE,
+    VELOCITY_COLUMNS,
+    VOLTAGE_COLUMNS,
+)
+
+
+def utc_now() -> str:
+    return dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
+
+
+def write_atomic(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` so that a reader sees the old or the new file, never a
+    part of either (a kill at any instant included)."""
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    os.replace(tmp, path)
+
+
+class TrialWriter:
+    """Appends rows to trials.csv, each flushed and fsync'ed (crash safety)."""
+
+    def __init__(self, path: Path, columns: list[str] | None):
+        self.path = path
+        self.columns = columns
+        self._fh = open(path, "a", newline="")  # noqa: SIM115 - closed in close()
+
+    def write(self, row: dict) -> None:
+        if self.columns is None:
+            self.columns = list(row)
+            self._emit(self.columns)
+        self._emit([_csv_value(row.get(c, "")) for c in self.columns])
+
+    def _emit(self, values: list) -> None:
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerow(values)
+        self._fh.write(buf.getvalue())
+        self._fh.flush()
+        os.fsync(self._fh.fileno())
+
+    def drop_last(self) -> None:
+        """Remove the last row (undo), rewriting the file atomically."""
+        self._fh.close()
+        lines = self.path.read_text().splitlines(keepends=True)
+        write_atomic(self.path, "".join(lines[:-1]))
+        self._fh = open(self.path, "a", newline="")  # noqa: SIM115
+
+    def close(self) -> None:
+        self._fh.close()
+
+
+def _csv_value(v):
+    if isinstance(v, bool | np.bool_):
+        return "True" if v else "False"
+    if isinstance(v, float | np.floating):
+        return repr(float(v))
+    return v
+
+
+def trace_table(result, participant: str, trial_index: int) -> pa.Table:
+    """The stored window of a trial's traces, from 20 ms before f1 to 50 ms after the
+    release, as float32 (7 significant digits, far beyond what the sensors resolve)."""
+    ev = result.events
+    n = result.force_n.size
+    period = result.sample_period_s
+    k0 = 0 if ev.t_f1_s is None else max(int(round((ev.t_f1_s - TRACE_BEFORE_S) / period)), 0)
+    k1 = n if ev.t_release_s is None else min(int(round((ev.t_release_s + TRACE_AFTER_S) / period)) + 1, n)
+    sl = slice(k0, k1)
+    cols = {
+        "force_n": result.force_n[sl],
+        **{c: result.setpoints_m_s[sl, j] for j, c in enumerate(SETPOINT_COLUMNS)},
+        **{c: result.u_m_s[sl, j] for j, c in enumerate(VELOCITY_COLUMNS)},
+        **{c: result.v_v[sl, j] for j, c in enumerate(VOLTAGE_COLUMNS)},
+        "friction_coefficient": result.friction_coefficient[sl],
+        "lateral_force_n": result.lateral_force_n[sl],
+    }
+    m = k1 - k0
+    arrays = [pa.DictionaryArray.from_arrays(pa.array(np.zeros(m, dtype=np.int32)),
+                                             pa.array([participant])),
+              pa.array(np.full(m, trial_index, dtype=np.int32)),
+              pa.array((np.arange(k0, k1) * period).astype(np.float32)),
+              pa.array(result.state[sl].astype(np.int8))]
+    arrays += [pa.array(cols[c].astype(np.float32)) for c in TRACE_FLOATS]
+    names = ["participant", "trial_index", "t_s", "state", *TRACE_FLOATS]  # format.TRACE_COLUMNS
+    return pa.Table.from_arrays(arrays, names=names)
+
+
+def write_part_atomic(table: pa.Table, path: Path) -> None:
+    """Per-trial parts are Arrow IPC files, uncompressed: quick to write while the session
+    runs; :func:`merge_traces` compresses them once at the end."""
+    import pyarrow.feather as feather
+
+    tmp = path.with_name(path.name + ".tmp")
+    feather.write_feather(table, tmp, compression="uncompressed")
+    os.replace(tmp, path)
+
+
+def part_name(pid: str, trial_index: int) -> str:
+    return f"{pid}_{trial_index:05d}.arrow"
+
+
+def merge_traces(session_dir: Path) -> Path | None:
+    """traces/*.arrow -> traces.parquet (zstd, byte-stream-split floats: ~2x smaller)."""
+    import pyarrow.feather as feather
+
+    parts = sorted((session_dir / TRACE_PARTS_DIR).glob("*.arrow"))
+    if not parts:
+        return None
+    table = pa.concat_tables([feather.read_table(p) for p in parts]).unify_dictionaries()
+    table = table.set_column(0, "participant", table["participant"].cast(pa.string()))
+    out = session_dir / TRACES_FILE
+    tmp = out.with_name(out.name + ".tmp")
+    floats = ["t_s", *TRACE_FLOATS]
+    pq.write_table(table, tmp, compression="zstd", use_dictionary=["participant"],
+                   use_byte_stream_split=floats)
+    os.replace(tmp, out)
+    for p in parts:
+        p.unlink()
+    (session_dir / TRACE_PARTS_DIR).rmdir()
+    return out
+
+
+def new_session_dir(out: Path, name: str) -> Path:
+    stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
+    out.mkdir(parents=True, exist_ok=True)
+    for k in range(1000):
+        path = out / (f"{name}-{stamp}" if k == 0 else f"{name}-{stamp}-{k}")
+        try:
+            path.mkdir()
+            return path
+        except FileExistsError:
+            continue
+    raise SessionError(f"{out}: cannot create a new session directory for {name!r}")
+
+
+def read_done(session_dir: Path) -> tuple[list[str] | None, set[tuple[str, int]]]:
+    """Columns and completed (participant, trial_index) of trials.csv, dropping a torn line."""
+    path = session_dir / TRIALS_FILE
+    if not path.exists():
+        return None, set()
+    text = path.read_text()
+    if text and not text.endswith("\n"):
+        # the process died while writing the last row: it was not recorded
+        text = text[: text.rfind("\n") + 1]
+        write_atomic(path, text)
+    rows = list(csv.reader(io.StringIO(text)))
+    if not rows:
+        return None, set()
+    header = rows[0]
+    ip, it = header.index("participant"), header.index("trial_index")
+    return header, {(r[ip], int(r[it])) for r in rows[1:] if len(r) == len(header)}
+
+
+def rows_count(path: Path) -> int:
+    return max(len(path.read_text().splitlines()) - 1, 0) if path.exists() else 0
+
+
