@@ -39,9 +39,10 @@ from psychoclick.device.tactile import (
 )
 from psychoclick.device.trial_spec import TrialSpec
 from psychoclick.errors import DeviceError
+from psychoclick.physics.components import COMPONENTS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
 from psychoclick.physics.finger import FingerLoad
-from psychoclick.physics.loop import COMPONENTS, simulate
+from psychoclick.physics.loop import simulate
 from psychoclick.physics.plate import PlateParameters
 from psychoclick.seedtree import child_normals, seed_array
 

@@ -58,9 +58,6 @@ class Condition:
                     f"'invert_bending_at' must come after 'bending_on' (got "
                     f"bending_on={self.bending_on!r}, invert_bending_at={self.invert_bending_at!r})")
 
-    @property
-    def drives_anything(self) -> bool:
-        return self.bending_on != "never" or self.longitudinal_on != "never"
 
 
 C0 = Condition(name="C0", catch=True)

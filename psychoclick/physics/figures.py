@@ -10,7 +10,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from psychoclick.physics.loop import COMPONENTS  # noqa: E402
+from psychoclick.physics.components import COMPONENTS  # noqa: E402
 
 LABELS = {"bd": "$U_{Bd}$", "bq": "$U_{Bq}$", "ld": "$U_{Ld}$", "lq": "$U_{Lq}$"}
 VLABELS = {"bd": "$V_{Bd}$", "bq": "$V_{Bq}$", "ld": "$V_{Ld}$", "lq": "$V_{Lq}$"}

@@ -11,11 +11,9 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-import pandas as pd
 
 from psychoclick.errors import require
 from psychoclick.physics import kernel
-from psychoclick.physics.components import COMPONENTS
 from psychoclick.physics.controller import ControllerSettings, tune
 from psychoclick.physics.finger import NO_FINGER, FingerLoad
 from psychoclick.physics.plate import PAPER_DRIVE_FREQUENCY_HZ, PlateParameters
@@ -44,18 +42,6 @@ class LoopResult:
     @property
     def t_s(self) -> np.ndarray:
         return np.arange(self.u_m_s.shape[1]) * self.sample_period_s
-
-    def to_pandas(self, trial: int = 0) -> pd.DataFrame:
-        """One trial as a table with SI-suffixed columns."""
-        ref_unit = "m_s" if self.closed_loop else "v"
-        data = {"t_s": self.t_s, "force_n": self.force_n[trial]}
-        for j, c in enumerate(COMPONENTS):
-            data[f"ref_{c}_{ref_unit}"] = self.command[trial, :, j]
-        for j, c in enumerate(COMPONENTS):
-            data[f"u_{c}_m_s"] = self.u_m_s[trial, :, j]
-        for j, c in enumerate(COMPONENTS):
-            data[f"v_{c}_v"] = self.v_v[trial, :, j]
-        return pd.DataFrame(data)
 
 
 def _batch(a: np.ndarray, ndim: int, dtype) -> np.ndarray:

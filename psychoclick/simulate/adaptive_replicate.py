@@ -15,8 +15,6 @@ step is one batched call of the device's feature path; the numbers do not depend
 
 from __future__ import annotations
 
-import multiprocessing as mp
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass, replace
 
 import pandas as pd
@@ -27,6 +25,8 @@ from psychoclick.experiment.adaptive import Quest, Staircase
 from psychoclick.experiment.adaptive_trials import trials
 from psychoclick.experiment.study import Study, answer, participants
 from psychoclick.simulate.calibration import replicate_seed
+from psychoclick.simulate.pool import map_chunks
+from psychoclick.simulate.summary import quantiles
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -126,20 +126,9 @@ def predict(study: Study, replicates: int, seed: int, *, participants_per_replic
             workers: int = 2, progress=None) -> AdaptivePrediction:
     """Simulate ``replicates`` replications of an adaptive study (module docstring)."""
     chunks = [list(range(k, min(k + 2, replicates))) for k in range(0, replicates, 2)]
-    rows: list[dict] = []
-    if workers <= 1:
-        for c in chunks:
-            rows += _run_chunk(study, seed, c, participants_per_replicate)
-            if progress:
-                progress(len(c))
-    else:
-        # spawn, not fork: numba's OpenMP threads make fork() unsafe once a kernel has run
-        with ProcessPoolExecutor(max_workers=workers, mp_context=mp.get_context("spawn")) as pool:
-            futures = [pool.submit(_run_chunk, study, seed, c, participants_per_replicate) for c in chunks]
-            for c, f in zip(chunks, futures, strict=True):
-                rows += f.result()
-                if progress:
-                    progress(len(c))
+    parts = map_chunks(_run_chunk, [(study, seed, c, participants_per_replicate) for c in chunks],
+                       workers=workers, sizes=[len(c) for c in chunks], progress=progress)
+    rows = [row for part in parts for row in part]
     table = pd.DataFrame(rows).sort_values(["replicate", "participant", "procedure"]).reset_index(drop=True)
     return AdaptivePrediction(table=table, summary=summarise(table))
 
@@ -149,7 +138,7 @@ def _q(v: pd.Series) -> dict:
     if v.empty:
         return {"n": 0}
     return {"n": int(v.size), "mean": float(v.mean()), "sd": float(v.std(ddof=1)) if v.size > 1 else None,
-            "q05": float(v.quantile(0.05)), "q50": float(v.quantile(0.5)), "q95": float(v.quantile(0.95))}
+            **quantiles(v.to_numpy())}
 
 
 def summarise(table: pd.DataFrame) -> dict:

@@ -21,9 +21,7 @@ from __future__ import annotations
 
 import json
 import math
-import multiprocessing
 from collections.abc import Mapping
-from concurrent.futures import ProcessPoolExecutor, as_completed
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -38,6 +36,8 @@ from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.study import Study, draw_arrays, participant_normals, participants
 from psychoclick.participant.model import effective_stimulus_n, p_yes
 from psychoclick.participant.population import Population, paper_population
+from psychoclick.simulate.pool import map_chunks
+from psychoclick.simulate.summary import percentile_of, quantiles
 
 #: The paper's Table 1 (success %, 10 participants x 10 presentations) and the text's 95 %.
 PAPER_TABLE = {
@@ -88,9 +88,8 @@ def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice
 
     Replication r is the study with seed :func:`replicate_seed` (seed, r), whatever else runs,
     so the bank does not depend on ``workers`` or ``chunk_size``: with workers > 1, chunks
-    of replications are built in that many processes (``concurrent.futures``, forkserver
-    start: a calling script needs the ``if __name__ == "__main__":`` guard) and joined in
-    order. ``progress(n)`` is called as replications complete."""
+    of replications are built in that many processes (:mod:`psychoclick.simulate.pool`)
+    and joined in order. ``progress(n)`` is called as replications complete."""
     require(replicates >= 0, f"'replicates' must be >= 0 (got replicates={replicates})")
     require(workers >= 1, f"'workers' must be >= 1 (got workers={workers})")
     if workers == 1 or replicates <= 1:
@@ -99,27 +98,9 @@ def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice
         chunk_size = min(max(math.ceil(replicates / (4 * workers)), 1), 25)
     chunks = [(r, min(chunk_size, start + replicates - r))
               for r in range(start, start + replicates, chunk_size)]
-    ctx = multiprocessing.get_context("forkserver")
-    # workers fork from a server that has imported psychoclick once (no effect if the
-    # server already runs; the workers then import it themselves)
-    ctx.set_forkserver_preload(["psychoclick.simulate.calibration"])
-    banks: dict[int, Bank] = {}
-    with ProcessPoolExecutor(max_workers=min(workers, len(chunks)), mp_context=ctx,
-                             initializer=_init_worker) as pool:
-        futures = {pool.submit(_build_chunk, study, r, n, seed, device): (r, n) for r, n in chunks}
-        for fut in as_completed(futures):
-            r, n = futures[fut]
-            banks[r] = fut.result()
-            if progress:
-                progress(n)
-    return concat_banks([banks[r] for r, _ in chunks])
-
-
-def _init_worker() -> None:
-    # one compiled thread per process: the processes already use the cores
-    import numba
-
-    numba.set_num_threads(1)
+    banks = map_chunks(_build_chunk, [(study, r, n, seed, device) for r, n in chunks],
+                       workers=workers, sizes=[n for _, n in chunks], progress=progress)
+    return concat_banks(banks)
 
 
 def _build_chunk(study: Study, start: int, count: int, seed: int,
@@ -192,21 +173,13 @@ def replicate_stats(rates: np.ndarray, conditions: tuple[str, ...]) -> dict[str,
                 "mean": np.mean(rates[..., j], axis=1)} for j, c in enumerate(conditions)}
 
 
-def percentile_of(values: np.ndarray, target: float) -> float:
-    """Mid-rank percentile of ``target`` among ``values`` (ties count half)."""
-    below = np.mean(values < target)
-    equal = np.mean(values == target)
-    return float(100 * (below + 0.5 * equal))
-
-
 def quantile_summary(stats: dict, table: Mapping) -> dict:
     out = {}
     for c, targets in table.items():
         out[c] = {}
         for s in STATS:
             v = stats[c][s]
-            entry = {"q05": float(np.quantile(v, 0.05)), "q50": float(np.quantile(v, 0.5)),
-                     "q95": float(np.quantile(v, 0.95))}
+            entry = quantiles(v)
             if s in targets:
                 entry = {"target": float(targets[s]), **entry,
                          "percentile": percentile_of(v, targets[s])}

@@ -19,13 +19,7 @@ process ("forkserver"), not by forking the caller (unsafe once numba's OpenMP th
 run), so a script that calls :func:`replicate` with workers > 1 needs the usual
 ``if __name__ == "__main__":`` guard.
 
-On a cluster the same command maps the chunks over the cluster's workers instead of local
-processes: with Dask, ``client = dask.distributed.Client(address)``, then
-``futures = client.map(lambda c: calibration.build_bank(study, c[1], seed, start=c[0]),
-chunks)`` and ``calibration.concat_banks(client.gather(futures))``; with Ray, wrap
-``build_bank`` in ``ray.remote`` and ``ray.get`` the chunks' results in order. Because
-replication r only ever uses ``replicate_seed(seed, r)``, the concatenated bank, hence
-``replicates.csv`` and ``summary.json``, are the ones the local run writes.
+Running on a cluster is not supported yet (issue 16 brings Dask executors).
 """
 
 from __future__ import annotations
@@ -42,11 +36,11 @@ from psychoclick.experiment.study import Study
 from psychoclick.simulate.calibration import (
     STATS,
     build_bank,
-    percentile_of,
     replicate_seed,
     replicate_stats,
     success_rates,
 )
+from psychoclick.simulate.summary import percentile_of, quantiles
 
 ALPHA = 0.05
 TEST_METHOD = "Wilcoxon signed-rank on the participants' success rates (exact, paired)"
@@ -147,8 +141,7 @@ def _summary(study: Study, table: pd.DataFrame, seed: int, k: int,
             v = table[col].to_numpy()
             ref = reference.get(c, {}).get(f"{s}_pct")
             statistics[col] = {
-                "q05": float(np.quantile(v, 0.05)), "q50": float(np.quantile(v, 0.5)),
-                "q95": float(np.quantile(v, 0.95)), "mean": float(v.mean()),
+                **quantiles(v), "mean": float(v.mean()),
                 "reference": None if ref is None else float(ref),
                 "percentile": None if ref is None else percentile_of(v, float(ref)),
             }
@@ -156,8 +149,6 @@ def _summary(study: Study, table: pd.DataFrame, seed: int, k: int,
     if p_col is not None:
         p = table[p_col].to_numpy()
         test = {"conditions": list(pair), "column": p_col, "method": TEST_METHOD,
-                "alpha": ALPHA, "power": float(np.mean(p < ALPHA)),
-                "p_q05": float(np.quantile(p, 0.05)), "p_q50": float(np.quantile(p, 0.5)),
-                "p_q95": float(np.quantile(p, 0.95))}
+                "alpha": ALPHA, "power": float(np.mean(p < ALPHA)), **quantiles(p, prefix="p_")}
     return {"study": study.name, "replicates": int(len(table)), "participants": k,
             "seed": int(seed), "statistics": statistics, "test": test}

@@ -15,7 +15,6 @@ from psychoclick.device.tactile import TactileFeatures
 from psychoclick.device.trial_spec import C1, C2, TrialSpec
 from psychoclick.errors import ParameterError
 from psychoclick.experiment.study import participants
-from psychoclick.simulate.study_table import simulate_study
 from psychoclick.participant.model import Participant, effective_stimulus_n, p_yes
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
@@ -33,6 +32,7 @@ from psychoclick.simulate.calibration import (
     replicate_seed,
     success_rates,
 )
+from psychoclick.simulate.study_table import simulate_study
 
 POP = paper_population()
 

@@ -9,19 +9,19 @@ import pytest
 
 from psychoclick.cli.main import main
 from psychoclick.device.simulated import SimulatedDevice
-from psychoclick.session.rows import success_table
-from psychoclick.simulate.study_table import simulate_study
 from psychoclick.participant.population import PAPER_POPULATION_FILE, Population, load_population
+from psychoclick.session.rows import success_table
 from psychoclick.simulate.calibration import (
     PAPER_TABLE,
     answers,
     build_bank,
     loss,
     paper_study,
-    percentile_of,
     replicate_seed,
     success_rates,
 )
+from psychoclick.simulate.study_table import simulate_study
+from psychoclick.simulate.summary import percentile_of
 
 SIX = [("C2", "median"), ("C2", "std"), ("C1", "median"), ("C1", "std"), ("C0", "median"),
        ("C0", "std")]
