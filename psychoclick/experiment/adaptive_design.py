@@ -7,9 +7,10 @@ from __future__ import annotations
 
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Literal
+from typing import TYPE_CHECKING, Literal
 
-from psychoclick.experiment.adaptive import Quest, Staircase
+if TYPE_CHECKING:  # the procedures pull scipy; a protocol without them need not
+    from psychoclick.experiment.adaptive import Quest, Staircase
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -210,11 +210,11 @@ def _design(model: ProtocolModel, names: list[str]) -> DesignSettings:
 
 
 def _adaptive(model: ProtocolModel) -> AdaptiveDesign | None:
-    from psychoclick.experiment.adaptive import procedure_from_config
-
     ad = model.design.adaptive
     if ad is None:
         return None
+    from psychoclick.experiment.adaptive import procedure_from_config  # scipy: only when needed
+
     return AdaptiveDesign(
         condition=ad.condition, parameter=ad.parameter, interleave=ad.interleave,
         procedures={n: procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})

@@ -23,7 +23,6 @@ from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
 from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population
-from psychoclick.seedtree import keys_array, trial_streams
 
 SEED_BITS = 2**63
 
@@ -87,6 +86,8 @@ class DrawArrays:
 def participant_normals(study: Study, ids: Sequence[str] | None = None) -> np.ndarray:
     """(P, 4) the standard normals that make each participant (the first four draws of node
     (0, i), :meth:`Population.draw`), without building the participants."""
+    from psychoclick.seedtree import keys_array, trial_streams  # compiled: loaded when drawn
+
     idx = [study.participant_index(pid) for pid in (ids or study.participant_ids)]
     z, _, _ = trial_streams(study.seed, keys_array([(0, i) for i in idx]))
     return z
@@ -96,6 +97,8 @@ def draw_arrays(study: Study, people: Sequence[Participant]) -> DrawArrays:
     """Every trial of ``people``: the plan from node (1, i), then press, device seed and
     answer uniform from node (2, i, t), drawn for all trials at once by
     :func:`psychoclick.seedtree.trial_streams` (numpy's own algorithms, compiled)."""
+    from psychoclick.seedtree import keys_array, trial_streams  # compiled: loaded when drawn
+
     names = list(study.conditions)
     person, planned, keys = [], [], []
     for j, p in enumerate(people):
