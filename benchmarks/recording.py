@@ -23,7 +23,14 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter
 
-from psychoclick.viewer.recording import RecordingOptions, write_recording
+from psychoclick.session.format import (
+    RECORDING_FILE,
+    SETPOINT_COLUMNS,
+    VELOCITY_COLUMNS,
+    VOLTAGE_COLUMNS,
+)
+from psychoclick.viewer.decimation import RecordingOptions
+from psychoclick.viewer.recording import write_recording
 
 SAMPLE_RATE_HZ = 10_000.0
 DRIVE_HZ = 34_200.0
@@ -52,7 +59,7 @@ def synthetic_trial(
     state[i_rel:] = 3
 
     u_set = 0.3
-    ref = np.zeros((n, 4))  # bd bq ld lq
+    ref = np.zeros((n, 4))  # in COMPONENTS order: bd bq ld lq
     ref[i_f1:i_rel, 1] = u_set
     ref[i_f1:i_rel, 2] = u_set
     if reverse:
@@ -80,18 +87,9 @@ def synthetic_trial(
         "t_s": t,
         "force_n": force,
         "state": state,
-        "ref_bd_m_s": ref[:, 0],
-        "ref_bq_m_s": ref[:, 1],
-        "ref_ld_m_s": ref[:, 2],
-        "ref_lq_m_s": ref[:, 3],
-        "u_bd_m_s": u[:, 0],
-        "u_bq_m_s": u[:, 1],
-        "u_ld_m_s": u[:, 2],
-        "u_lq_m_s": u[:, 3],
-        "v_bd_v": v[:, 0],
-        "v_bq_v": v[:, 1],
-        "v_ld_v": v[:, 2],
-        "v_lq_v": v[:, 3],
+        **{c: ref[:, k] for k, c in enumerate(SETPOINT_COLUMNS)},
+        **{c: u[:, k] for k, c in enumerate(VELOCITY_COLUMNS)},
+        **{c: v[:, k] for k, c in enumerate(VOLTAGE_COLUMNS)},
         "friction_coefficient": mu,
         "lateral_force_n": lateral,
     }
@@ -174,7 +172,7 @@ def main(argv: list[str] | None = None) -> int:
     t_build = time.perf_counter() - t0
     options = RecordingOptions(base_period_s=0.0) if args.full_rate else RecordingOptions()
     with tempfile.TemporaryDirectory() as tmp:
-        out = args.out or Path(tmp) / "recording.rrd"
+        out = args.out or Path(tmp) / RECORDING_FILE
         t0 = time.perf_counter()
         write_recording(out, trials, traces, session_meta=meta, options=options)
         t_write = time.perf_counter() - t0

@@ -73,7 +73,7 @@ def run(
     from psychoclick.errors import SessionError
     from psychoclick.session.format import RECORDING_FILE
     from psychoclick.viewer import replay as viewer
-    from psychoclick.viewer.recording import RecordingInputError
+    from psychoclick.viewer.inputs import RecordingInputError
 
     try:
         # The selection is checked first: it only needs trials.csv, and a wrong trial

@@ -34,20 +34,14 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from psychoclick.errors import PsychoclickError, SessionError
+from psychoclick.session.format import RECORDING_FILE as RECORDING_FILENAME
 from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
-from psychoclick.viewer.recording import (
-    RECORDING_FILENAME,
-    TRACE_COLUMNS,
-    RecordingOptions,
-    SessionSlots,
-    default_recording_id,
-    log_session,
-    make_blueprint,
-    normalize_trials,
-    session_slots,
-    trace_extents,
-    write_recording,
-)
+from psychoclick.session.format import TRACE_COLUMN_NAMES as TRACE_COLUMNS
+from psychoclick.viewer.blueprint import make_blueprint
+from psychoclick.viewer.decimation import RecordingOptions
+from psychoclick.viewer.inputs import normalize_trials
+from psychoclick.viewer.recording import default_recording_id, log_session, write_recording
+from psychoclick.viewer.slots import SessionSlots, session_slots, trace_extents
 
 # Text columns of trials.csv: read as text whatever they look like ("001" is a participant
 # id, not the number 1), with empty cells as "".
