@@ -34,9 +34,13 @@ import rerun as rr
 import rerun.blueprint as rrb
 
 from psychoclick.errors import PsychoclickError, SessionError
-from psychoclick.session.format import RECORDING_FILE as RECORDING_FILENAME
-from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
-from psychoclick.session.format import TRACE_COLUMN_NAMES as TRACE_COLUMNS
+from psychoclick.session.format import (
+    RECORDING_FILE,
+    SESSION_FILE,
+    TRACE_COLUMN_NAMES,
+    TRACES_FILE,
+    TRIALS_FILE,
+)
 from psychoclick.viewer.blueprint import make_blueprint
 from psychoclick.viewer.decimation import RecordingOptions
 from psychoclick.viewer.inputs import normalize_trials
@@ -82,7 +86,7 @@ class Replay:
     @property
     def session_recording(self) -> Path | None:
         """The runner's ``recording.rrd`` of the whole session, if this is it and it exists."""
-        path = self.session_dir / RECORDING_FILENAME
+        path = self.session_dir / RECORDING_FILE
         return path if not self.selected and path.is_file() else None
 
     def blueprint(self) -> rrb.Blueprint:
@@ -214,10 +218,10 @@ def build_replay(
                 ("participant", "in", sorted(set(chosen["participant"]))),
                 ("trial_index", "in", sorted({int(i) for i in chosen["trial_index"]})),
             ]
-            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMNS), filters=filters)
+            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMN_NAMES), filters=filters)
             traces = _only(traces, chosen)
         else:
-            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMNS))
+            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMN_NAMES))
             extents = trace_extents(traces)
     except (OSError, ValueError) as exc:  # pyarrow raises ArrowInvalid (a ValueError)
         raise SessionError(f"cannot read {traces_path}: {exc}") from exc
