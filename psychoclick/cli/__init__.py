@@ -8,7 +8,8 @@ Each command is one module ``psychoclick.cli.<name>`` with this contract::
     def run(args: argparse.Namespace) -> int: ...
 
 At module level a command module imports only the standard library and
-:mod:`psychoclick.errors`; numpy, pandas, scipy, numba, rerun, matplotlib, pydantic, yaml and
+:mod:`psychoclick.errors` (and the shared argument types of
+:mod:`psychoclick.cli.arguments`); numpy, pandas, scipy, numba, rerun, matplotlib, pydantic, yaml and
 psychoclick's simulation modules are imported inside ``run``, so that ``--help`` is instant.
 Every option's help gives its unit and default.
 """

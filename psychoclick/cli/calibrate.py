@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from psychoclick.cli.arguments import positive_int
+
 HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
@@ -12,23 +14,16 @@ EXAMPLES = """examples:
 """
 
 
-def _positive(text: str) -> int:
-    v = int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
-    return v
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", metavar="TABLE.yaml",
                         help="YAML target table (default: the paper's Table 1)")
-    parser.add_argument("--replicates", type=_positive, default=200, metavar="N",
+    parser.add_argument("--replicates", type=positive_int, default=200, metavar="N",
                         help="simulated replications of the study per bank "
                              "(default: %(default)s)")
     parser.add_argument("--seed", type=int, default=0, metavar="N",
                         help="seed of the simulated replications; a fit is judged on fresh ones "
                              "from seed + 1 (default: %(default)s)")
-    parser.add_argument("--workers", type=_positive, default=2, metavar="N",
+    parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
                         help="processes simulating the replications (default: %(default)s)")
     parser.add_argument("--check", action="store_true",
                         help="do not fit: simulate the default population and compare "

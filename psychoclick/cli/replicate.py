@@ -7,6 +7,8 @@ from __future__ import annotations
 
 import argparse
 
+from psychoclick.cli.arguments import positive_int
+
 HELP = ("simulate N replications of a protocol: distributions of the statistics and power of "
         "the test")
 EXAMPLES = """examples:
@@ -15,23 +17,16 @@ EXAMPLES = """examples:
 """
 
 
-def _positive(text: str) -> int:
-    v = int(text)
-    if v < 1:
-        raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
-    return v
-
-
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("protocol", metavar="PROTOCOL", help="protocol YAML file")
-    parser.add_argument("--replicates", type=_positive, required=True, metavar="N",
+    parser.add_argument("--replicates", type=positive_int, required=True, metavar="N",
                         help="number of replications of the whole study (required)")
-    parser.add_argument("--participants", type=_positive, metavar="K",
+    parser.add_argument("--participants", type=positive_int, metavar="K",
                         help="new participants per replication (default: the protocol's count)")
     parser.add_argument("--seed", type=int, metavar="S",
                         help="master seed: replication r runs from replicate_seed(seed, r) "
                              "(default: the protocol's seed)")
-    parser.add_argument("--workers", type=_positive, default=2, metavar="N",
+    parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
                         help="worker processes (default: %(default)s)")
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE",
                         help="override a protocol field, e.g. --set stimulus.f2_n=0.5 "

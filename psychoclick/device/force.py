@@ -2,23 +2,9 @@
 
 The press itself (its four numbers and how they vary) is :mod:`psychoclick.device.press_model`.
 
-A press is a minimum-jerk rise from 0 to the peak force, a hold, and a minimum-jerk fall
-back to 0, preceded by an approach and followed by a tail, so the trace runs from before
-the press to well after the release (>= 50 ms). Its four numbers vary between participants
-(each has a typical press) and between presses (each press differs), both log-normally:
-
-| parameter | median | between participants (sigma of ln) | within (sigma of ln) |
-|---|---|---|---|
-| peak force | 1.5 N | 0.25 | 0.20 |
-| press rate (peak of dF/dt) | 5 N/s | 0.30 | 0.20 |
-| hold time | 0.30 s | 0.30 | 0.25 |
-| release rate | 8 N/s | 0.30 | 0.20 |
-
-These are estimates (ours) for a deliberate index-finger press on a stiff key: forces of
-1-2 N and rates of a few N/s, as in keyswitch studies (e.g. Rempel et al. 1997 report
-0.5-2 N peaks on light keys). With them, P(peak < f2 = 0.7 N) is about 1 %: a press
-exceeds f2 nearly always, but not always. The force sensor (10 kHz) adds white Gaussian
-noise of 5 mN rms (estimate, a 10 N load cell at 0.05 % of range).
+A press is a minimum-jerk rise from 0 to the peak force, a hold, and a minimum-jerk fall back
+to 0, preceded by an approach and followed by a tail. The force sensor (10 kHz) adds white
+Gaussian noise (:class:`SensorNoise`).
 """
 
 from __future__ import annotations

@@ -21,9 +21,12 @@ noise of 5 mN rms (estimate, a 10 N load cell at 0.05 % of range).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:  # numpy loads where it is used: `psychoclick validate` needs none
+    import numpy as np
+
+from dataclasses import dataclass
 
 from psychoclick.errors import require
 
@@ -86,6 +89,8 @@ class PressModel:
 
     def participant_typical(self, rng: np.random.Generator) -> PressProfile:
         """A participant's typical press (the between-participant draw)."""
+        import numpy as np
+
         z = rng.standard_normal(4)
         return PressProfile(
             peak_force_n=self.peak_force_median_n * np.exp(self.peak_force_between_sigma * z[0]),
@@ -96,6 +101,8 @@ class PressModel:
 
     def press(self, typical: PressProfile, rng: np.random.Generator) -> PressProfile:
         """One press of a participant whose typical press is ``typical``."""
+        import numpy as np
+
         return self.presses(np.array([[typical.peak_force_n, typical.press_rate_n_s,
                                        typical.hold_s, typical.release_rate_n_s]]),
                             rng.standard_normal(4).reshape(1, 4)).profile(0)
@@ -105,6 +112,8 @@ class PressModel:
         release rate; ``z`` (n, 4) standard normals. Each value is the typical one times
         exp(within-participant sigma * z), element-wise: the one definition of a press
         draw, for a single trial and for a batch."""
+        import numpy as np
+
         sigma = np.array([self.peak_force_within_sigma, self.press_rate_within_sigma,
                           self.hold_within_sigma, self.release_rate_within_sigma])
         x = typical * np.exp(sigma * z)
@@ -123,6 +132,8 @@ class PressArrays:
 
     @classmethod
     def from_profiles(cls, presses) -> PressArrays:
+        import numpy as np
+
         a = np.array([(p.peak_force_n, p.press_rate_n_s, p.hold_s, p.release_rate_n_s)
                       for p in presses], dtype=np.float64).reshape(-1, 4)
         return cls(peak_force_n=a[:, 0].copy(), press_rate_n_s=a[:, 1].copy(),

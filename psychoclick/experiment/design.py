@@ -11,10 +11,13 @@ analysed.
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy loads where it is used: `psychoclick validate` needs none
+    import numpy as np
+
 from dataclasses import dataclass
 from typing import Literal
-
-import numpy as np
 
 from psychoclick.errors import ParameterError, require
 

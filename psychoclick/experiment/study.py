@@ -12,10 +12,13 @@ a trial's randomness depends only on (seed, participant, trial), never on what r
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy loads where it is used: `psychoclick validate` needs none
+    import numpy as np
+
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
-
-import numpy as np
 
 from psychoclick.device.press_model import PressArrays, PressProfile
 from psychoclick.device.trial_spec import TrialSpec
@@ -60,6 +63,8 @@ class TrialDraw:
 
 def participants(study: Study, ids: Sequence[str] | None = None) -> list[Participant]:
     """The participants ``ids`` (default: all), each from its node (0, i)."""
+    import numpy as np
+
     ids = list(ids or study.participant_ids)
     return study.population.draw(ids, [np.random.SeedSequence(study.seed, spawn_key=(0, i))
                                        for i in map(study.participant_index, ids)])
@@ -97,6 +102,8 @@ def draw_arrays(study: Study, people: Sequence[Participant]) -> DrawArrays:
     """Every trial of ``people``: the plan from node (1, i), then press, device seed and
     answer uniform from node (2, i, t), drawn for all trials at once by
     :func:`psychoclick.seedtree.trial_streams` (numpy's own algorithms, compiled)."""
+    import numpy as np
+
     from psychoclick.seedtree import keys_array, trial_streams  # compiled: loaded when drawn
 
     names = list(study.conditions)

@@ -27,14 +27,14 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import numpy as np
-
 from psychoclick.device.press_model import PressProfile
 from psychoclick.errors import require
 
 
 def effective_stimulus_n(step_n, duration_s, integration_time_s: float):
     """s = step / (1 + duration / tau_c), element-wise (module docstring)."""
+    import numpy as np
+
     return np.asarray(step_n) / (1.0 + np.asarray(duration_s) / integration_time_s)
 
 
@@ -42,6 +42,7 @@ def p_yes(s_n, threshold_n, width, false_alarm, lapse):
     """The psychometric function (module docstring), element-wise with broadcasting: the one
     implementation, for a trial, a session and the calibration's banks. s = 0 gives exactly
     the false-alarm rate."""
+    import numpy as np
     from scipy.special import ndtr
 
     s = np.asarray(s_n, dtype=float)

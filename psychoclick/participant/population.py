@@ -10,10 +10,14 @@ Light to import (numpy and yaml; scipy only when participants are drawn), so tha
 
 from __future__ import annotations
 
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:  # numpy loads where it is used: `psychoclick validate` needs none
+    import numpy as np
+
 from dataclasses import asdict, dataclass, field, fields
 from pathlib import Path
 
-import numpy as np
 import yaml
 
 from psychoclick.device.press_model import PressModel
@@ -54,6 +58,7 @@ class Population:
         log-normal threshold and width, Beta false-alarm and lapse rates by inverse CDF of
         Phi(z). The one mapping, for drawn participants and for the calibration's common
         random numbers (any leading shape)."""
+        import numpy as np
         from scipy.special import betaincinv, ndtr
 
         u = ndtr(z[..., 2:4])
@@ -78,6 +83,8 @@ class Population:
     def draw(self, ids: list[str], seqs: list[np.random.SeedSequence]) -> list[Participant]:
         """Participants from their own seed streams, one SeedSequence each, so adding
         participants never changes the others (see :mod:`psychoclick.experiment.study`)."""
+        import numpy as np
+
         rngs = [np.random.default_rng(s) for s in seqs]
         z = np.array([r.standard_normal(4) for r in rngs]).reshape(len(ids), 4)
         return self.draw_from_normals(ids, z, rngs)

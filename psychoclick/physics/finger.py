@@ -16,9 +16,12 @@ open-loop amplitude at resonance drops by 45 %, and the closed loop must raise V
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
-import numpy as np
+if TYPE_CHECKING:
+    import numpy as np
+
+from dataclasses import dataclass
 
 from psychoclick.errors import require
 
@@ -42,6 +45,8 @@ class FingerLoad:
 
     def damping_n_s_m(self, force_n: np.ndarray | float) -> tuple[np.ndarray, np.ndarray]:
         """(b_B, b_L) for a normal force in N; a negative reading (noise) counts as 0."""
+        import numpy as np  # kept out of the module: a protocol check needs no numpy
+
         scale = np.maximum(np.asarray(force_n, dtype=float), 0.0) ** self.force_exponent
         return (self.bending_damping_n_s_m_at_1n * scale,
                 self.longitudinal_damping_n_s_m_at_1n * scale)

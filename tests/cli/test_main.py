@@ -69,7 +69,7 @@ def test_command_help_imports_only_its_module(name):
     assert _heavy(modules) == []
     ours = {m for m in modules if m.startswith("psychoclick")}
     assert ours <= {"psychoclick", "psychoclick.errors", "psychoclick.cli",
-                    "psychoclick.cli.main", f"psychoclick.cli.{name}"}
+                    "psychoclick.cli.main", "psychoclick.cli.arguments", f"psychoclick.cli.{name}"}
     assert f"psychoclick.cli.{name}" in ours
     # the help ends with the command's examples
     module = cli.load(name)
