@@ -197,9 +197,6 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
         issue(("design", "parametric", "condition"), "names no condition", par.condition)
     ad = model.design.adaptive
     if ad is not None:
-        from psychoclick.errors import ParameterError
-        from psychoclick.experiment.adaptive import procedure_from_config
-
         for key in ("condition", "catch_condition"):
             v = getattr(ad, key)
             if v is not None and v not in model.conditions:
@@ -211,10 +208,6 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
             own = cfg.get("condition") if isinstance(cfg, dict) else None
             if own is not None and own not in model.conditions:
                 issue(loc + ("condition",), "names no condition", own)
-            try:
-                procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
-            except (ParameterError, TypeError, ValueError) as exc:
-                issue(loc, str(exc))
     f = model.device.drive_frequency_hz
     lo, hi = plate.band_hz()
     if not lo <= f <= hi:

@@ -209,18 +209,27 @@ def _design(model: ProtocolModel, names: list[str]) -> DesignSettings:
                           practice=tuple(practice))
 
 
-def _adaptive(model: ProtocolModel) -> AdaptiveDesign | None:
+def _adaptive(model: ProtocolModel) -> tuple[AdaptiveDesign | None, list[tuple[Loc, str]]]:
+    """The adaptive design with each procedure parsed once, and the (loc, message) of each
+    procedure that cannot be built."""
     ad = model.design.adaptive
     if ad is None:
-        return None
+        return None, []
     from psychoclick.experiment.adaptive import procedure_from_config  # scipy: only when needed
 
+    procedures, problems = {}, []
+    for name, cfg in ad.procedures.items():
+        try:
+            procedures[name] = procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
+        except (ParameterError, TypeError, ValueError) as exc:
+            problems.append((("design", "adaptive", "procedures", name), str(exc)))
+    if problems:
+        return None, problems
     return AdaptiveDesign(
         condition=ad.condition, parameter=ad.parameter, interleave=ad.interleave,
-        procedures={n: procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
-                    for n, cfg in ad.procedures.items()},
+        procedures=procedures,
         procedure_conditions={n: cfg.get("condition", ad.condition) for n, cfg in ad.procedures.items()},
-        catch_condition=ad.catch_condition, catch_every=ad.catch_every)
+        catch_condition=ad.catch_condition, catch_every=ad.catch_every), []
 
 
 # --------------------------------------------------------------------------- loading
@@ -294,6 +303,9 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
     except ParameterError as exc:
         issue(("participants", "population"), str(exc))
     conditions = _resolve_conditions(model)
+    adaptive, problems = _adaptive(model)
+    for loc, message in problems:
+        issue(loc, message)
     issues += physical_issues(model, lines, plate, conditions)
     if any(i.severity == "error" for i in issues) or population is None:
         return None, issues
@@ -302,7 +314,6 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
     levels = {f"{par.condition}@{lv:g}": lv for lv in par.levels} if par else {}
     try:
         design = _design(model, list(specs))
-        adaptive = _adaptive(model)
     except ParameterError as exc:
         issue(("design",), str(exc))
         return None, issues

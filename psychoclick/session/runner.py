@@ -29,7 +29,7 @@ import pandas as pd
 from psychoclick.device.simulated import SimulatedDevice, TrialResult
 from psychoclick.errors import SessionError
 from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
-from psychoclick.experiment.study import TrialDraw, answer, participants, trial_draws
+from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
 from psychoclick.participant.model import Participant
 from psychoclick.physics.plate import save_plate
 from psychoclick.session.format import (
@@ -226,7 +226,7 @@ def write_session_recording(session_dir: Path, trials: pd.DataFrame, meta: dict)
 class _Run:
     """What every trial of a running session is recorded with."""
 
-    study: object
+    study: Study
     device: SimulatedDevice
     writer: TrialWriter
     session_dir: Path

@@ -215,3 +215,15 @@ def test_the_protocol_is_read_once_per_load(tmp_path, monkeypatch):
     monkeypatch.setattr(protocol, "load_population", count_pop)
     load_protocol(PAPER)
     assert calls == {"yaml": 1, "population": 1}
+
+
+def test_an_adaptive_procedure_is_parsed_once_and_its_error_has_file_line(tmp_path):
+    text = (ROOT / "protocols" / "ub_staircase.yaml").read_text()
+    assert "n_up: 1" in text
+    f = _write(tmp_path, text.replace("n_up: 1", "n_up: 0"))
+    resolved, errors, _ = validate_file(f)
+    assert resolved is None
+    assert len(errors) == 1 and ":25: design.adaptive.procedures.staircase: 'n_up' must be at " \
+        "least 1 (got n_up=0)" in errors[0]
+    good = load_protocol(ROOT / "protocols" / "ub_staircase.yaml")
+    assert set(good.adaptive.procedures) == set(good.model.design.adaptive.procedures)
