@@ -36,7 +36,7 @@ def rebuild(design: AdaptiveDesign, study: Study, participant_index: int,
     return Interleaved.from_history(procs, list(history), order=design.interleave, rng=rng)
 
 
-def _draw(study: Study, participant: Participant, i: int, t: int, condition: str, spec,
+def draw_trial(study: Study, participant: Participant, i: int, t: int, condition: str, spec,
           block: int, practice: bool) -> TrialDraw:
     # the same node (2, i, t) and draws, in the same order, as a fixed design's trial
     rng = np.random.default_rng(np.random.SeedSequence(study.seed, spawn_key=(2, i, t)))
@@ -70,14 +70,14 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
             name = practice[t]
             spec = study.conditions[name]
             level = study.stimulus_levels.get(name)
-            trial = AdaptiveTrial(draw=_draw(study, participant, i, t, name, spec, -1, True),
+            trial = AdaptiveTrial(draw=draw_trial(study, participant, i, t, name, spec, -1, True),
                                   procedure="", level=level)
             yield trial, inter
         else:
             k = t - len(practice)
             if design.catch_every and design.catch_condition and (k + 1) % design.catch_every == 0:
                 name = design.catch_condition
-                trial = AdaptiveTrial(draw=_draw(study, participant, i, t, name,
+                trial = AdaptiveTrial(draw=draw_trial(study, participant, i, t, name,
                                                  study.conditions[name], 0, False),
                                       procedure="", level=None)
                 yield trial, inter
@@ -88,7 +88,7 @@ def trials(design: AdaptiveDesign, study: Study, participant: Participant,
                 proc, level = nxt
                 cond = design.procedure_conditions[proc]
                 spec = apply_level(study.conditions[cond], design.parameter, level)
-                trial = AdaptiveTrial(draw=_draw(study, participant, i, t, cond, spec, 0, False),
+                trial = AdaptiveTrial(draw=draw_trial(study, participant, i, t, cond, spec, 0, False),
                                       procedure=proc, level=level)
                 response = yield trial, inter
                 inter = inter.update(proc, level, bool(response))

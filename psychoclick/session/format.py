@@ -152,4 +152,6 @@ REFERENCE_STATISTICS: tuple[str, ...] = ("n_participants", "median_pct", "std_pc
 
 # --------------------------------------------------------------------------- status
 
-SESSION_STATUSES: tuple[str, ...] = ("running", "complete", "aborted")
+#: a session's life: running -> finalizing -> complete, or aborted (resumable). "complete"
+#: is written only once every file verifies (psychoclick.session.verify).
+SESSION_STATUSES: tuple[str, ...] = ("running", "finalizing", "complete", "aborted")

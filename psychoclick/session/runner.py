@@ -16,10 +16,10 @@ columns). A session directory is never overwritten. Ctrl-C marks it aborted, kee
 
 from __future__ import annotations
 
-import json
 import platform
+import shutil
 import sys
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
@@ -35,25 +35,27 @@ from psychoclick.physics.plate import save_plate
 from psychoclick.session.format import (
     PLATE_FILE,
     PROTOCOL_FILE,
-    RECORDING_FILE,
     SESSION_FILE,
     TRACE_PARTS_DIR,
-    TRACES_FILE,
     TRIALS_FILE,
 )
+from psychoclick.session.lifecycle import finalize, recompute_traces, write_meta
+from psychoclick.session.lock import SessionLock
 from psychoclick.session.rows import success_table, summary_stats, trial_row
 from psychoclick.session.store import (
     TrialWriter,
-    merge_traces,
+    inside,
     new_session_dir,
+    parse_part_name,
     part_name,
+    publish_session_dir,
     read_done,
     rows_count,
     trace_table,
     utc_now,
-    write_atomic,
     write_part_atomic,
 )
+from psychoclick.session.verify import read_meta, sha256_file, verify
 
 #: trials simulated per kernel call for the model responder (rows are still written one
 #: by one, each flushed as it is answered)
@@ -100,13 +102,19 @@ def _record_protocol(source: ResolvedProtocol, seed: int, session_dir: Path) -> 
     return record
 
 
-def _check_participants(ids: list[str] | None, known: tuple[str, ...]) -> list[str]:
+def check_participants(ids: Sequence[str] | None, known: Sequence[str]) -> list[str]:
+    """The participants a session runs: ``ids`` (each once, each one of ``known``), or all."""
     if not ids:
         return list(known)
+    ids = [str(p) for p in ids]
+    twice = sorted({p for p in ids if ids.count(p) > 1})
+    if twice:
+        raise SessionError(f"--participants: {', '.join(twice)} given more than once")
     unknown = [p for p in ids if p not in known]
     if unknown:
-        raise SessionError(f"unknown participant(s) {unknown}; the protocol has {known[0]}..{known[-1]}")
-    return list(ids)
+        raise SessionError(f"--participants: unknown participant(s) {', '.join(unknown)[:200]}; "
+                           f"the protocol has {known[0]}..{known[-1]}")
+    return ids
 
 
 def run_session(
@@ -124,59 +132,104 @@ def run_session(
 ) -> SessionSummary:
     """Run (or resume) a session. ``responder`` answers each press (None: the participant
     model); it may return True/False, or "undo" to re-ask the previous trial, or raise
-    KeyboardInterrupt to stop (the session is then aborted, and resumable)."""
-    from psychoclick.progress import progress_bar
+    KeyboardInterrupt to stop (the session is then aborted, and resumable).
 
+    One writer at a time: the session directory is locked for as long as this runs
+    (:class:`~psychoclick.session.lock.SessionLock`). A resume first checks that it resumes
+    what it thinks: the record's sha256, and the PROTOCOL, ``seed`` and participants if
+    given; it then repairs what can be repaired (a torn row, unmerged or missing traces, a
+    missing recording)."""
+    opts = dict(responder=responder, rerun=rerun, progress=progress, on_trial=on_trial)
     if resume is not None:
         session_dir = Path(resume)
-        meta_path = session_dir / SESSION_FILE
-        if not meta_path.exists() or not (session_dir / PROTOCOL_FILE).exists():
-            raise SessionError(f"{session_dir}: not a session directory (no {SESSION_FILE} / "
-                               f"{PROTOCOL_FILE})")
-        meta = json.loads(meta_path.read_text())
-        if meta.get("status") == "complete":
-            raise SessionError(f"{session_dir}: the session is already complete")
-        resolved = load_protocol(session_dir / PROTOCOL_FILE)
-        seed = int(meta["seed"])
-        participant_ids = meta.get("participant_ids")
-        responder_name = meta.get("responder", responder_name)
-        meta.setdefault("resumed_utc", []).append(utc_now())
-    else:
-        if protocol_path is None:
-            raise SessionError("give a protocol file (or --resume SESSION_DIR)")
-        source = load_protocol(protocol_path)
-        seed = source.model.seed if seed is None else int(seed)
-        participant_ids = _check_participants(participant_ids, source.participant_ids)
-        session_dir = new_session_dir(Path(out), source.name)
-        resolved = _record_protocol(source, seed, session_dir)
-        meta = {"session": session_dir.name, "protocol_name": resolved.name,
-                "protocol_file": str(protocol_path), "protocol_sha256": resolved.sha256, "seed": seed,
-                "versions": _versions(), "platform": platform.platform(),
-                "started_utc": utc_now(), "ended_utc": None, "status": "running",
-                "responder": responder_name, "participant_ids": participant_ids}
-    study = resolved.study(seed=seed)
-    ids = _check_participants(participant_ids, study.participant_ids)
+        if not session_dir.is_dir():
+            raise SessionError(f"{session_dir}: not a session directory")
+        with SessionLock(session_dir):
+            resolved, meta = _check_resume(session_dir, protocol_path, seed, participant_ids)
+            return _run(session_dir, resolved, meta, **opts)
+    if protocol_path is None:
+        raise SessionError("give a protocol file (or --resume SESSION_DIR)")
+    source = load_protocol(protocol_path)
+    seed = source.model.seed if seed is None else int(seed)
+    if not 0 <= seed < 2**63:
+        raise SessionError(f"--seed must be in [0, 2^63) (got {seed})")
+    ids = check_participants(participant_ids, source.participant_ids)
+    staging, final = new_session_dir(Path(out), source.name)
+    with SessionLock(staging):
+        try:
+            resolved = _record_protocol(source, seed, staging)
+            meta = {"session": final.name, "protocol_name": resolved.name,
+                    "protocol_file": str(protocol_path), "source_sha256": source.sha256,
+                    "protocol_sha256": resolved.sha256, "seed": seed,
+                    "versions": _versions(), "platform": platform.platform(),
+                    "started_utc": utc_now(), "ended_utc": None, "status": "running",
+                    "responder": responder_name, "participant_ids": ids}
+            write_meta(staging, meta)
+            session_dir = publish_session_dir(staging, final)
+        except BaseException:
+            shutil.rmtree(staging, ignore_errors=True)  # nothing was recorded yet
+            raise
+        return _run(session_dir, resolved, meta, **opts)
+
+
+def _check_resume(session_dir: Path, protocol_path, seed, participant_ids
+                  ) -> tuple[ResolvedProtocol, dict]:
+    """The record and session.json of a session to resume, once they prove to be what the
+    caller means to resume (one SessionError line otherwise)."""
+    meta = read_meta(session_dir)
+    record = session_dir / PROTOCOL_FILE
+    if not record.is_file():
+        raise SessionError(f"{session_dir}: no {PROTOCOL_FILE}; nothing to resume")
+    if sha256_file(record) != meta["protocol_sha256"]:
+        raise SessionError(f"{record}: changed since the session started (its sha256 differs from "
+                           f"{SESSION_FILE}); refusing to resume into a different protocol")
+    if protocol_path is not None:
+        given = Path(protocol_path)
+        sha = sha256_file(given) if given.is_file() else None
+        if sha not in (meta.get("source_sha256"), meta["protocol_sha256"]):
+            raise SessionError(f"{given}: not the protocol this session was started with "
+                               f"({meta.get('protocol_file', PROTOCOL_FILE)}); omit PROTOCOL to "
+                               f"resume from its record")
+    if seed is not None and int(seed) != meta["seed"]:
+        raise SessionError(f"--seed {seed}: this session runs with seed {meta['seed']}; omit "
+                           f"--seed to resume it")
+    stored = meta.get("participant_ids")
+    if participant_ids and list(participant_ids) != stored:
+        raise SessionError(f"--participants: this session runs {stored}; omit --participants "
+                           f"to resume it")
+    if meta["status"] == "complete" and verify(session_dir).ok:
+        raise SessionError(f"{session_dir}: the session is already complete (and verifies)")
+    resolved = load_protocol(record)
+    meta.setdefault("resumed_utc", []).append(utc_now())
+    return resolved, meta
+
+
+def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder, rerun,
+         progress, on_trial) -> SessionSummary:
+    from psychoclick.progress import progress_bar
+
+    study = resolved.study(seed=meta["seed"])
+    ids = check_participants(meta.get("participant_ids"), study.participant_ids)
     meta["participant_ids"] = ids
     device = resolved.device()
-    device.reset(seed=seed)
+    device.reset(seed=meta["seed"])
     people = participants(study, ids)
     plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
     meta["n_trials_planned"] = len(plan) if not study.adaptive else None
     meta["status"] = "running"
-    write_atomic(session_dir / SESSION_FILE, json.dumps(meta, indent=2) + "\n")
+    write_meta(session_dir, meta)
 
     columns, done = read_done(session_dir)
-    trace_dir = session_dir / TRACE_PARTS_DIR
-    trace_dir.mkdir(exist_ok=True)
-    for part in trace_dir.glob("*"):
-        name = part.name.split(".")[0]
-        pid, _, idx = name.rpartition("_")
-        if part.suffix == ".tmp" or (pid, int(idx or -1)) not in done:
-            part.unlink()  # a trial in flight when the session stopped
+    check = verify(session_dir, meta=meta)
+    if any("duplicate" in p or "header" in p for p in check.problems):
+        raise SessionError(f"{session_dir}: cannot resume: {'; '.join(check.problems)}")
+    _drop_unrecorded_parts(session_dir, done)
+    if check.missing_traces:
+        recompute_traces(session_dir, check.missing_traces, _redo(study, device, people, session_dir))
     todo = [(p, d) for p, d in plan if (p.id, d.planned.trial_index) not in done]
     writer = TrialWriter(session_dir / TRIALS_FILE, columns)
-    status = "aborted"
     run = _Run(study=study, device=device, writer=writer, session_dir=session_dir)
+    table: dict = {}
     try:
         total = len(plan) if plan else len(people)
         label = f"{study.name}: {'trials' if plan else 'participants (adaptive)'}"
@@ -188,24 +241,54 @@ def run_session(
                 run.model(todo, advance, on_trial)
             else:
                 run.interactive(todo, responder, advance)
-        status = "complete"
+        writer.close()
+        trials = finalize(session_dir, meta, rerun=rerun)
+        table = summary_stats(success_table(_typed(trials)))
     except KeyboardInterrupt:
-        status = "aborted"
+        meta["status"] = "aborted"
+        meta["ended_utc"] = utc_now()
+        write_meta(session_dir, meta)
     finally:
         writer.close()
-        meta["status"] = status if status == "complete" else "aborted"
-        meta["ended_utc"] = utc_now()
-        write_atomic(session_dir / SESSION_FILE, json.dumps(meta, indent=2) + "\n")
-    table = {}
-    n_done = rows_count(session_dir / TRIALS_FILE)
-    if status == "complete":
-        merge_traces(session_dir)
-        trials = pd.read_csv(session_dir / TRIALS_FILE, keep_default_na=False)
-        table = summary_stats(success_table(_typed(trials)))
-        if rerun:
-            write_session_recording(session_dir, trials, meta)
-    return SessionSummary(path=session_dir, status=meta["status"], n_trials=len(plan) or n_done,
-                          table=table)
+    return SessionSummary(path=session_dir, status=meta["status"],
+                          n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table)
+
+
+def _drop_unrecorded_parts(session_dir: Path, done: set[tuple[str, int]]) -> None:
+    """Trace parts of a trial in flight when the session stopped (no row): not recorded."""
+    part_dir = session_dir / TRACE_PARTS_DIR
+    part_dir.mkdir(exist_ok=True)
+    for part in part_dir.iterdir():
+        if parse_part_name(part.name) not in done:
+            part.unlink()
+
+
+def _redo(study, device, people, session_dir: Path):
+    """``redo(pid, trial_index)`` -> (result, row): the trial recomputed from its seed."""
+    from psychoclick.device.trial_spec import apply_level
+    from psychoclick.experiment.adaptive_trials import draw_trial
+
+    by_id = {p.id: p for p in people}
+    rows = pd.read_csv(session_dir / TRIALS_FILE, keep_default_na=False, dtype=str)
+    recorded = {(r["participant"], int(r["trial_index"])): r for r in rows.to_dict("records")}
+
+    def redo(pid: str, index: int):
+        person, row = by_id[pid], recorded[(pid, index)]
+        level = float(row["stimulus_level"]) if row["stimulus_level"] else None
+        if study.adaptive is None:
+            draw = next(d for d in trial_draws(study, person) if d.planned.trial_index == index)
+        else:
+            spec = study.conditions[row["condition"]]
+            if row["procedure"]:
+                spec = apply_level(spec, study.adaptive.parameter, level)
+            draw = draw_trial(study, person, study.participant_index(pid), index, row["condition"],
+                              spec, int(row["block"]), row["is_practice"] == "True")
+        result = device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
+        yes, p = answer(person, draw, result)
+        extra = {"level": level, "procedure": row["procedure"]} if study.adaptive else {}
+        return result, trial_row(study, person, draw, result, yes, p, session_dir.name, **extra)
+
+    return redo
 
 
 def _typed(trials: pd.DataFrame) -> pd.DataFrame:
@@ -213,13 +296,6 @@ def _typed(trials: pd.DataFrame) -> pd.DataFrame:
     for c in ("is_practice", "correct", "is_catch"):
         t[c] = t[c].astype(str).str.lower() == "true"
     return t
-
-
-def write_session_recording(session_dir: Path, trials: pd.DataFrame, meta: dict) -> Path:
-    from psychoclick.viewer.recording import write_recording
-
-    traces = pd.read_parquet(session_dir / TRACES_FILE)
-    return write_recording(session_dir / RECORDING_FILE, trials, traces, session_meta=meta)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -232,7 +308,7 @@ class _Run:
     session_dir: Path
 
     def _part(self, pid: str, trial_index: int) -> Path:
-        return self.session_dir / TRACE_PARTS_DIR / part_name(pid, trial_index)
+        return inside(self.session_dir, self.session_dir / TRACE_PARTS_DIR / part_name(pid, trial_index))
 
     def record(self, person, draw, result, yes, p, **extra) -> None:
         """Traces first, then the row: a row in trials.csv always has its traces."""

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
+import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
@@ -63,7 +64,7 @@ class TrialWriter:
         if self.columns is None:
             self.columns = list(row)
             self._emit(self.columns)
-        self._emit([_csv_value(row.get(c, "")) for c in self.columns])
+        self._emit([csv_value(row.get(c, "")) for c in self.columns])
 
     def _emit(self, values: list) -> None:
         buf = io.StringIO()
@@ -83,7 +84,8 @@ class TrialWriter:
         self._fh.close()
 
 
-def _csv_value(v):
+def csv_value(v):
+    """How trials.csv writes a value (booleans True/False, floats by repr)."""
     if isinstance(v, bool | np.bool_):
         return "True" if v else "False"
     if isinstance(v, float | np.floating):
@@ -130,41 +132,102 @@ def write_part_atomic(table: pa.Table, path: Path) -> None:
 
 
 def part_name(pid: str, trial_index: int) -> str:
-    return f"{pid}_{trial_index:05d}.arrow"
+    """The file name of a trial's trace part. ``pid`` follows the identifier rule (no path
+    separator, no dot), which :func:`inside` enforces again where the file is written."""
+    return f"{pid}_{int(trial_index):05d}.arrow"
+
+
+def parse_part_name(name: str) -> tuple[str, int] | None:
+    """(participant, trial_index) of a part file name, None if it is not one."""
+    if not name.endswith(".arrow"):
+        return None
+    pid, sep, idx = name.removesuffix(".arrow").rpartition("_")
+    if not sep or not pid or not idx.isdigit():
+        return None
+    return pid, int(idx)
+
+
+def inside(directory: Path, path: Path) -> Path:
+    """``path`` resolved, if it lies inside ``directory``; a SessionError otherwise (a
+    participant id that is a path must never make the session write elsewhere)."""
+    resolved = Path(path).resolve()
+    if not resolved.is_relative_to(Path(directory).resolve()):
+        raise SessionError(f"{path}: refusing to write outside the session directory {directory}")
+    return resolved
 
 
 def merge_traces(session_dir: Path) -> Path | None:
-    """traces/*.arrow -> traces.parquet (zstd, byte-stream-split floats: ~2x smaller)."""
+    """traces/*.arrow (and a traces.parquet a killed merge left) -> traces.parquet (zstd,
+    byte-stream-split floats: ~2x smaller), written to a temporary name and renamed, then
+    the parts removed: a kill at any instant leaves either the parts or the merged file
+    holding every trace, and running it again finishes the job."""
     import pyarrow.feather as feather
 
-    parts = sorted((session_dir / TRACE_PARTS_DIR).glob("*.arrow"))
-    if not parts:
-        return None
-    table = pa.concat_tables([feather.read_table(p) for p in parts]).unify_dictionaries()
-    table = table.set_column(0, "participant", table["participant"].cast(pa.string()))
+    part_dir = session_dir / TRACE_PARTS_DIR
+    parts = sorted(part_dir.glob("*.arrow")) if part_dir.is_dir() else []
     out = session_dir / TRACES_FILE
+    if not parts:
+        if part_dir.is_dir():
+            for p in part_dir.iterdir():
+                p.unlink()
+            part_dir.rmdir()
+        return out if out.exists() else None
+    tables = [feather.read_table(p) for p in parts]
+    if out.exists():
+        done = {parse_part_name(p.name) for p in parts}
+        old = pq.read_table(out)
+        keep = [k not in done for k in zip(old["participant"].to_pylist(),
+                                           old["trial_index"].to_pylist(), strict=True)]
+        old = old.filter(pa.array(keep)).cast(tables[0].schema.set(
+            0, pa.field("participant", pa.string())))
+        tables = [t.set_column(0, "participant", t["participant"].cast(pa.string()))
+                  for t in tables] + [old]
+        table = pa.concat_tables(tables)
+        # the merged order: by participant, then trial (as a first merge writes it)
+        order = pc.sort_indices(table, sort_keys=[("participant", "ascending"),
+                                                          ("trial_index", "ascending")])
+        table = table.take(order)
+    else:
+        table = pa.concat_tables(tables).unify_dictionaries()
+        table = table.set_column(0, "participant", table["participant"].cast(pa.string()))
     tmp = out.with_name(out.name + ".tmp")
     floats = ["t_s", *TRACE_FLOATS]
     pq.write_table(table, tmp, compression="zstd", use_dictionary=["participant"],
                    use_byte_stream_split=floats)
     os.replace(tmp, out)
-    for p in parts:
+    for p in part_dir.iterdir():
         p.unlink()
-    (session_dir / TRACE_PARTS_DIR).rmdir()
+    part_dir.rmdir()
     return out
 
 
-def new_session_dir(out: Path, name: str) -> Path:
+def new_session_dir(out: Path, name: str) -> tuple[Path, Path]:
+    """(a hidden staging directory to write the session's first files into, the session's
+    final path). :func:`publish_session_dir` renames the one to the other, so that a
+    session directory never exists without its protocol.yaml and session.json."""
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
     out.mkdir(parents=True, exist_ok=True)
     for k in range(1000):
-        path = out / (f"{name}-{stamp}" if k == 0 else f"{name}-{stamp}-{k}")
+        final = out / (f"{name}-{stamp}" if k == 0 else f"{name}-{stamp}-{k}")
+        staging = out / f".{final.name}.creating"
+        if final.exists():
+            continue
         try:
-            path.mkdir()
-            return path
+            staging.mkdir()
+            return staging, final
         except FileExistsError:
             continue
     raise SessionError(f"{out}: cannot create a new session directory for {name!r}")
+
+
+def publish_session_dir(staging: Path, final: Path) -> Path:
+    """Rename the staging directory to its final name (atomic; refuses to overwrite)."""
+    try:
+        final.mkdir()  # claims the name; rename onto an empty directory replaces it
+    except FileExistsError:
+        raise SessionError(f"{final}: exists already; a session directory is never overwritten") from None
+    os.replace(staging, final)
+    return final
 
 
 def read_done(session_dir: Path) -> tuple[list[str] | None, set[tuple[str, int]]]:
