@@ -47,3 +47,8 @@ class IdentificationError(PsychoclickError, ValueError):
     def __init__(self, message: str, reasons: list[str] | None = None):
         super().__init__(message)
         self.reasons = list(reasons or [])
+
+
+class OutputPathError(PsychoclickError, ValueError):
+    """A command's output directory cannot be used, or a file it would write lies outside
+    that directory (a symbolic link, ``..``) or is a directory."""
