@@ -44,6 +44,8 @@ COMMANDS: tuple[Command, ...] = (
             help="run a session of a protocol (or resume an interrupted one)"),
     Command(name="validate", module="psychoclick.cli.validate",
             help="check a protocol file (every error, with file:line)"),
+    Command(name="verify", module="psychoclick.cli.verify",
+            help="check a session directory: rows, unique keys, one trace per row, recording, hashes"),
     Command(name="report", module="psychoclick.cli.report",
             help="statistics report of one or more sessions (Table 1, Figure 13, tests)"),
     Command(name="replay", module="psychoclick.cli.replay",

@@ -45,6 +45,7 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.session.responders import TerminalResponder
     from psychoclick.session.runner import run_session
 
+    loaded = None
     if args.resume is None:
         if args.protocol is None:
             print("psychoclick run: error: give PROTOCOL or --resume SESSION_DIR", file=sys.stderr)
@@ -54,10 +55,17 @@ def run(args: argparse.Namespace) -> int:
             print(line, file=sys.stderr)
         if errors:
             return 1
-    ids = [p.strip() for p in args.participants.split(",")] if args.participants else None
+    ids = None
+    if args.participants is not None:
+        ids = [p.strip() for p in args.participants.split(",") if p.strip()]
+        if not ids:
+            print(f"psychoclick run: error: --participants {args.participants!r} names no "
+                  f"participant", file=sys.stderr)
+            return 2
     responder = TerminalResponder() if args.participant == "human" else None
     try:
-        summary = run_session(args.protocol, out=args.out, seed=args.seed, participant_ids=ids,
+        # the protocol validated above is the one that runs (it is loaded once)
+        summary = run_session(loaded if args.resume is None else args.protocol, out=args.out, seed=args.seed, participant_ids=ids,
                               responder=responder, responder_name=args.participant,
                               resume=args.resume, rerun=not args.no_rerun)
     except ProtocolError as exc:

@@ -118,7 +118,7 @@ def check_participants(ids: Sequence[str] | None, known: Sequence[str]) -> list[
 
 
 def run_session(
-    protocol_path: str | Path | None,
+    protocol_path: str | Path | ResolvedProtocol | None,
     *,
     out: str | Path = "sessions",
     seed: int | None = None,
@@ -132,7 +132,8 @@ def run_session(
 ) -> SessionSummary:
     """Run (or resume) a session. ``responder`` answers each press (None: the participant
     model); it may return True/False, or "undo" to re-ask the previous trial, or raise
-    KeyboardInterrupt to stop (the session is then aborted, and resumable).
+    KeyboardInterrupt to stop (the session is then aborted, and resumable). ``protocol_path``
+    may be a protocol already loaded (the CLI validates it first and runs that object).
 
     One writer at a time: the session directory is locked for as long as this runs
     (:class:`~psychoclick.session.lock.SessionLock`). A resume first checks that it resumes
@@ -149,7 +150,7 @@ def run_session(
             return _run(session_dir, resolved, meta, **opts)
     if protocol_path is None:
         raise SessionError("give a protocol file (or --resume SESSION_DIR)")
-    source = load_protocol(protocol_path)
+    source = protocol_path if isinstance(protocol_path, ResolvedProtocol) else load_protocol(protocol_path)
     seed = source.model.seed if seed is None else int(seed)
     if not 0 <= seed < 2**63:
         raise SessionError(f"--seed must be in [0, 2^63) (got {seed})")
@@ -159,7 +160,7 @@ def run_session(
         try:
             resolved = _record_protocol(source, seed, staging)
             meta = {"session": final.name, "protocol_name": resolved.name,
-                    "protocol_file": str(protocol_path), "source_sha256": source.sha256,
+                    "protocol_file": str(source.path), "source_sha256": source.sha256,
                     "protocol_sha256": resolved.sha256, "seed": seed,
                     "versions": _versions(), "platform": platform.platform(),
                     "started_utc": utc_now(), "ended_utc": None, "status": "running",

@@ -1,0 +1,243 @@
+"""Sessions that cannot lie (issue 13): one writer, atomic life cycle, verified resume,
+repairs, and the verify command."""
+
+import json
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pandas as pd
+import pytest
+from support import interrupt_after
+
+from psychoclick.errors import SessionError
+from psychoclick.session import lifecycle
+from psychoclick.session.lock import SessionLock, SessionLockedError
+from psychoclick.session.runner import run_session
+from psychoclick.session.store import inside, parse_part_name, part_name
+from psychoclick.session.verify import verify
+
+SMALL = """name: small
+seed: 11
+participants: {count: 3}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+  C2: {bending_on: f2}
+design: {repetitions: 2, order: random, practice: [C1]}
+"""
+
+
+@pytest.fixture
+def protocol(tmp_path):
+    f = tmp_path / "small.yaml"
+    f.write_text(SMALL)
+    return f
+
+
+def _cli(*args, timeout=120):
+    return subprocess.run([sys.executable, "-m", "psychoclick", *map(str, args)],
+                          capture_output=True, text=True, timeout=timeout)
+
+
+def _trials(session: Path) -> pd.DataFrame:
+    df = pd.read_csv(session / "trials.csv", keep_default_na=False)
+    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+
+
+def _aborted(protocol, out, after=8):
+    s = run_session(protocol, out=out, rerun=False, progress=False, on_trial=interrupt_after(after))
+    assert s.status == "aborted"
+    return s.path
+
+
+@pytest.fixture
+def reference(protocol, tmp_path):
+    return run_session(protocol, out=tmp_path / "ref", rerun=False, progress=False).path
+
+
+def _same_as(session: Path, ref: Path) -> None:
+    pd.testing.assert_frame_equal(_trials(session), _trials(ref))
+    pd.testing.assert_frame_equal(pd.read_parquet(session / "traces.parquet"),
+                                  pd.read_parquet(ref / "traces.parquet"))
+    assert verify(session).ok, verify(session).problems
+
+
+def test_a_complete_session_verifies_and_records_its_hashes(reference):
+    check = verify(reference)
+    assert check.ok and check.status == "complete" and check.n_rows == 21
+    meta = json.loads((reference / "session.json").read_text())
+    assert set(meta["files"]) == {"trials.csv", "traces.parquet"} and meta["recording"] is False
+    r = _cli("verify", reference)
+    assert r.returncode == 0 and "verifies (complete, 21 trial(s))" in r.stdout
+
+
+def test_verify_names_what_is_wrong(reference, tmp_path):
+    (reference / "traces.parquet").unlink()
+    with open(reference / "trials.csv", "a") as fh:
+        fh.write("small-x,P01,3,0,C1,Fal")
+    r = _cli("verify", reference)
+    assert r.returncode == 1
+    err = r.stderr
+    assert "traces.parquet is missing" in err and "the last line is torn" in err
+    assert "21 recorded trial(s) have no traces" in err and "Traceback" not in err
+
+
+def test_a_second_writer_is_refused_and_the_data_untouched(protocol, tmp_path):
+    session = _aborted(protocol, tmp_path / "s")
+    before = (session / "trials.csv").read_bytes()
+    with SessionLock(session):
+        r = _cli("run", "--resume", session, "--no-rerun")
+        assert r.returncode == 1
+        lines = r.stderr.strip().splitlines()
+        assert len(lines) == 1 and f"process {os.getpid()}" in lines[0]
+        with pytest.raises(SessionLockedError):
+            with SessionLock(session):
+                pass
+    assert (session / "trials.csv").read_bytes() == before
+    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
+
+
+def test_two_resumes_at_once_write_each_trial_once(protocol, tmp_path, reference):
+    session = _aborted(protocol, tmp_path / "s", after=2)
+    cmd = [sys.executable, "-m", "psychoclick", "run", "--resume", str(session), "--no-rerun"]
+    procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
+             for _ in range(2)]
+    codes = sorted(p.wait(timeout=120) for p in procs)
+    assert codes[0] == 0 and codes[1] in (0, 1)
+    if codes[1] == 0:  # the second started after the first finished: "already complete"
+        pass
+    _same_as(session, reference)
+
+
+def test_kill_during_finalize_then_resume_gives_the_same_files(protocol, tmp_path, reference,
+                                                              monkeypatch):
+    real = lifecycle.merge_traces
+
+    def dies(*a, **k):
+        real(*a, **k)
+        raise SystemExit("killed after the merge")
+
+    monkeypatch.setattr(lifecycle, "merge_traces", dies)
+    with pytest.raises(SystemExit):
+        run_session(protocol, out=tmp_path / "s", rerun=False, progress=False)
+    monkeypatch.setattr(lifecycle, "merge_traces", real)
+    (session,) = (tmp_path / "s").glob("small-*")
+    meta = json.loads((session / "session.json").read_text())
+    assert meta["status"] == "finalizing"
+    assert not verify(session).ok or meta["status"] != "complete"
+    s = run_session(None, resume=session, rerun=False, progress=False)
+    assert s.status == "complete"
+    _same_as(session, reference)
+
+
+def test_a_recording_killed_mid_write_never_stands_under_its_name(protocol, tmp_path, monkeypatch):
+    import psychoclick.viewer.recording as recording
+
+    def half(path, *a, **k):
+        Path(path).write_bytes(b"half a recording")
+        raise SystemExit("killed while recording")
+
+    monkeypatch.setattr(recording, "write_recording", half)
+    with pytest.raises(SystemExit):
+        run_session(protocol, out=tmp_path / "s", rerun=True, progress=False)
+    (session,) = (tmp_path / "s").glob("small-*")
+    assert not (session / "recording.rrd").exists()
+    assert json.loads((session / "session.json").read_text())["status"] == "finalizing"
+    monkeypatch.undo()
+    assert run_session(None, resume=session, rerun=True, progress=False).status == "complete"
+    check = verify(session)
+    assert check.ok and (session / "recording.rrd").stat().st_size > 100_000
+
+
+def test_deleted_trace_parts_are_recomputed_from_their_seeds(protocol, tmp_path, reference):
+    session = _aborted(protocol, tmp_path / "s", after=10)
+    parts = sorted((session / "traces").glob("*.arrow"))
+    for p in parts[:3]:
+        p.unlink()
+    assert len(verify(session).missing_traces) == 3
+    assert run_session(None, resume=session, rerun=False, progress=False).status == "complete"
+    _same_as(session, reference)
+
+
+def test_a_complete_session_without_its_traces_is_repaired(tmp_path, protocol, reference):
+    s = run_session(protocol, out=tmp_path / "s", rerun=False, progress=False).path
+    (s / "traces.parquet").unlink()
+    assert not verify(s).ok
+    assert run_session(None, resume=s, rerun=False, progress=False).status == "complete"
+    _same_as(s, reference)
+
+
+def test_a_missing_trace_whose_row_was_altered_is_not_invented(protocol, tmp_path):
+    session = _aborted(protocol, tmp_path / "s", after=10)
+    rows = pd.read_csv(session / "trials.csv", keep_default_na=False, dtype=str)
+    victim = rows.iloc[4]
+    rows.loc[4, "peak_force_n"] = "9.99"
+    rows.to_csv(session / "trials.csv", index=False)
+    (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).unlink()
+    # the record and session.json are intact: only the row lies
+    with pytest.raises(SessionError, match="cannot be recomputed"):
+        run_session(None, resume=session, rerun=False, progress=False)
+    assert not (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).exists()
+
+
+def test_resume_refuses_a_swapped_protocol_another_protocol_or_seed(protocol, tmp_path):
+    session = _aborted(protocol, tmp_path / "s")
+    other = tmp_path / "other.yaml"
+    other.write_text(SMALL.replace("repetitions: 2", "repetitions: 3"))
+    r = _cli("run", other, "--resume", session, "--no-rerun")
+    assert r.returncode == 1 and "not the protocol this session was started with" in r.stderr
+    r = _cli("run", "--resume", session, "--seed", "999", "--no-rerun")
+    assert r.returncode == 1 and "this session runs with seed 11" in r.stderr
+    r = _cli("run", protocol, "--resume", session, "--seed", "11", "--no-rerun")
+    assert r.returncode == 0, r.stderr  # the same protocol and seed are fine
+    session2 = _aborted(protocol, tmp_path / "s2")
+    record = session2 / "protocol.yaml"
+    record.write_text(record.read_text().replace("repetitions: 2", "repetitions: 3"))
+    before = (session2 / "trials.csv").read_bytes()
+    r = _cli("run", "--resume", session2, "--no-rerun")
+    assert r.returncode == 1 and "changed since the session started" in r.stderr
+    assert (session2 / "trials.csv").read_bytes() == before
+    assert len(r.stderr.strip().splitlines()) == 1
+
+
+@pytest.mark.parametrize("content", ["", "garbage{", "[1, 2]", '{"status": "running"}',
+                                     '{"session": "x", "seed": -1, "status": "running", '
+                                     '"protocol_sha256": "0"}'])
+def test_a_damaged_session_json_is_one_line(protocol, tmp_path, content):
+    session = _aborted(protocol, tmp_path / "s")
+    (session / "session.json").write_text(content)
+    r = _cli("run", "--resume", session, "--no-rerun")
+    assert r.returncode == 1 and len(r.stderr.strip().splitlines()) == 1
+    assert "session.json" in r.stderr and "Traceback" not in r.stderr
+
+
+def test_participants_given_twice_or_unknown_or_empty(protocol, tmp_path):
+    for arg, words in (("P01,P01", "more than once"), ("P99", "unknown participant"),
+                       (",", "names no participant")):
+        r = _cli("run", protocol, "--participants", arg, "--out", tmp_path / "o", "--no-rerun")
+        assert r.returncode in (1, 2) and words in r.stderr, r.stderr
+        assert "Traceback" not in r.stderr
+        assert not (tmp_path / "o").exists() or not list((tmp_path / "o").glob("small-*"))
+
+
+def test_a_failed_start_leaves_no_session_directory(protocol, tmp_path, monkeypatch):
+    import psychoclick.session.runner as runner
+
+    def boom(*a, **k):
+        raise SystemExit("killed before session.json")
+
+    monkeypatch.setattr(runner, "write_meta", boom)
+    with pytest.raises(SystemExit):
+        run_session(protocol, out=tmp_path / "o", rerun=False, progress=False)
+    assert list((tmp_path / "o").iterdir()) == []
+
+
+def test_trace_parts_stay_inside_the_session(tmp_path):
+    assert parse_part_name(part_name("P_01", 7)) == ("P_01", 7)
+    assert parse_part_name("junk.arrow") is None
+    with pytest.raises(SessionError, match="outside the session"):
+        inside(tmp_path, tmp_path / "traces" / part_name("../../ESCAPED", 0))
+    with pytest.raises(SessionError, match="outside the session"):
+        inside(tmp_path, tmp_path / "traces" / part_name("/abs/P01", 0))
