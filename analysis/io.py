@@ -2,9 +2,16 @@
 
 The contract is ``docs/data-format.md``. Only ``participant``, ``condition`` and ``response`` are
 required, so that data recorded outside psychoclick can be analysed the same way; every other
-column is used when present. Rows are dropped for three reasons only, each counted: practice
-trials (``is_practice`` true), rows without a participant or condition, and rows whose response
-is not ``yes``/``no``. The last two are announced with a :class:`ReportWarning`.
+column is used when present. A response is yes or no, also written y/n, 1/0 or true/false, in
+any case. Rows are dropped for three reasons only, each counted: practice trials
+(``is_practice`` true), rows without a participant or condition, and rows whose response is
+none of those. The last two are announced with a :class:`ReportWarning`.
+
+Nothing is counted twice (:mod:`analysis.integrity`): a session given twice, two identical
+files, or a (session, participant, trial_index) recorded twice are a :class:`ReportError`. A
+session whose ``session.json`` says ``complete`` but whose files do not verify (rows missing,
+a torn last line, no ``traces.parquet``) is analysed with a :class:`ReportWarning` saying
+what is wrong. Every value a message shows is cut (:mod:`analysis.text`).
 """
 
 from __future__ import annotations
@@ -22,9 +29,20 @@ import pandas as pd
 import yaml
 
 from analysis.errors import ReportError, ReportWarning
+from analysis.integrity import (
+    check_distinct_contents,
+    check_distinct_sources,
+    check_unique_trials,
+    describe_problems,
+    session_problems,
+    trial_keys,
+    trials_path,
+)
 from analysis.provenance import sha256_file
+from analysis.text import cut, shown
 
-TRIALS_FILE = "trials.csv"
+# Names of psychoclick.session.format, copied (analysis imports nothing of psychoclick;
+# tests/analysis/test_integrity.py checks that they agree).
 PROTOCOL_FILE = "protocol.yaml"
 SESSION_FILE = "session.json"
 
@@ -55,7 +73,10 @@ REFERENCE_STATISTICS = (
 
 _TRUE = frozenset({"true", "1", "yes", "y", "t"})
 _FALSE = frozenset({"false", "0", "no", "n", "f"})
-_RESPONSES = frozenset({"yes", "no"})
+# The spellings of a response (compared lower-case): psychoclick writes yes / no, other
+# software and hand-kept sheets write the rest.
+YES_RESPONSES = frozenset({"yes", "y", "1", "true"})
+NO_RESPONSES = frozenset({"no", "n", "0", "false"})
 
 # How a condition was classified as catch or stimulus, in order of precedence.
 CATCH_FROM_COLUMN = "is_catch column"
@@ -91,6 +112,8 @@ class SessionSource:
     n_unreadable_response: int
     n_analysed: int
     catch_sources: tuple[str, ...]
+    #: why a session that says it is complete does not verify (empty if it does, or does not say)
+    problems: tuple[str, ...] = ()
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -150,19 +173,31 @@ def load_sessions(paths: Sequence[Path | str]) -> Dataset:
 
     Participants with the same id in different sources are the same person (e.g. several days
     of one study) and are pooled. Raises :class:`ReportError` naming the file for a missing,
-    empty or malformed input.
+    empty or malformed input, and for one counted twice (module docstring).
     """
     if not paths:
         raise ReportError("no session directory given: pass at least one SESSION_DIR")
+    check_distinct_sources([Path(p) for p in paths])
     sources: list[SessionSource] = []
     frames: list[pd.DataFrame] = []
+    keys: list[pd.DataFrame] = []
     protocols: list[_Protocol] = []
     for index, path in enumerate(paths):
-        source, frame, protocol = _load_source(Path(path), index)
+        source, frame, protocol, source_keys = _load_source(Path(path), index)
         sources.append(source)
         frames.append(frame)
+        keys.append(source_keys)
         if protocol is not None:
             protocols.append(protocol)
+    given = [trials_path(Path(p)) for p in paths]
+    check_distinct_contents(given, [s.trials_sha256 for s in sources])
+    check_unique_trials(keys, given)
+    # After the checks above: a session counted twice is an error, whatever else it lacks.
+    for source in sources:
+        if source.problems:
+            warnings.warn(
+                describe_problems(source.directory, source.problems), ReportWarning, stacklevel=2
+            )
 
     trials = pd.concat(frames, ignore_index=True)
     if trials.empty:
@@ -188,11 +223,12 @@ def load_sessions(paths: Sequence[Path | str]) -> Dataset:
     )
 
 
-def _load_source(path: Path, index: int) -> tuple[SessionSource, pd.DataFrame, _Protocol | None]:
-    if path.is_file():
-        directory, trials_csv = path.parent, path
-    else:
-        directory, trials_csv = path, path / TRIALS_FILE
+def _load_source(
+    path: Path, index: int
+) -> tuple[SessionSource, pd.DataFrame, _Protocol | None, pd.DataFrame]:
+    """One source: what was read, its analysed trials, its protocol and its trial keys."""
+    trials_csv = trials_path(path)
+    directory = trials_csv.parent
     if not directory.exists():
         raise ReportError(f"{directory}: session directory does not exist")
     if not trials_csv.is_file():
@@ -201,6 +237,8 @@ def _load_source(path: Path, index: int) -> tuple[SessionSource, pd.DataFrame, _
     raw = _read_trials_csv(trials_csv)
     protocol = _read_protocol(directory / PROTOCOL_FILE)
     session_json = _read_session_json(directory / SESSION_FILE)
+    digest = sha256_file(trials_csv)
+    problems = session_problems(session_json, trials_csv, n_rows=len(raw), trials_sha256=digest)
     frame, counts, catch_sources = _clean_trials(raw, trials_csv, protocol, directory.name)
     frame.insert(0, "source", index)
 
@@ -209,7 +247,7 @@ def _load_source(path: Path, index: int) -> tuple[SessionSource, pd.DataFrame, _
     source = SessionSource(
         directory=directory.resolve(),
         trials_csv=trials_csv.resolve(),
-        trials_sha256=sha256_file(trials_csv),
+        trials_sha256=digest,
         protocol_yaml=protocol.path.resolve() if protocol else None,
         protocol_sha256=protocol.sha256 if protocol else None,
         protocol_name=name,
@@ -218,9 +256,10 @@ def _load_source(path: Path, index: int) -> tuple[SessionSource, pd.DataFrame, _
         n_rows=len(raw),
         n_analysed=len(frame),
         catch_sources=catch_sources,
+        problems=tuple(problems),
         **counts,
     )
-    return source, frame, protocol
+    return source, frame, protocol, trial_keys(raw, directory.name)
 
 
 def _read_trials_csv(path: Path) -> pd.DataFrame:
@@ -235,7 +274,7 @@ def _read_trials_csv(path: Path) -> pd.DataFrame:
     except pd.errors.EmptyDataError:
         raise ReportError(f"{path}: file is empty (no header, no trials)") from None
     except (pd.errors.ParserError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: not a readable CSV file ({exc})") from None
+        raise ReportError(f"{path}: not a readable CSV file ({cut(exc, 200)})") from None
     raw.columns = [c.strip() for c in raw.columns]
     # A row cut short (the runner appends as trials end) leaves NaN in its missing fields.
     raw = raw.fillna("")
@@ -259,7 +298,7 @@ def _parse_bool(column: pd.Series, name: str, path: Path) -> pd.Series:
         row = int(np.flatnonzero(bad.to_numpy())[0])
         raise ReportError(
             f"{path}: column '{name}' must be true or false "
-            f"(got {column.iloc[row]!r} on line {row + 2})"
+            f"(got {shown(column.iloc[row])} on line {row + 2})"
         )
     parsed = pd.Series(pd.NA, index=column.index, dtype="boolean")
     parsed[is_true] = True
@@ -288,25 +327,26 @@ def _clean_trials(
         )
 
     response = raw["response"].str.strip().str.lower()
-    readable = response.isin(_RESPONSES)
+    is_yes = response.isin(YES_RESPONSES)
+    readable = is_yes | response.isin(NO_RESPONSES)
     unreadable = has_id & ~readable
     n_unreadable = int(unreadable.sum())
     if n_unreadable:
-        examples = sorted({repr(v) for v in raw.loc[unreadable, "response"].iloc[:200]})[:3]
+        examples = sorted({shown(v) for v in raw.loc[unreadable, "response"].iloc[:200]})[:3]
         warnings.warn(
             f"{path}: dropped {n_unreadable} of {int(has_id.sum())} analysed trial(s) with an "
-            f"unreadable or missing response (expected 'yes' or 'no'; found "
+            f"unreadable or missing response (expected yes/no, y/n, 1/0 or true/false; found "
             f"{', '.join(examples)})",
             ReportWarning,
             stacklevel=4,
         )
     keep = (has_id & readable).to_numpy(dtype=bool)
-    raw, participant, condition, response = (
-        s.loc[keep] for s in (raw, participant, condition, response)
+    raw, participant, condition, is_yes = (
+        s.loc[keep] for s in (raw, participant, condition, is_yes)
     )
 
     is_catch, catch_sources = _resolve_catch(raw, condition, path, protocol)
-    response_yes = (response == "yes").to_numpy(dtype=bool)
+    response_yes = is_yes.to_numpy(dtype=bool)
     session = (
         raw["session"].str.strip()
         if "session" in raw
@@ -383,7 +423,7 @@ def _check_catch_consistency(trials: pd.DataFrame, sources: Sequence[SessionSour
         n_catch, n_all = int(mixed.loc[name, "sum"]), int(mixed.loc[name, "size"])
         files = ", ".join(str(s.trials_csv) for s in sources)
         raise ReportError(
-            f"condition {name!r} mixes catch and stimulus trials ({n_catch} of {n_all} flagged "
+            f"condition {shown(name)} mixes catch and stimulus trials ({n_catch} of {n_all} flagged "
             f"is_catch) in {files}: a condition must be one or the other"
         )
 
@@ -420,7 +460,7 @@ def _read_protocol(path: Path) -> _Protocol | None:
     try:
         document = yaml.safe_load(path.read_text(encoding="utf-8"))
     except (yaml.YAMLError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: not a readable YAML file ({exc})") from None
+        raise ReportError(f"{path}: not a readable YAML file ({cut(exc, 200)})") from None
     if document is None:
         document = {}
     if not isinstance(document, Mapping):
@@ -433,8 +473,8 @@ def _read_protocol(path: Path) -> _Protocol | None:
         if "catch" in spec:
             if not isinstance(spec["catch"], bool):
                 raise ReportError(
-                    f"{path}: 'conditions.{name}.catch' must be true or false "
-                    f"(got {spec['catch']!r})"
+                    f"{path}: 'conditions.{cut(name)}.catch' must be true or false "
+                    f"(got {shown(spec['catch'])})"
                 )
             catch[name] = spec["catch"]
     name = document.get("name")
@@ -473,17 +513,18 @@ def _parse_reference(block: Any, path: Path) -> Reference | None:
     table: dict[str, dict[str, float]] = {}
     for condition, row in block["table"].items():
         if not isinstance(row, Mapping):
-            raise ReportError(f"{path}: 'reference.table.{condition}' must be a mapping")
+            raise ReportError(f"{path}: 'reference.table.{cut(condition)}' must be a mapping")
         parsed: dict[str, float] = {}
         for key, value in row.items():
             if key not in REFERENCE_STATISTICS:
                 raise ReportError(
-                    f"{path}: 'reference.table.{condition}.{key}' is not a Table 1 statistic "
-                    f"(allowed: {', '.join(REFERENCE_STATISTICS)})"
+                    f"{path}: 'reference.table.{cut(condition)}.{cut(key)}' is not a Table 1 "
+                    f"statistic (allowed: {', '.join(REFERENCE_STATISTICS)})"
                 )
             if isinstance(value, bool) or not isinstance(value, int | float):
                 raise ReportError(
-                    f"{path}: 'reference.table.{condition}.{key}' must be a number (got {value!r})"
+                    f"{path}: 'reference.table.{cut(condition)}.{key}' must be a number "
+                    f"(got {shown(value)})"
                 )
             parsed[key] = float(value)
         table[str(condition)] = parsed
@@ -495,8 +536,15 @@ def _read_session_json(path: Path) -> dict[str, Any] | None:
         return None
     try:
         document = json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{path}: not a readable JSON file ({exc})") from None
+    except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
+        raise ReportError(f"{path}: not a readable JSON file ({cut(exc, 200)})") from None
     if not isinstance(document, dict):
         raise ReportError(f"{path}: must hold a JSON object (got {type(document).__name__})")
+    # The seed is the provenance of every number a session holds: a session.json without
+    # one is not a session record.
+    if "seed" not in document:
+        raise ReportError(f"{path}: has no 'seed' (a session.json records the session's seed)")
+    seed = document["seed"]
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ReportError(f"{path}: 'seed' must be a non-negative integer (got {shown(seed)})")
     return document

@@ -30,10 +30,14 @@ from analysis.psychometric import SIGMOIDS, Sigmoid
 from analysis.sdt import sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
+from analysis.text import cut, shown
 
 FORMATS = ("html", "md")
 SCHEMA = "psychoclick-report/1"
 DEFAULT_BOOTSTRAP = 1000
+# Each resample refits every interval: 1e5 already takes minutes on a large pooled study,
+# and more adds nothing a 95 % interval can show.
+MAX_BOOTSTRAP = 100_000
 CONFIDENCE = 0.95
 
 
@@ -61,26 +65,44 @@ def report(
 
     ``out`` defaults to ``<first session dir>/report``. ``formats``: any of "html", "md" (the
     CSV tables, ``stats.json`` and the figures are always written). ``bootstrap`` resamples
-    are drawn for the rank-biserial and psychometric intervals, from ``seed``. Raises
-    :class:`ReportError` for missing or malformed input; dropped trials raise a
-    :class:`~analysis.errors.ReportWarning` and are counted in ``stats.json``.
+    are drawn (1 to :data:`MAX_BOOTSTRAP`) for the rank-biserial and psychometric intervals,
+    from ``seed`` (a non-negative integer). Raises :class:`ReportError` for missing or
+    malformed input, or an ``out`` that cannot be a directory, before writing anything;
+    dropped trials raise a :class:`~analysis.errors.ReportWarning` and are counted in
+    ``stats.json``.
     """
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
-        raise ReportError(f"unknown report format(s) {', '.join(unknown)} (choose from html, md)")
+        raise ReportError(
+            f"unknown report format(s) {', '.join(map(shown, unknown))} (choose from html, md)"
+        )
     if sigmoid not in SIGMOIDS:
-        raise ReportError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} (got {sigmoid!r})")
-    if bootstrap < 1:
-        raise ReportError(f"'bootstrap' must be at least 1 (got {bootstrap})")
-    with _forwarded_warnings() as caught:
-        dataset = load_sessions(list(session_dirs))
-    data_warnings = tuple(caught)
-
+        raise ReportError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} (got {shown(sigmoid)})")
+    if isinstance(bootstrap, bool) or not isinstance(bootstrap, int | np.integer) or not (
+        1 <= bootstrap <= MAX_BOOTSTRAP
+    ):
+        raise ReportError(
+            f"'bootstrap' must be an integer from 1 to {MAX_BOOTSTRAP} (got {shown(bootstrap)})"
+        )
+    if isinstance(seed, bool) or not isinstance(seed, int | np.integer) or seed < 0:
+        raise ReportError(f"'seed' must be a non-negative integer (got {shown(seed)})")
+    if not session_dirs:
+        raise ReportError("no session directory given: pass at least one SESSION_DIR")
     if out is None:
         first = Path(session_dirs[0])
         out = (first.parent if first.is_file() else first) / "report"
     out = Path(out)
-    out.mkdir(parents=True, exist_ok=True)
+    if out.exists() and not out.is_dir():
+        raise ReportError(f"{out}: exists and is not a directory (the report needs a directory)")
+
+    with _forwarded_warnings() as caught:
+        dataset = load_sessions(list(session_dirs))
+    data_warnings = tuple(caught)
+
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise ReportError(f"{out}: cannot create the report directory ({exc.strerror})") from None
 
     jitter_seed, effect_seed, psychometric_seed = np.random.SeedSequence(seed).spawn(3)
     stats, tables, parametric = _analyse(
@@ -188,7 +210,10 @@ def _analyse(
     for participant in dataset.participants:
         missing = [c for c in conditions if c not in seen[participant]]
         if missing:
-            notes.append(f"participant {participant} has no trials in {', '.join(missing)}")
+            notes.append(
+                f"participant {cut(participant)} has no trials in "
+                f"{cut(', '.join(missing), 200)}"
+            )
     if len(dataset.participants) == 1:
         notes.append(
             "a single participant: across-participant spreads (std, intervals) are undefined"
@@ -197,11 +222,13 @@ def _analyse(
         status = (source.session_json or {}).get("status")
         if status is not None and status != "complete":
             notes.append(
-                f"{source.directory}: session status is {status!r}; data may be incomplete"
+                f"{source.directory}: session status is {shown(status)}; data may be incomplete"
             )
     names = list(dict.fromkeys(s.protocol_name for s in dataset.sources if s.protocol_name))
     if len(names) > 1:
-        notes.append(f"sources come from different protocols: {', '.join(names)}")
+        notes.append(
+            f"sources come from different protocols: {', '.join(cut(n) for n in names)}"
+        )
 
     reference = None
     if dataset.reference is not None:
@@ -299,4 +326,5 @@ def _source_record(index: int, source: SessionSource) -> dict[str, Any]:
         "n_unreadable_response": source.n_unreadable_response,
         "n_analysed": source.n_analysed,
         "catch_sources": source.catch_sources,
+        "verification_problems": source.problems,
     }

@@ -33,10 +33,13 @@ def session_rows(
     p_yes: Mapping[str, float] = PAPER_P_YES,
     catch: Sequence[str] = ("C0",),
     practice: int = 2,
-    session: str = "synthetic",
+    session: str = "",
     seed: int = 0,
 ) -> pd.DataFrame:
-    """Trials of a randomised block design: each block presents every condition once."""
+    """Trials of a randomised block design: each block presents every condition once.
+
+    ``session`` names the session in every row; empty (the default) stands for the
+    directory's name, which :func:`write_session` writes as psychoclick does."""
     rng = np.random.default_rng(seed)
     conditions = list(p_yes)
     rows = []
@@ -102,9 +105,16 @@ def write_session(
     reference: Mapping[str, object] | None = PAPER_REFERENCE,
     catch: Sequence[str] = ("C0",),
 ) -> Path:
-    """Write ``trials.csv``, ``protocol.yaml`` and ``session.json`` into ``directory``."""
+    """Write ``trials.csv``, ``protocol.yaml``, ``session.json`` and ``traces.parquet`` into
+    ``directory``: a complete session that verifies (one trace sample per trial stands for
+    the traces, which the report does not read)."""
     directory.mkdir(parents=True, exist_ok=True)
+    if "session" in trials:
+        trials = trials.assign(session=trials["session"].replace("", directory.name))
     trials.to_csv(directory / "trials.csv", index=False)
+    if {"participant", "trial_index"} <= set(trials.columns):
+        samples = trials[["participant", "trial_index"]].assign(t_s=0.0)
+        samples.to_parquet(directory / "traces.parquet", index=False)
     conditions = list(dict.fromkeys(trials["condition"]))
     lines = [f"name: {protocol_name}", f"seed: {seed}", "conditions:"]
     lines += [f"  {c}: {{catch: {'true' if c in catch else 'false'}}}" for c in conditions]

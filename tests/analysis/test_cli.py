@@ -16,6 +16,7 @@ def test_choices_and_defaults_are_those_of_the_report():
 
     assert cli.FORMATS == report.FORMATS
     assert cli.DEFAULT_BOOTSTRAP == report.DEFAULT_BOOTSTRAP
+    assert cli.MAX_BOOTSTRAP == report.MAX_BOOTSTRAP
     assert cli.SIGMOIDS == SIGMOIDS
     defaults = {k: p.default for k, p in inspect.signature(report.report).parameters.items()}
     assert defaults["formats"] == cli.FORMATS and defaults["bootstrap"] == cli.DEFAULT_BOOTSTRAP
