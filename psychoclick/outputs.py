@@ -59,7 +59,8 @@ def inside(out_dir: str | Path, path: str | Path) -> Path:
 
 
 def output_files(out_dir: str | Path, *names: str) -> list[Path]:
-    """``out_dir / name`` for each name, every one checked by :func:`inside` before the
-    caller writes the first."""
-    out = Path(out_dir)
+    """``out_dir / name`` for each name: the directory checked by :func:`check_out_dir` and
+    every file by :func:`inside`, so the caller can write them all or fail before the
+    first."""
+    out = check_out_dir(out_dir)
     return [inside(out, out / name) for name in names]

@@ -1,8 +1,25 @@
-"""Argument types shared by the command modules (standard library only)."""
+"""Argument types shared by the command modules (standard library only).
+
+Each type turns a bad value into argparse's usage error (exit 2, ``argument --x: ...``)
+before any work starts: a NaN or an infinity passes ``float()`` and every ``<`` test
+against it is false, so a range check written as ``if v < low: error`` would let it through
+into the simulation. The bounds of a count keep a typo (``--replicates 10000000``) from
+filling the memory; the command's help states each bound.
+"""
 
 from __future__ import annotations
 
 import argparse
+import math
+from collections.abc import Callable
+
+#: seeds are what numpy's SeedSequence takes and a signed 64-bit integer holds (the
+#: session files and pandas store them as int64)
+SEED_LIMIT = 2**63
+#: the bounds of the simulation counts (replicate, calibrate): 100000 replications of the
+#: paper's study are about 1 GB of simulated trials; a process per core, 64 cores at most
+MAX_REPLICATES = 100_000
+MAX_WORKERS = 64
 
 
 def positive_int(text: str) -> int:
@@ -11,3 +28,70 @@ def positive_int(text: str) -> int:
     if v < 1:
         raise argparse.ArgumentTypeError(f"must be >= 1 (got {v})")
     return v
+
+
+def int_in(low: int, high: int, name: str = "integer") -> Callable[[str], int]:
+    """The type of an integer in [low, high]; ``name`` is what argparse's "invalid NAME
+    value" message calls it."""
+
+    def parse(text: str) -> int:
+        v = int(text)
+        if not low <= v <= high:
+            raise argparse.ArgumentTypeError(f"must be in [{low}, {high}] (got {v})")
+        return v
+
+    parse.__name__ = name
+    return parse
+
+
+#: --replicates and --workers of the simulating commands
+replicates = int_in(1, MAX_REPLICATES, "replicates")
+workers = int_in(1, MAX_WORKERS, "workers")
+
+
+def seed(text: str) -> int:
+    """A seed: an integer in [0, 2**63)."""
+    v = int(text)
+    if not 0 <= v < SEED_LIMIT:
+        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63) (got {v})")
+    return v
+
+
+def finite_float(text: str) -> float:
+    """A finite number (no NaN, no infinity)."""
+    v = float(text)
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"must be a finite number (got {text})")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0."""
+    v = finite_float(text)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0 (got {v:g})")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite number >= 0."""
+    v = finite_float(text)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0 (got {v:g})")
+    return v
+
+
+def float_in(low: float, high: float, *, low_open: bool = False,
+             name: str = "number") -> Callable[[str], float]:
+    """The type of a finite number in [low, high], or (low, high] with ``low_open``: a
+    physical range, e.g. a force the sensor can measure."""
+
+    def parse(text: str) -> float:
+        v = finite_float(text)
+        if v > high or v < low or (low_open and v == low):
+            interval = f"{'(' if low_open else '['}{low:g}, {high:g}]"
+            raise argparse.ArgumentTypeError(f"must be in {interval} (got {v:g})")
+        return v
+
+    parse.__name__ = name
+    return parse
