@@ -29,31 +29,51 @@ DEFAULT_TO_HZ = 34_480.0
 DEFAULT_VOLTAGE_V = 60.0
 DEFAULT_NOISE_M_S = 0.01
 FIDELITIES = ("averaged", "carrier")
+#: the drive's limit (psychoclick.physics.controller.VOLTAGE_LIMIT_V): a clipped sweep
+#: would bias the gain
+VOLTAGE_LIMIT_V = 150.0
+#: a noise above 1 m/s buries the resonance (the paper plate's circles have radii of 1-3 m/s
+#: at 60 V): nothing can be identified
+MAX_NOISE_M_S = 1.0
+#: sweep frequencies: the ultrasonic band of plates like the paper's (34 kHz) with room on
+#: both sides; the 10 kHz control loop demodulates any carrier, the sweep needs a resonance
+MIN_HZ, MAX_HZ = 1_000.0, 200_000.0
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    # here, not at the top: importing this module loads psychoclick.errors alone
+    # (tests/physics/identification/test_cli.py)
+    from psychoclick.cli.arguments import float_in, seed
+
+    frequency_hz = float_in(MIN_HZ, MAX_HZ, name="frequency")
     parser.add_argument("--out", required=True,
-                        help="output directory (required; created if missing) for "
-                             "identified.yaml, identification.json and the figures; an "
-                             "unreliable result writes identified.UNRELIABLE.yaml and exits 1")
+                        help="output directory (required; created if missing; must not be a "
+                             "file) for identified.yaml, identification.json and the figures; "
+                             "an unreliable result writes identified.UNRELIABLE.yaml and exits 1")
     parser.add_argument("--plate",
                         help="plate file (YAML) of the simulated plate measured "
                              "(default: the paper's plate)")
-    parser.add_argument("--noise-m-s", type=float, default=DEFAULT_NOISE_M_S,
-                        help=f"Gaussian noise per measured component, m/s "
-                             f"(default {DEFAULT_NOISE_M_S:g})")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="seed of the noise, an integer (default 0)")
+    parser.add_argument("--noise-m-s", type=float_in(0.0, MAX_NOISE_M_S, name="noise"),
+                        default=DEFAULT_NOISE_M_S,
+                        help=f"Gaussian noise per measured component, m/s, in "
+                             f"[0, {MAX_NOISE_M_S:g}] (default {DEFAULT_NOISE_M_S:g})")
+    parser.add_argument("--seed", type=seed, default=0,
+                        help="seed of the noise, an integer in [0, 2**63) (default 0)")
     parser.add_argument("--fidelity", choices=FIDELITIES, default="averaged",
                         help="plate model simulated, one of %(choices)s (default averaged)")
-    parser.add_argument("--from-hz", type=float, default=None,
-                        help=f"lowest frequency, Hz (default {DEFAULT_FROM_HZ:.0f}, widened as "
-                             f"needed; a given range is not widened)")
-    parser.add_argument("--to-hz", type=float, default=None,
-                        help=f"highest frequency, Hz (default {DEFAULT_TO_HZ:.0f}, widened as "
-                             f"needed; a given range is not widened)")
-    parser.add_argument("--voltage-v", type=float, default=DEFAULT_VOLTAGE_V,
-                        help=f"drive amplitude V_d, V (default {DEFAULT_VOLTAGE_V:g})")
+    parser.add_argument("--from-hz", type=frequency_hz, default=None,
+                        help=f"lowest frequency, Hz, in [{MIN_HZ:.0f}, {MAX_HZ:.0f}] (default "
+                             f"{DEFAULT_FROM_HZ:.0f}, widened as needed; a given range is not "
+                             f"widened)")
+    parser.add_argument("--to-hz", type=frequency_hz, default=None,
+                        help=f"highest frequency, Hz, in [{MIN_HZ:.0f}, {MAX_HZ:.0f}] (default "
+                             f"{DEFAULT_TO_HZ:.0f}, widened as needed; a given range is not "
+                             f"widened)")
+    parser.add_argument("--voltage-v",
+                        type=float_in(0.0, VOLTAGE_LIMIT_V, low_open=True, name="voltage"),
+                        default=DEFAULT_VOLTAGE_V,
+                        help=f"drive amplitude V_d, V, in (0, {VOLTAGE_LIMIT_V:g}] (default "
+                             f"{DEFAULT_VOLTAGE_V:g})")
 
 
 def settings_from_args(args: argparse.Namespace) -> IdentificationSettings:
@@ -77,9 +97,23 @@ def run(args: argparse.Namespace) -> int:
     Raises IdentificationError (exit status 1 through the CLI) after writing
     identification.json when the result is unreliable.
     """
-    from psychoclick.physics.identification import SimulatedInstrument, identify, write_outputs
+    from psychoclick.outputs import output_files
+    from psychoclick.physics.identification import (
+        JSON_FILE,
+        MODE_NAMES,
+        PLATE_FILE,
+        UNRELIABLE_PLATE_FILE,
+        SimulatedInstrument,
+        figure_file,
+        identify,
+        write_outputs,
+    )
     from psychoclick.physics.plate import PlateParameters, load_plate
 
+    # write_outputs writes (or removes) these names in --out: the directory and each name
+    # are checked before the sweep
+    output_files(args.out, PLATE_FILE, UNRELIABLE_PLATE_FILE, JSON_FILE,
+                 *(figure_file(name) for name in MODE_NAMES))
     true_plate = load_plate(args.plate) if args.plate else PlateParameters()
     settings = settings_from_args(args)
     result = identify(SimulatedInstrument(true_plate), settings, seed=args.seed)
