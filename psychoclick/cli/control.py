@@ -18,7 +18,8 @@ FIDELITIES = ("averaged", "carrier")
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="output directory (required; created if missing)")
+                        help="output directory (required; created if missing; must not be a "
+                             "file)")
     parser.add_argument("--plate", metavar="FILE",
                         help="plate file the controller is tuned from, e.g. identified.yaml "
                              "(default: the paper's plate)")
@@ -30,25 +31,30 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
+    from psychoclick.outputs import make_out_dir, output_files
     from psychoclick.physics.control_experiments import run_all
     from psychoclick.physics.figures import plot_dq_vectors, plot_experiment
     from psychoclick.physics.plate import PlateParameters, load_plate
 
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    output_files(out, "dq_vectors.png", "metrics.json")  # fail before the 10 s of simulation
     true_plate = load_plate(args.true_plate) if args.true_plate else None
     tuned = load_plate(args.plate) if args.plate else PlateParameters()
     # --plate: the plate the controller is tuned from (e.g. identified.yaml);
     # --true-plate: the plate simulated (default: the same)
     plate = true_plate or tuned
     metrics, exps = run_all(plate, fidelity=args.fidelity, controller_plate=tuned)
-    for exp in exps:
-        plot_experiment(exp, out / f"{exp.name}.png")
-    plot_dq_vectors(next(e for e in exps if e.name == "off_resonance_coupled"),
-                    out / "dq_vectors.png")
-    (out / "metrics.json").write_text(json.dumps(metrics, indent=2) + "\n")
+    # every file is checked before the first is written (the figure names are the
+    # experiments', known once they have run)
+    *figures, dq_figure, metrics_file = output_files(
+        out, *(f"{exp.name}.png" for exp in exps), "dq_vectors.png", "metrics.json")
+    make_out_dir(out)
+    for exp, figure in zip(exps, figures, strict=True):
+        plot_experiment(exp, figure)
+    plot_dq_vectors(next(e for e in exps if e.name == "off_resonance_coupled"), dq_figure)
+    metrics_file.write_text(json.dumps(metrics, indent=2) + "\n")
     _print_summary(metrics)
-    print(f"wrote {len(exps) + 1} figures and {out / 'metrics.json'}")
+    print(f"wrote {len(figures) + 1} figures and {metrics_file}")
     return 0
 
 
