@@ -33,6 +33,7 @@ import pandas as pd
 
 from psychoclick.errors import ParameterError, require
 from psychoclick.experiment.study import Study
+from psychoclick.outputs import make_out_dir, output_files
 from psychoclick.simulate.calibration import (
     STATS,
     build_bank,
@@ -43,6 +44,8 @@ from psychoclick.simulate.calibration import (
 from psychoclick.simulate.summary import percentile_of, quantiles
 
 ALPHA = 0.05
+#: what :meth:`ReplicationResult.write` writes in its directory
+FILES = ("replicates.csv", "summary.json")
 TEST_METHOD = "Wilcoxon signed-rank on the participants' success rates (exact, paired)"
 
 
@@ -62,9 +65,10 @@ class ReplicationResult:
     summary: dict
 
     def write(self, out: str | Path) -> tuple[Path, Path]:
-        out = Path(out)
-        out.mkdir(parents=True, exist_ok=True)
-        csv, js = out / "replicates.csv", out / "summary.json"
+        """replicates.csv and summary.json in ``out`` (created if missing); raises
+        OutputPathError, writing nothing, if either would land outside ``out``."""
+        csv, js = output_files(out, *FILES)
+        make_out_dir(out)
         self.table.to_csv(csv, index=False)
         js.write_text(json.dumps(self.summary, indent=2) + "\n")
         return csv, js
