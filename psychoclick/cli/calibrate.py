@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from psychoclick.cli.arguments import positive_int
+from psychoclick.cli.arguments import MAX_REPLICATES, MAX_WORKERS, replicates, seed, workers
 
 HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
@@ -17,19 +17,21 @@ EXAMPLES = """examples:
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--target", metavar="TABLE.yaml",
                         help="YAML target table (default: the paper's Table 1)")
-    parser.add_argument("--replicates", type=positive_int, default=200, metavar="N",
-                        help="simulated replications of the study per bank "
-                             "(default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0, metavar="N",
-                        help="seed of the simulated replications; a fit is judged on fresh ones "
-                             "from seed + 1 (default: %(default)s)")
-    parser.add_argument("--workers", type=positive_int, default=2, metavar="N",
-                        help="processes simulating the replications (default: %(default)s)")
+    parser.add_argument("--replicates", type=replicates, default=200, metavar="N",
+                        help=f"simulated replications of the study per bank, 1 to "
+                             f"{MAX_REPLICATES} (default: %(default)s)")
+    parser.add_argument("--seed", type=seed, default=0, metavar="S",
+                        help="seed of the simulated replications, an integer in [0, 2**63); a "
+                             "fit is judged on fresh ones from seed + 1 (default: %(default)s)")
+    parser.add_argument("--workers", type=workers, default=2, metavar="N",
+                        help=f"processes simulating the replications, 1 to {MAX_WORKERS} "
+                             f"(default: %(default)s)")
     parser.add_argument("--check", action="store_true",
                         help="do not fit: simulate the default population and compare "
                              "(default: fit)")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
-                        help="output directory (required; created if missing)")
+                        help="output directory (required; created if missing; must not be a "
+                             "file)")
 
 
 def _bank(study, n, seed, label, workers):
@@ -43,6 +45,7 @@ def _bank(study, n, seed, label, workers):
 def run(args: argparse.Namespace) -> int:
     import time
 
+    from psychoclick.outputs import check_out_dir, make_out_dir, output_files
     from psychoclick.participant.population import Population, paper_population, save_population
     from psychoclick.simulate.calibration import (
         PAPER_TABLE,
@@ -56,9 +59,11 @@ def run(args: argparse.Namespace) -> int:
         write_json,
     )
 
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    out = check_out_dir(args.out)
     table = load_target(args.target) if args.target else PAPER_TABLE
+    # what the run writes is checked before the simulation, so before the first write
+    files = output_files(out, "calibration.json", *(() if args.check else ("population.yaml",)))
+    calibration_file = files[0]
     t0 = time.perf_counter()
     if args.check:
         pop = paper_population()
@@ -67,11 +72,13 @@ def run(args: argparse.Namespace) -> int:
         summary = quantile_summary(replicate_stats(success_rates(bank, pop), bank.conditions), table)
         report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
                   "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
-        write_json(out / "calibration.json", report)
+        make_out_dir(out)
+        write_json(calibration_file, report)
         _print_summary(summary)
-        inside = all(q["target"] is None or q["q05"] <= q["target"] <= q["q95"]
+        within = all(q["target"] is None or q["q05"] <= q["target"] <= q["q95"]
                      for c in summary.values() for q in c.values())
-        print(f"every target within [q05, q95]: {'yes' if inside else 'NO'}; wrote {out / 'calibration.json'}")
+        print(f"every target within [q05, q95]: {'yes' if within else 'NO'}; "
+              f"wrote {calibration_file}")
         return 0
     start = Population()
     study = paper_study(population=start)
@@ -82,15 +89,17 @@ def run(args: argparse.Namespace) -> int:
     check_bank = _bank(paper_study(population=pop), args.replicates, args.seed + 1,
                        "checking on fresh replications", args.workers)
     summary = quantile_summary(replicate_stats(success_rates(check_bank, pop), check_bank.conditions), table)
-    save_population(pop, out / "population.yaml", header=(
+    population_file = files[1]
+    make_out_dir(out)
+    save_population(pop, population_file, header=(
         f"psychoclick calibrate --replicates {args.replicates} --seed {args.seed}\n"
         f"fitted to {'the paper Table 1' if not args.target else args.target}; loss {before:.3g} -> {after:.3g}"))
-    write_json(out / "calibration.json", {
+    write_json(calibration_file, {
         "replicates": args.replicates, "seed": args.seed, "method": "simulated moments, "
         "common random numbers, Nelder-Mead", "loss_start": before, "loss_fitted": after,
         "population": pop.to_dict(), "targets": summary, "elapsed_s": time.perf_counter() - t0})
     _print_summary(summary)
-    print(f"wrote {out / 'population.yaml'} and {out / 'calibration.json'}")
+    print(f"wrote {population_file} and {calibration_file}")
     return 0
 
 

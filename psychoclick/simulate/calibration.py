@@ -21,7 +21,8 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Mapping
+import reprlib
+from collections.abc import Collection, Mapping
 from dataclasses import dataclass, replace
 from pathlib import Path
 
@@ -221,19 +222,61 @@ def fit(bank: Bank, start: Population, table: Mapping, *, maxiter: int = 400) ->
     return _from_x(res.x, start), float(res.fun)
 
 
-def load_target(path: str | Path) -> dict:
-    """A target table: ``{C2: {median: 30, std: 19.11}, C1: {...}, ...}`` (YAML)."""
+#: a target table is a few lines: anything larger is not one (and is not read into memory)
+MAX_TARGET_BYTES = 1 << 20
+
+
+def load_target(path: str | Path, conditions: Collection[str] = tuple(PAPER_TABLE)) -> dict:
+    """A target table: ``{C2: {median: 30, std: 19.11}, C1: {...}, ...}`` (YAML), success
+    rates in % of some of ``conditions`` (default: the paper's, which calibrate simulates).
+
+    Raises ParameterError, one line naming the file, for a file that cannot be read, is
+    not UTF-8 YAML, or does not have that shape (a condition that is not a name of
+    ``conditions``, a statistic other than median/std/mean, a value that is not a number
+    in [0, 100])."""
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text())
-    except (OSError, yaml.YAMLError) as exc:
-        raise ParameterError(f"{path}: cannot read the target table ({exc})") from exc
+        if not path.is_file():
+            why = "not a file" if path.exists() else "no such file"
+            raise ParameterError(f"{path}: cannot read the target table ({why})")
+        if path.stat().st_size > MAX_TARGET_BYTES:
+            raise ParameterError(f"{path}: not a target table (larger than "
+                                 f"{MAX_TARGET_BYTES} bytes)")
+        text = path.read_text(encoding="utf-8")
+    except OSError as exc:
+        raise ParameterError(f"{path}: cannot read the target table ({exc.strerror})") from exc
+    except UnicodeDecodeError as exc:
+        raise ParameterError(f"{path}: not a target table (not UTF-8 text: byte "
+                             f"{exc.start})") from exc
+    try:
+        data = yaml.safe_load(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        where = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or type(exc).__name__
+        raise ParameterError(f"{path}{where}: not valid YAML ({problem})") from exc
+    shape = f"a target table maps some of {tuple(sorted(conditions))} to some of {STATS}"
     if not isinstance(data, dict) or not data:
-        raise ParameterError(f"{path}: a target table maps conditions to {{median, std, mean}}")
+        raise ParameterError(f"{path}: {shape} (got {type(data).__name__})")
+    short = reprlib.repr  # a value quoted in a message stays short, whatever the file holds
+    table = {}
     for c, v in data.items():
-        if not isinstance(v, dict) or not set(v) <= set(STATS) or not v:
-            raise ParameterError(f"{path}: condition {c!r} must map some of {STATS} to numbers (got {v!r})")
-    return {str(c): {k: float(x) for k, x in v.items()} for c, v in data.items()}
+        # YAML keys may be numbers, null or lists: every name is checked as written
+        if not isinstance(c, str) or c not in conditions:
+            raise ParameterError(f"{path}: {shape} (got condition {short(c)})")
+        if not isinstance(v, dict) or not v:
+            raise ParameterError(f"{path}: condition {c!r} must map some of {STATS} to numbers "
+                                 f"(got {short(v)})")
+        table[c] = {}
+        for k, x in v.items():
+            if not isinstance(k, str) or k not in STATS:
+                raise ParameterError(f"{path}: condition {c!r}: {short(k)} is not one of {STATS}")
+            # bool is an int to Python, not a success rate; NaN fails 0 <= x, as .inf x <= 100
+            if isinstance(x, bool) or not isinstance(x, int | float) or not 0 <= x <= 100:
+                raise ParameterError(f"{path}: '{c}.{k}' must be a success rate in "
+                                     f"[0, 100] % (got {short(x)})")
+            table[c][k] = float(x)
+    return table
 
 
 def write_json(path: Path, obj) -> None:
