@@ -10,6 +10,7 @@ errors, with did-you-mean for unknown keys) and the physical checks, which run o
 from __future__ import annotations
 
 import difflib
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from pathlib import Path
@@ -17,8 +18,16 @@ from typing import Any, Literal, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
+from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.experiment.schema import ConditionModel, ProtocolModel
+from psychoclick.experiment.design import max_run_feasible
+from psychoclick.experiment.schema import (
+    MAX_STUDY_TRIALS,
+    MAX_TRIALS_PER_PARTICIPANT,
+    PARAMETER_BOUNDS,
+    ConditionModel,
+    ProtocolModel,
+)
 from psychoclick.experiment.yaml_lines import Loc
 from psychoclick.physics.plate import PlateParameters
 
@@ -36,7 +45,10 @@ class Issue:
     def format(self, path: Path) -> str:
         where = f"{path}:{self.line}" if self.line else f"{path}"
         field = ".".join(str(p) for p in self.loc) or "(top level)"
-        got = "" if self.value is None else f" (got {self.value!r})"
+        shown = repr(self.value)
+        if len(shown) > 60:  # a 1 MiB string is not repeated in the message
+            shown = shown[:57] + "..."
+        got = "" if self.value is None else f" (got {shown})"
         tag = "" if self.severity == "error" else "warning: "
         return f"{where}: {tag}{field}: {self.message}{got}"
 
@@ -88,18 +100,24 @@ def _dict_value(model):
     return None
 
 
+def _clean_loc(loc) -> Loc:
+    # pydantic marks a dict key's error with a trailing "[key]" and a validator's with
+    # "function-..."; the file's path is the key itself
+    return tuple(p for p in loc if p != "[key]"
+                 and not (isinstance(p, str) and p.startswith("function-")))
+
+
 def _pydantic_issues(exc: ValidationError, lines) -> list[Issue]:
-    out = []
+    out: dict[Loc, Issue] = {}
     for e in exc.errors():
-        loc = tuple(p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-")))
-        loc = tuple(p for p in loc if p not in ("str", "dict[str,any]", "list[str]", "int", "float"))
+        loc = _clean_loc(e["loc"])
         if e["type"] == "extra_forbidden":
             key = loc[-1]
             parent = _model_at(loc[:-1])
             names = list(parent.model_fields) if parent else []
             near = difflib.get_close_matches(str(key), names, n=1)
             hint = f"; did you mean {near[0]!r}?" if near else (f"; allowed: {', '.join(names)}" if names else "")
-            out.append(Issue(line=line_of(lines, loc), loc=loc, message=f"unknown key {key!r}{hint}"))
+            out[loc] = Issue(line=line_of(lines, loc), loc=loc, message=f"unknown key {key!r}{hint}")
             continue
         msg = e["msg"]
         if msg.startswith("Value error, "):
@@ -107,8 +125,12 @@ def _pydantic_issues(exc: ValidationError, lines) -> list[Issue]:
         value = e.get("input")
         if isinstance(value, dict | list):
             value = None
-        out.append(Issue(line=line_of(lines, loc), loc=loc, message=msg, value=value))
-    return out
+        if loc in out:  # one line per field: the alternatives of one rule joined
+            prev = out[loc]
+            out[loc] = Issue(line=prev.line, loc=loc, message=f"{prev.message}, or {msg}", value=value)
+            continue
+        out[loc] = Issue(line=line_of(lines, loc), loc=loc, message=msg, value=value)
+    return list(out.values())
 
 
 def validate_schema(data: dict, lines) -> tuple[ProtocolModel | None, list[Issue]]:
@@ -122,16 +144,27 @@ def validate_schema(data: dict, lines) -> tuple[ProtocolModel | None, list[Issue
         try:
             return ProtocolModel.model_validate(work), issues
         except ValidationError as exc:
-            new = _pydantic_issues(exc, lines)
-            seen = {i.loc for i in issues}
-            issues += [i for i in new if i.loc not in seen]
+            # an error at, above or below a field already reported comes from dropping it
+            # (an emptied list, a missing section): the first report is the problem
+            issues += [i for i in _pydantic_issues(exc, lines)
+                       if not any(_nested(i.loc, j.loc) for j in issues)]
             removed = False
-            for e in exc.errors():
-                loc = [p for p in e["loc"] if not (isinstance(p, str) and p.startswith("function-"))]
-                removed |= _drop(work, loc)
+            # the last list items first, so that the indices of the others still hold
+            for loc in sorted({_clean_loc(e["loc"]) for e in exc.errors()}, key=_sort_key,
+                              reverse=True):
+                removed |= _drop(work, list(loc))
             if not removed:
                 break
     return None, issues
+
+
+def _nested(a: Loc, b: Loc) -> bool:
+    n = min(len(a), len(b))
+    return a[:n] == b[:n]
+
+
+def _sort_key(loc: Loc):
+    return [(0, p, "") if isinstance(p, int) else (1, 0, str(p)) for p in loc]
 
 
 def _drop(data, loc) -> bool:
@@ -173,13 +206,33 @@ class ResolvedCondition:
     #: when ``spec`` cannot be built: the same condition with its thresholds repaired, so
     #: that the other checks still run and every error is reported at once
     probe: TrialSpec | None = None
+    #: a parametric level or an adaptive procedure's extreme: the varied parameter and
+    #: where its value is written (the set-point and band checks point there)
+    parameter: str | None = None
+    level_loc: Loc | None = None
+
+
+#: which stimulus fields a varied parameter sets (drive_frequency_hz moves both voltages)
+_SETS = {"u_b_m_s": {"u_b_m_s"}, "u_l_m_s": {"u_l_m_s"}, "u_m_s": {"u_b_m_s", "u_l_m_s"},
+         "drive_frequency_hz": {"u_b_m_s", "u_l_m_s"}, "f1_n": {"f1_n", "f2_n"},
+         "f2_minus_f1_n": {"f2_n"}}
+
+
+def plausible_press_limit_n(press: PressModel) -> float:
+    """The force no press plausibly reaches: the peak-force median times exp(3 sigma),
+    sigma the spread between and within participants combined (99.87 % of presses peak
+    below it)."""
+    sigma = math.hypot(press.peak_force_between_sigma, press.peak_force_within_sigma)
+    return press.peak_force_median_n * math.exp(3 * sigma)
 
 
 def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: PlateParameters,
-                    conditions: Mapping[str, ResolvedCondition]) -> list[Issue]:
+                    conditions: Mapping[str, ResolvedCondition],
+                    press: PressModel | None = None) -> list[Issue]:
     """What the schema cannot see: names that refer to nothing, thresholds in the wrong
-    order, set-points the drive cannot reach, and warnings for settings that make a study
-    weak or meaningless. ``conditions`` are the resolved ones a session would run."""
+    order, set-points the drive cannot reach, thresholds no press reaches (with ``press``,
+    the population's press model), and warnings for settings that make a study weak or
+    meaningless. ``conditions`` are the resolved ones a session would run."""
     out: list[Issue] = []
 
     def issue(loc: Loc, message: str, value: Any = None, severity: str = "error") -> None:
@@ -210,10 +263,11 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
                 issue(loc + ("condition",), "names no condition", own)
     f = model.device.drive_frequency_hz
     lo, hi = plate.band_hz()
+    band = f"outside the plate's band {lo:.0f}-{hi:.0f} Hz (both modes within two bandwidths)"
     if not lo <= f <= hi:
-        issue(("device", "drive_frequency_hz"),
-              f"outside the plate's band {lo:.0f}-{hi:.0f} Hz (both modes within two bandwidths)", f)
+        issue(("device", "drive_frequency_hz"), band, f)
     vmax = model.device.controller.voltage_limit_v
+    reach = plausible_press_limit_n(press) if press is not None else math.inf
     for rc in conditions.values():
         cm, base = rc.model, rc.loc
         spec = rc.spec
@@ -222,18 +276,28 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
             if rc.probe is None:
                 continue
             spec = rc.probe
+        varied = _SETS.get(rc.parameter or "", set())
+
+        def where(key: str, own: bool, rc=rc, varied=varied) -> Loc:
+            if key in varied and rc.level_loc is not None:
+                return rc.level_loc
+            return rc.loc + (key,) if own else ("stimulus", key)
+
         if cm.invert_bending_at != "never":
             rank = {"f1": 1, "f2": 2, "never": 3}
             if rank[cm.bending_on] >= rank[cm.invert_bending_at]:
                 issue(base + ("invert_bending_at",), f"must come after 'bending_on' ({cm.bending_on!r})",
                       cm.invert_bending_at)
         fd = spec.drive_frequency_hz
+        if rc.parameter == "drive_frequency_hz" and rc.level_loc and not lo <= fd <= hi:
+            issue(rc.level_loc, band, fd)
+            continue
         for mode, key, on in ((0, "u_b_m_s", cm.bending_on), (1, "u_l_m_s", cm.longitudinal_on)):
             if on == "never":
                 continue
             u = getattr(spec, key)
             need = _needed_voltage(plate, u, mode, fd)
-            loc = base + (key,) if getattr(cm, key) is not None else ("stimulus", key)
+            loc = where(key, getattr(cm, key) is not None)
             if need > vmax:
                 issue(loc, f"needs {need:.0f} V at {fd:.0f} Hz, more than the {vmax:g} V limit "
                            f"(device.controller.voltage_limit_v)", u)
@@ -247,6 +311,15 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
         if max(spec.u_b_m_s, spec.u_l_m_s) > 1.0:
             issue(base, "a set-point above 1 m/s (4.7 um at 34 kHz) is far beyond the paper's "
                         "0.3 m/s", severity="warning")
+        uses_f2 = "f2" in (cm.bending_on, cm.longitudinal_on, cm.invert_bending_at)
+        for key, used, what in (("f1_n", True, "every trial would be flagged no_f1"),
+                                ("f2_n", uses_f2, "its f2 events would never happen")):
+            force = getattr(spec, key)
+            if used and force > reach:
+                issue(where(key, getattr(cm, key) is not None or (key == "f2_n" and cm.f1_n is not None)),
+                      f"{key[:2]} = {force:g} N is above any plausible press (the press model's "
+                      f"peak force {press.peak_force_median_n:g} N x exp(3 sigma) = {reach:.1f} N): "
+                      f"{what}", severity="warning")
     if not any(cm.catch for cm in model.conditions.values()):
         issue(("conditions",), "no catch condition (catch: true): false alarms cannot be measured",
               severity="warning")
@@ -262,3 +335,92 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
             if c not in model.conditions:
                 issue(("reference", "table", c), "names no condition", severity="warning")
     return out
+
+
+#: the most grid points of a QUEST posterior (range / grain; PsychoPy's default is 500)
+MAX_QUEST_GRID = 10_000
+
+
+def _int(v: object) -> int | None:
+    return v if isinstance(v, int) and not isinstance(v, bool) else None
+
+
+def _procedure_issues(model: ProtocolModel, issue) -> tuple[int, set[str]]:
+    """Each adaptive procedure bounded: a trial cap (a staircase's ``max_trials``, a QUEST's
+    ``n_trials``) of at most MAX_TRIALS_PER_PARTICIPANT, ``min_value`` and ``max_value``
+    within the adapted parameter's bounds (a staircase without them walks below 0), a QUEST
+    grid of at most MAX_QUEST_GRID points. Returns (trials of all procedures, names of the
+    procedures with a problem: they are not parsed, so each problem is one line)."""
+    ad = model.design.adaptive
+    bound = PARAMETER_BOUNDS[ad.parameter]
+    total, bad = 0, set()
+    for name, cfg in ad.procedures.items():
+        loc = ("design", "adaptive", "procedures", name)
+        method = cfg.get("method")
+        if method not in ("staircase", "quest"):
+            continue  # the procedure's own parser names the methods
+        cap_key = "max_trials" if method == "staircase" else "n_trials"
+        cap = cfg.get(cap_key)
+        if cap is None:
+            bad.add(name)
+            issue(loc, f"needs '{cap_key}' (at most {MAX_TRIALS_PER_PARTICIPANT}): without it a "
+                       f"{method} may run without end")
+        elif _int(cap) is not None:
+            if cap > MAX_TRIALS_PER_PARTICIPANT:
+                bad.add(name)
+                issue(loc + (cap_key,), f"must be <= {MAX_TRIALS_PER_PARTICIPANT}", cap)
+            total += max(cap, 0)
+        for key in ("min_value", "max_value"):
+            v = cfg.get(key)
+            if v is None:
+                bad.add(name)
+                issue(loc, f"needs '{key}': the levels of {ad.parameter} must stay {bound.describe()}")
+            elif isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) \
+                    and not bound.contains(v):
+                bad.add(name)
+                issue(loc + (key,), f"must be {bound.describe()} for {ad.parameter}", v)
+        grain, span = cfg.get("grain", 0.01), cfg.get("range")
+        if method == "quest" and all(isinstance(x, int | float) and not isinstance(x, bool)
+                                     for x in (grain, span)) and grain > 0 \
+                and span / grain > MAX_QUEST_GRID:
+            bad.add(name)
+            issue(loc + ("range",), f"range / grain = {span / grain:.3g} grid points, more than "
+                                    f"{MAX_QUEST_GRID}", span)
+    if ad.catch_every and ad.catch_condition:
+        total += total // (ad.catch_every - 1)  # a catch trial after every catch_every - 1
+    return total, bad
+
+
+def size_issues(model: ProtocolModel, lines: Mapping[Loc, int], n_conditions: int
+                ) -> tuple[list[Issue], set[str]]:
+    """Bounded sizes (every size has a limit, so that what validates runs in bounded time
+    and memory) and a ``max_run`` that some order keeps. ``n_conditions``: the runnable
+    conditions, parametric levels counted. Returns (issues, adaptive procedures not to
+    parse)."""
+    out: list[Issue] = []
+
+    def issue(loc: Loc, message: str, value: Any = None) -> None:
+        out.append(Issue(line=line_of(lines, loc), loc=loc, message=message, value=value))
+
+    d = model.design
+    practice = len(d.practice)
+    bad: set[str] = set()
+    if d.adaptive is not None:
+        main, bad = _procedure_issues(model, issue)
+        per = practice + main
+        what = f"{practice} practice + {main} adaptive trials"
+    else:
+        if not max_run_feasible(n_conditions, d.repetitions, d.max_run):
+            issue(("design", "max_run"), f"cannot hold: one condition repeated {d.repetitions} "
+                                         f"times runs {d.repetitions} in a row", d.max_run)
+        per = practice + n_conditions * d.repetitions
+        what = f"{n_conditions} conditions x {d.repetitions} repetitions + {practice} practice"
+    if per > MAX_TRIALS_PER_PARTICIPANT:
+        issue(("design",), f"{what} = {per} trials per participant, more than "
+                           f"{MAX_TRIALS_PER_PARTICIPANT}")
+    p = model.participants
+    n = p.count or len(p.ids or [])
+    if n * per > MAX_STUDY_TRIALS and per <= MAX_TRIALS_PER_PARTICIPANT:
+        issue(("participants",), f"{n} participants x {per} trials = {n * per} trials, more "
+                                 f"than the {MAX_STUDY_TRIALS} a study may have")
+    return out, bad

@@ -21,6 +21,7 @@ from typing import Any
 
 import yaml
 
+from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import F2_ABOVE_F1_N, Condition, TrialSpec, apply_level
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
 from psychoclick.experiment.adaptive_design import AdaptiveDesign
@@ -29,10 +30,11 @@ from psychoclick.experiment.checks import (
     ResolvedCondition,
     line_of,
     physical_issues,
+    size_issues,
     validate_schema,
 )
 from psychoclick.experiment.design import DesignSettings
-from psychoclick.experiment.schema import ConditionModel, ProtocolModel
+from psychoclick.experiment.schema import PARAMETER_BOUNDS, ConditionModel, ProtocolModel
 from psychoclick.experiment.study import Study
 from psychoclick.experiment.yaml_lines import Loc, load_yaml_with_lines
 from psychoclick.participant.population import (
@@ -165,32 +167,71 @@ def _resolve_conditions(model: ProtocolModel) -> dict[str, ResolvedCondition]:
         if par is None or par.condition != name:
             out[name] = ResolvedCondition(name=name, source=name, model=cm, loc=base, spec=spec)
             continue
+        bound = PARAMETER_BOUNDS[par.parameter]
         for k, level in enumerate(par.levels):
             lname = f"{name}@{level:g}"
             loc = ("design", "parametric", "levels", k)
+            common = dict(name=lname, source=name, model=cm, loc=base, parameter=par.parameter,
+                          level_loc=loc)
+            if not bound.contains(level):
+                out[lname + f"#{k}"] = ResolvedCondition(
+                    **common, spec=None, error_loc=loc,
+                    error=f"must be {bound.describe()} for {par.parameter} (got {level!r})")
+                continue
+            if lname in out:
+                first = out[lname].level_loc[-1]
+                out[lname + f"#{k}"] = ResolvedCondition(
+                    **common, spec=None, error_loc=loc,
+                    error=f"levels must differ: {level!r} names the same condition {lname!r} as "
+                          f"design.parametric.levels.{first} (got {par.levels[first]!r} and {level!r})")
+                continue
             try:
                 lspec = apply_level(spec, par.parameter, level)
                 lspec = replace(lspec, condition=replace(cond, name=lname))
-                out[lname] = ResolvedCondition(name=lname, source=name, model=cm, loc=base, spec=lspec)
+                out[lname] = ResolvedCondition(**common, spec=lspec)
             except ParameterError as exc:
-                out[lname] = ResolvedCondition(name=lname, source=name, model=cm, loc=base,
-                                               spec=None, error=str(exc), error_loc=loc)
+                out[lname] = ResolvedCondition(**common, spec=None, error=str(exc), error_loc=loc)
+    return out
+
+
+def _adaptive_extremes(model: ProtocolModel, resolved: Mapping[str, ResolvedCondition],
+                       skip: set[str]) -> dict[str, ResolvedCondition]:
+    """The condition of each adaptive procedure at its ``min_value`` and ``max_value``: a
+    procedure's levels stay between them, and every check is monotone in the level (a
+    set-point's voltage, f2 > f1 > release), so checking both ends checks every level a
+    session can present. Not runnable conditions: checked, never planned."""
+    ad = model.design.adaptive
+    out: dict[str, ResolvedCondition] = {}
+    if ad is None:
+        return out
+    for name, cfg in ad.procedures.items():
+        cond = cfg.get("condition", ad.condition)
+        rc = resolved.get(cond) if isinstance(cond, str) else None
+        if name in skip or rc is None or rc.spec is None:
+            continue
+        for key in ("min_value", "max_value"):
+            level = cfg.get(key)
+            if isinstance(level, bool) or not isinstance(level, int | float):
+                continue  # the procedure's own parser reports it
+            loc = ("design", "adaptive", "procedures", name, key)
+            common = dict(name=f"{cond} ({name} {key})", source=cond, model=rc.model, loc=rc.loc,
+                          parameter=ad.parameter, level_loc=loc)
+            try:
+                out[f"{name}.{key}"] = ResolvedCondition(
+                    **common, spec=apply_level(rc.spec, ad.parameter, float(level)))
+            except ParameterError as exc:
+                out[f"{name}.{key}"] = ResolvedCondition(**common, spec=None, error=str(exc),
+                                                         error_loc=loc)
     return out
 
 
 def _population(path: Path, model: ProtocolModel) -> Population:
     pop = model.participants.population
     if isinstance(pop, dict):
-        population = population_from_dict(pop, source=f"{path}: participants.population")
-    elif pop == "paper":
-        population = load_population(PAPER_POPULATION_FILE)
-    else:
-        population = load_population(_relative(path, pop))
-    if model.press is not None:
-        from psychoclick.device.press_model import PressModel
-
-        population = replace(population, press=PressModel(**model.press.model_dump()))
-    return population
+        return population_from_dict(pop, source="")  # the issue's loc names where it is
+    if pop == "paper":
+        return load_population(PAPER_POPULATION_FILE)
+    return load_population(_relative(path, pop))
 
 
 def _relative(path: Path, ref: str) -> Path:
@@ -209,9 +250,10 @@ def _design(model: ProtocolModel, names: list[str]) -> DesignSettings:
                           practice=tuple(practice))
 
 
-def _adaptive(model: ProtocolModel) -> tuple[AdaptiveDesign | None, list[tuple[Loc, str]]]:
+def _adaptive(model: ProtocolModel, skip: set[str]
+              ) -> tuple[AdaptiveDesign | None, list[tuple[Loc, str]]]:
     """The adaptive design with each procedure parsed once, and the (loc, message) of each
-    procedure that cannot be built."""
+    procedure that cannot be built; the ``skip`` ones (already reported) are not parsed."""
     ad = model.design.adaptive
     if ad is None:
         return None, []
@@ -219,11 +261,13 @@ def _adaptive(model: ProtocolModel) -> tuple[AdaptiveDesign | None, list[tuple[L
 
     procedures, problems = {}, []
     for name, cfg in ad.procedures.items():
+        if name in skip:
+            continue
         try:
             procedures[name] = procedure_from_config({k: v for k, v in cfg.items() if k != "condition"})
         except (ParameterError, TypeError, ValueError) as exc:
             problems.append((("design", "adaptive", "procedures", name), str(exc)))
-    if problems:
+    if problems or skip:
         return None, problems
     return AdaptiveDesign(
         condition=ad.condition, parameter=ad.parameter, interleave=ad.interleave,
@@ -268,7 +312,7 @@ def validate_file(path: str | Path, *, overrides: Mapping[str, object] | None = 
         if overrides and isinstance(data, dict):
             _apply_overrides(data, overrides)
     except ProtocolError as exc:
-        return None, [str(exc)], []
+        return None, list(exc.issues) or [str(exc)], []
     if not isinstance(data, dict):
         return None, [f"{path}:1: a protocol must be a mapping of keys (name, participants, "
                       f"conditions, ...); got {type(data).__name__}"], []
@@ -297,17 +341,32 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
             plate = load_plate(_relative(path, model.device.plate))
         except PlateFileError as exc:
             issue(("device", "plate"), str(exc))
+    finger = None
+    try:
+        finger = FingerLoad(**model.device.finger.model_dump())
+    except ParameterError as exc:
+        issue(("device", "finger"), str(exc))
     population = None
     try:
         population = _population(path, model)
     except ParameterError as exc:
         issue(("participants", "population"), str(exc))
+    if population is not None and model.press is not None:
+        try:
+            population = replace(population, press=PressModel(**model.press.model_dump()))
+        except ParameterError as exc:
+            issue(("press",), str(exc))
+            population = None
     conditions = _resolve_conditions(model)
-    adaptive, problems = _adaptive(model)
+    more, skip = size_issues(model, lines, len(conditions))
+    issues += more
+    adaptive, problems = _adaptive(model, skip)
     for loc, message in problems:
         issue(loc, message)
-    issues += physical_issues(model, lines, plate, conditions)
-    if any(i.severity == "error" for i in issues) or population is None:
+    checked = {**conditions, **_adaptive_extremes(model, conditions, skip)}
+    issues += physical_issues(model, lines, plate, checked,
+                              population.press if population is not None else None)
+    if any(i.severity == "error" for i in issues) or population is None or finger is None:
         return None, issues
     specs = {n: rc.spec for n, rc in conditions.items()}
     par = model.design.parametric
@@ -320,11 +379,23 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
     ref = model.reference
     reference = ({c: {k: v for k, v in row.model_dump().items() if v is not None}
                   for c, row in ref.table.items()} if ref else {})
-    return ResolvedProtocol(
+    resolved = ResolvedProtocol(
         path=path, sha256=hashlib.sha256(path.read_bytes()).hexdigest(), model=model,
-        plate=plate, finger=FingerLoad(**model.device.finger.model_dump()),
-        population=population, conditions=specs, levels=levels, design=design,
-        adaptive=adaptive, reference=reference, warnings=()), issues
+        plate=plate, finger=finger, population=population, conditions=specs, levels=levels,
+        design=design, adaptive=adaptive, reference=reference, warnings=())
+    if model.participants.population != "paper":
+        # a Beta draw of another population can give false_alarm + lapse >= 1, which a
+        # participant cannot have: draw them as the session will (the paper's population,
+        # calibrated, keeps both near 0.03; drawing it would import scipy for nothing)
+        from psychoclick.experiment.study import participants
+
+        try:
+            participants(resolved.study())
+        except ParameterError as exc:
+            issue(("participants", "population"), f"the participants cannot be drawn with seed "
+                                                  f"{model.seed}: {exc}")
+            return None, issues
+    return resolved, issues
 
 
 def load_protocol(path: str | Path, *, overrides: Mapping[str, object] | None = None

@@ -4,20 +4,122 @@ Structure and ranges only; the physical checks (f2 > f1, the voltage a set-point
 plate's band) run on the resolved study in :mod:`psychoclick.experiment.checks`, and the
 defaults that depend on other fields (f2 = f1 + 0.3 N per condition) are applied once, in
 :mod:`psychoclick.experiment.protocol`. The README documents the schema with an annotated
-example; ``protocols/paper.yaml`` is the paper's study.
+example and the bounds below as a table; ``protocols/paper.yaml`` is the paper's study.
+
+Every number is finite (:data:`Real`: NaN and +-inf are refused everywhere, and so are
+``true``/``false`` and quoted numbers) and every size has an upper bound, so that a
+protocol that validates is one a session can run in bounded time and memory.
 """
 
 from __future__ import annotations
 
-from dataclasses import fields
-from typing import Any, Literal
+from collections.abc import Mapping
+from dataclasses import dataclass, fields
+from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, create_model, field_validator, model_validator
+from pydantic import (
+    AfterValidator,
+    AllowInfNan,
+    BaseModel,
+    ConfigDict,
+    Field,
+    Strict,
+    create_model,
+    field_validator,
+    model_validator,
+)
 
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import STIMULUS_PARAMETERS
+from psychoclick.names import identifier_problem
+from psychoclick.participant.population import PRESS_BOUNDS
+from psychoclick.physics.controller import SAMPLE_PERIOD_S
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.session.format import REFERENCE_STATISTICS
+
+#: a finite number (an integer is one too); NaN, +-inf, booleans and strings are refused
+Real = Annotated[float, Strict(), AllowInfNan(False)]
+Integer = Annotated[int, Strict()]
+Flag = Annotated[bool, Strict()]
+
+# ------------------------------------------------------------------------------ sizes
+MAX_PARTICIPANTS = 1000
+MAX_CONDITIONS = 100  # as written in the protocol (a parametric factor adds its levels)
+MAX_LEVELS = 100
+MAX_REPETITIONS = 1000
+MAX_PRACTICE = 100
+MAX_PROCEDURES = 16
+#: practice + main (or adaptive) trials of one participant
+MAX_TRIALS_PER_PARTICIPANT = 10_000
+#: every trial of every participant (the paper's study has 330)
+MAX_STUDY_TRIALS = 100_000
+MAX_DESCRIPTION_CHARS = 10_000
+MAX_PATH_CHARS = 4096
+MAX_SEED = 2**64 - 1
+
+
+@dataclass(frozen=True)
+class Bound:
+    """A closed interval [lo, hi], or (lo, hi] with ``lo_open``, in ``unit``."""
+
+    lo: float
+    hi: float
+    lo_open: bool = False
+    unit: str = ""
+
+    def contains(self, value: float) -> bool:
+        return (self.lo < value if self.lo_open else self.lo <= value) and value <= self.hi
+
+    def describe(self) -> str:
+        unit = f" {self.unit}" if self.unit else ""
+        return f"in {'(' if self.lo_open else '['}{self.lo:g}, {self.hi:g}]{unit}"
+
+    def field(self, default: Any = ..., **kw) -> Any:
+        return Field(default, **{"gt" if self.lo_open else "ge": self.lo}, le=self.hi, **kw)
+
+
+#: the trial parameters a condition sets, a parametric factor varies or an adaptive
+#: procedure adapts (u_m_s sets both set-points, f2_minus_f1_n the gap f2 - f1)
+PARAMETER_BOUNDS: dict[str, Bound] = {
+    "f1_n": Bound(0, 100, lo_open=True, unit="N"),
+    "f2_n": Bound(0, 100, lo_open=True, unit="N"),
+    "release_n": Bound(0, 100, unit="N"),
+    "u_b_m_s": Bound(0, 10, unit="m/s"),
+    "u_l_m_s": Bound(0, 10, unit="m/s"),
+    "u_m_s": Bound(0, 10, unit="m/s"),
+    "ellipse_phase_deg": Bound(-360, 360, unit="deg"),
+    "inversion_delay_s": Bound(0, 10, unit="s"),
+    "f2_minus_f1_n": Bound(0, 100, lo_open=True, unit="N"),
+    "drive_frequency_hz": Bound(0, 1e6, lo_open=True, unit="Hz"),
+}
+assert set(STIMULUS_PARAMETERS) <= set(PARAMETER_BOUNDS)
+VOLTAGE_LIMIT = Bound(0, 1000, lo_open=True, unit="V")
+#: at least two DSP periods (the controller's discrete design needs them), at most 1 s
+RESPONSE_TIME = Bound(2 * SAMPLE_PERIOD_S, 1.0, unit="s")
+FINGER_BOUNDS = {"bending_damping_n_s_m_at_1n": Bound(0, 1000, unit="N s/m"),
+                 "longitudinal_damping_n_s_m_at_1n": Bound(0, 1000, unit="N s/m"),
+                 "force_exponent": Bound(0, 2, lo_open=True)}
+
+
+def _identifier(kind: str):
+    def check(value: str) -> str:
+        problem = identifier_problem(kind, value)
+        if problem:
+            raise ValueError(problem)
+        return value
+    return AfterValidator(check)
+
+
+ProtocolName = Annotated[str, _identifier("the protocol name")]
+ParticipantId = Annotated[str, _identifier("a participant id")]
+ConditionName = Annotated[str, _identifier("a condition name")]
+ProcedureName = Annotated[str, _identifier("a procedure name")]
+#: a reference to a condition by name (checked against the conditions, not the rule)
+NameRef = Annotated[str, Field(max_length=64)]
+
+
+def _stimulus(name: str, default: Any) -> Any:
+    return PARAMETER_BOUNDS[name].field(default)
 
 
 class _Strict(BaseModel):
@@ -25,38 +127,59 @@ class _Strict(BaseModel):
 
 
 class ControllerModel(_Strict):
-    response_time_s: float = Field(2e-3, gt=0)
-    voltage_limit_v: float = Field(150.0, gt=0)
-    decoupling: bool = True
-    load_compensation: bool = True
-    computation_delay: bool = False
-    anti_windup: bool = True
-    open_loop: bool = False
+    response_time_s: Real = RESPONSE_TIME.field(2e-3)
+    voltage_limit_v: Real = VOLTAGE_LIMIT.field(150.0)
+    decoupling: Flag = True
+    load_compensation: Flag = True
+    computation_delay: Flag = False
+    anti_windup: Flag = True
+    open_loop: Flag = False
 
 
-def _dataclass_model(name: str, cls) -> type[BaseModel]:
-    """A strict pydantic model with the fields and defaults of a frozen dataclass."""
+def _dataclass_model(name: str, cls, bounds: Mapping[str, Bound]) -> type[BaseModel]:
+    """A strict pydantic model with the fields and defaults of a frozen dataclass of
+    numbers, each within ``bounds``."""
     inst = cls()
     return create_model(name, __base__=_Strict,
-                        **{f.name: (type(getattr(inst, f.name)), getattr(inst, f.name)) for f in fields(cls)})
+                        **{f.name: (Real, bounds[f.name].field(getattr(inst, f.name)))
+                           for f in fields(cls)})
 
 
-FingerModel = _dataclass_model("FingerModel", FingerLoad)
-PressModelModel = _dataclass_model("PressModelModel", PressModel)
+FingerModel = _dataclass_model("FingerModel", FingerLoad, FINGER_BOUNDS)
+PressModelModel = _dataclass_model("PressModelModel", PressModel,
+                                   {k: Bound(lo, hi) for k, (lo, hi) in PRESS_BOUNDS.items()})
 
 
 class DeviceModel(_Strict):
-    plate: str | None = Field(None, description="plate file, relative to the protocol; none: the paper's")
-    drive_frequency_hz: float = Field(34_200.0, gt=0)
+    plate: Annotated[str, Field(max_length=MAX_PATH_CHARS)] | None = Field(
+        None, description="plate file, relative to the protocol; none: the paper's")
+    drive_frequency_hz: Real = _stimulus("drive_frequency_hz", 34_200.0)
     fidelity: Literal["averaged", "carrier"] = "averaged"
     controller: ControllerModel = ControllerModel()
     finger: FingerModel = FingerModel()  # type: ignore[valid-type]
 
 
 class ParticipantsModel(_Strict):
-    count: int | None = Field(None, ge=1)
-    ids: list[str] | None = None
-    population: str | dict[str, Any] = "paper"
+    count: Integer | None = Field(None, ge=1, le=MAX_PARTICIPANTS)
+    ids: list[ParticipantId] | None = Field(None, min_length=1, max_length=MAX_PARTICIPANTS)
+    population: Any = "paper"
+
+    @field_validator("ids")
+    @classmethod
+    def _unique(cls, v):
+        if v is not None:
+            twice = sorted({i for i in v if v.count(i) > 1})
+            if twice:
+                raise ValueError(f"'ids' must be unique ({', '.join(twice)} given more than once)")
+        return v
+
+    @field_validator("population")
+    @classmethod
+    def _population(cls, v):
+        if isinstance(v, str) and 0 < len(v) <= MAX_PATH_CHARS or isinstance(v, dict):
+            return v
+        raise ValueError(f"must be 'paper', a population file (a path of 1 to {MAX_PATH_CHARS} "
+                         f"characters) or an inline mapping")
 
     @model_validator(mode="after")
     def _count_or_ids(self):
@@ -64,8 +187,6 @@ class ParticipantsModel(_Strict):
             raise ValueError("give 'count' or 'ids'")
         if self.count is not None and self.ids is not None and self.count != len(self.ids):
             raise ValueError(f"'count' ({self.count}) and the number of 'ids' ({len(self.ids)}) differ")
-        if self.ids is not None and len(set(self.ids)) != len(self.ids):
-            raise ValueError("'ids' must be unique")
         return self
 
     def resolved_ids(self) -> list[str]:
@@ -73,13 +194,13 @@ class ParticipantsModel(_Strict):
 
 
 class StimulusModel(_Strict):
-    f1_n: float = Field(0.4, gt=0)
-    f2_n: float | None = Field(None, gt=0, description="default f1 + 0.3 N")
-    release_n: float = Field(0.2, ge=0)
-    u_b_m_s: float = Field(0.3, ge=0)
-    u_l_m_s: float = Field(0.3, ge=0)
-    ellipse_phase_deg: float = 90.0
-    inversion_delay_s: float = Field(0.0, ge=0)
+    f1_n: Real = _stimulus("f1_n", 0.4)
+    f2_n: Real | None = _stimulus("f2_n", None)  # default f1 + 0.3 N
+    release_n: Real = _stimulus("release_n", 0.2)
+    u_b_m_s: Real = _stimulus("u_b_m_s", 0.3)
+    u_l_m_s: Real = _stimulus("u_l_m_s", 0.3)
+    ellipse_phase_deg: Real = _stimulus("ellipse_phase_deg", 90.0)
+    inversion_delay_s: Real = _stimulus("inversion_delay_s", 0.0)
 
 
 Threshold = Literal["f1", "f2", "never"]
@@ -89,23 +210,23 @@ class ConditionModel(_Strict):
     bending_on: Threshold = "never"
     longitudinal_on: Threshold = "never"
     invert_bending_at: Threshold = "never"
-    catch: bool = False
-    f1_n: float | None = Field(None, gt=0)
-    f2_n: float | None = Field(None, gt=0)
-    release_n: float | None = Field(None, ge=0)
-    u_b_m_s: float | None = Field(None, ge=0)
-    u_l_m_s: float | None = Field(None, ge=0)
-    ellipse_phase_deg: float | None = None
-    inversion_delay_s: float | None = Field(None, ge=0)
+    catch: Flag = False
+    f1_n: Real | None = _stimulus("f1_n", None)
+    f2_n: Real | None = _stimulus("f2_n", None)
+    release_n: Real | None = _stimulus("release_n", None)
+    u_b_m_s: Real | None = _stimulus("u_b_m_s", None)
+    u_l_m_s: Real | None = _stimulus("u_l_m_s", None)
+    ellipse_phase_deg: Real | None = _stimulus("ellipse_phase_deg", None)
+    inversion_delay_s: Real | None = _stimulus("inversion_delay_s", None)
 
 
 class ParametricModel(_Strict):
     """Method of constant stimuli: ``condition`` presented at each ``levels`` value of
     ``parameter``; each level becomes a condition named ``{condition}@{level}``."""
 
-    condition: str
+    condition: NameRef
     parameter: Literal[STIMULUS_PARAMETERS]  # type: ignore[valid-type]
-    levels: list[float] = Field(min_length=2)
+    levels: list[Real] = Field(min_length=2, max_length=MAX_LEVELS)
 
 
 class AdaptiveModel(_Strict):
@@ -113,19 +234,19 @@ class AdaptiveModel(_Strict):
     parameter of ``condition``, interleaved; a ``catch_condition`` trial every
     ``catch_every`` trials measures false alarms."""
 
-    condition: str
+    condition: NameRef
     parameter: Literal[STIMULUS_PARAMETERS]  # type: ignore[valid-type]
-    procedures: dict[str, dict[str, Any]] = Field(min_length=1)
+    procedures: dict[ProcedureName, dict[str, Any]] = Field(min_length=1, max_length=MAX_PROCEDURES)
     interleave: Literal["random", "sequential"] = "random"
-    catch_condition: str | None = None
-    catch_every: int | None = Field(None, ge=2)
+    catch_condition: NameRef | None = None
+    catch_every: Integer | None = Field(None, ge=2, le=MAX_TRIALS_PER_PARTICIPANT)
 
 
 class DesignModel(_Strict):
-    repetitions: int = Field(10, ge=1)
+    repetitions: Integer = Field(10, ge=1, le=MAX_REPETITIONS)
     order: Literal["random", "fullRandom", "sequential"] = "random"
-    max_run: int | None = Field(None, ge=1)
-    practice: list[str] = []
+    max_run: Integer | None = Field(None, ge=1, le=MAX_TRIALS_PER_PARTICIPANT)
+    practice: list[NameRef] = Field([], max_length=MAX_PRACTICE)
     parametric: ParametricModel | None = None
     adaptive: AdaptiveModel | None = None
 
@@ -138,10 +259,8 @@ class DesignModel(_Strict):
 
 def _reference_field(name: str):
     if name == "n_participants":
-        return (int | None, Field(None, ge=1))
-    if name == "std_pct":
-        return (float | None, Field(None, ge=0))
-    return (float | None, Field(None, ge=0, le=100))
+        return (Integer | None, Field(None, ge=1, le=1_000_000))
+    return (Real | None, Field(None, ge=0, le=100))
 
 
 #: one row of a reference table: the statistics of session/format.REFERENCE_STATISTICS,
@@ -151,28 +270,18 @@ ReferenceRow = create_model("ReferenceRow", __base__=_Strict,
 
 
 class ReferenceModel(_Strict):
-    source: str = ""
-    table: dict[str, ReferenceRow]
+    source: str = Field("", max_length=MAX_DESCRIPTION_CHARS)
+    table: dict[NameRef, ReferenceRow] = Field(max_length=MAX_CONDITIONS * MAX_LEVELS)
 
 
 class ProtocolModel(_Strict):
-    name: str = Field(pattern=r"^[A-Za-z0-9][A-Za-z0-9_.-]*$")
-    description: str = ""
-    seed: int = Field(0, ge=0)
+    name: ProtocolName
+    description: str = Field("", max_length=MAX_DESCRIPTION_CHARS)
+    seed: Integer = Field(0, ge=0, le=MAX_SEED)
     participants: ParticipantsModel
-    conditions: dict[str, ConditionModel] = Field(min_length=1)
+    conditions: dict[ConditionName, ConditionModel] = Field(min_length=1, max_length=MAX_CONDITIONS)
     design: DesignModel = DesignModel()
     device: DeviceModel = DeviceModel()
     stimulus: StimulusModel = StimulusModel()
     press: PressModelModel | None = None  # type: ignore[valid-type]
     reference: ReferenceModel | None = None
-
-    @field_validator("conditions")
-    @classmethod
-    def _names(cls, v):
-        for k in v:
-            if not k or "@" in k or "/" in k:
-                raise ValueError(f"condition names must be non-empty without '@' or '/' (got {k!r})")
-        return v
-
-

@@ -98,8 +98,31 @@ class Population:
 _POP_KEYS = {f.name for f in fields(Population)}
 _PRESS_KEYS = {f.name for f in fields(PressModel)}
 
+#: the closed range [lo, hi] of every number of a population file (and of a protocol's
+#: ``press`` override): wide around the paper's values, narrow enough that no draw
+#: overflows or underflows (exp(3 z) of a log-normal, Beta shapes far from 0)
+POPULATION_BOUNDS: dict[str, tuple[float, float]] = {
+    "threshold_median_n": (1e-6, 10.0), "threshold_log_sd": (0.0, 3.0),
+    "width_median": (1e-3, 10.0), "width_log_sd": (0.0, 3.0),
+    "false_alarm_mean": (0.0, 0.5), "false_alarm_concentration": (0.1, 1e4),
+    "lapse_mean": (0.0, 0.5), "lapse_concentration": (0.1, 1e4),
+    "integration_time_s": (1e-4, 1.0),
+}
+PRESS_BOUNDS: dict[str, tuple[float, float]] = {
+    "peak_force_median_n": (0.01, 100.0), "press_rate_median_n_s": (0.01, 1e4),
+    "hold_median_s": (1e-3, 10.0), "release_rate_median_n_s": (0.01, 1e4),
+    "sensor_noise_n": (0.0, 1.0),
+    **{f"{p}_{w}_sigma": (0.0, 2.0) for p in ("peak_force", "press_rate", "hold", "release_rate")
+       for w in ("between", "within")},
+}
+assert set(POPULATION_BOUNDS) == _POP_KEYS - {"press"} and set(PRESS_BOUNDS) == _PRESS_KEYS
 
-def _check_keys(data: dict, known: set[str], what: str, source: str) -> None:
+
+def _prefix(source: str) -> str:
+    return f"{source}: " if source else ""
+
+
+def _check_keys(data: dict, known: set[str], what: str, where: str) -> None:
     """Unknown keys are an error naming each, with the closest known key."""
     import difflib
 
@@ -107,37 +130,74 @@ def _check_keys(data: dict, known: set[str], what: str, source: str) -> None:
     if unknown:
         hints = [f"{k!r} (did you mean {m[0]!r}?)" if (m := difflib.get_close_matches(k, known, 1))
                  else repr(k) for k in unknown]
-        raise ParameterError(f"{source}: unknown {what} key(s) {', '.join(hints)}")
+        raise ParameterError(f"{where}unknown {what} key(s) {', '.join(hints)}")
+
+
+def _numbers(data: dict, where: str) -> dict[str, float]:
+    """Every value a finite number (not a bool, not text), as a float."""
+    import math
+
+    out = {}
+    for key, value in data.items():
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            raise ParameterError(f"{where}'{key}' must be a number (got {key}={value!r})")
+        try:
+            x = float(value)
+        except OverflowError:  # an integer beyond the float range
+            x = math.inf
+        if not math.isfinite(x):
+            raise ParameterError(f"{where}'{key}' must be a finite number (got {key}={value!r})")
+        out[key] = x
+    return out
+
+
+def _within(obj, bounds: dict[str, tuple[float, float]], where: str) -> None:
+    # after the dataclass's own rules, so that their messages come first
+    for key, (lo, hi) in bounds.items():
+        x = getattr(obj, key)
+        if not lo <= x <= hi:
+            raise ParameterError(f"{where}'{key}' must be in [{lo:g}, {hi:g}] (got {key}={x!r})")
+
+
+def press_from_dict(data: object, *, where: str = "") -> PressModel:
+    """A press model from its mapping (a population file's ``press``), every number finite
+    and within :data:`PRESS_BOUNDS`; ``where`` prefixes the messages."""
+    if not isinstance(data, dict):
+        raise ParameterError(f"{where}'press' must be a mapping (got {data!r})")
+    _check_keys(data, _PRESS_KEYS, "press", where)
+    try:
+        press = PressModel(**_numbers(data, f"{where}press: "))
+    except ParameterError as exc:
+        raise ParameterError(str(exc) if str(exc).startswith(where) else f"{where}press: {exc}") from exc
+    _within(press, PRESS_BOUNDS, f"{where}press: ")
+    return press
 
 
 def population_from_dict(data: object, *, source: str = "<dict>") -> Population:
+    """A population from the population-file mapping; every problem a ParameterError
+    naming ``source`` (nothing if empty), the key, the rule and the value."""
+    where = _prefix(source)
     if not isinstance(data, dict):
-        raise ParameterError(f"{source}: a population must be a mapping (got {type(data).__name__})")
-    _check_keys(data, _POP_KEYS, "population", source)
-    kw = dict(data)
-    if "press" in kw:
-        press = kw.pop("press")
-        if not isinstance(press, dict):
-            raise ParameterError(f"{source}: 'press' must be a mapping (got {press!r})")
-        _check_keys(press, _PRESS_KEYS, "press", source)
-        try:
-            kw["press"] = PressModel(**press)
-        except (TypeError, ParameterError) as exc:
-            raise ParameterError(f"{source}: press: {exc}") from exc
+        raise ParameterError(f"{where}a population must be a mapping (got {type(data).__name__})")
+    _check_keys(data, _POP_KEYS, "population", where)
+    kw: dict = _numbers({k: v for k, v in data.items() if k != "press"}, where)
+    if "press" in data:
+        kw["press"] = press_from_dict(data["press"], where=where)
     try:
-        return Population(**kw)
-    except (TypeError, ParameterError) as exc:
-        raise ParameterError(f"{source}: {exc}") from exc
+        pop = Population(**kw)
+    except ParameterError as exc:
+        raise ParameterError(f"{where}{exc}") from exc
+    _within(pop, POPULATION_BOUNDS, where)
+    return pop
 
 
 def load_population(path: str | Path) -> Population:
+    """Read a population file (YAML, bounded like every file psychoclick reads:
+    :mod:`psychoclick.experiment.yaml_lines`)."""
+    from psychoclick.experiment.yaml_lines import load_yaml_with_lines
+
     path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text())
-    except OSError as exc:
-        raise ParameterError(f"{path}: cannot read population file ({exc.strerror})") from exc
-    except yaml.YAMLError as exc:
-        raise ParameterError(f"{path}: not valid YAML ({exc})") from exc
+    data, _ = load_yaml_with_lines(path, what="population", error=ParameterError)
     return population_from_dict(data, source=str(path))
 
 

@@ -20,8 +20,6 @@ import math
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
-import yaml
-
 from psychoclick.errors import PlateFileError, require
 
 #: The paper's identification (section 2.3): f0, D/M, and 1.4 / 1.2 m/s circle radius at 60 V.
@@ -129,14 +127,27 @@ class PlateParameters:
 _MODE_KEYS = {"resonance_hz", "bandwidth_rad_s", "gain_m_s_per_v", "modal_mass_kg"}
 
 
+def _number(where: str, key: str, value: object) -> float:
+    """A finite number (not a bool, not text) as a float."""
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise PlateFileError(f"{where}'{key}' must be a number (got {key}={value!r})")
+    try:
+        x = float(value)
+    except OverflowError:  # an integer beyond the float range
+        x = math.inf
+    if not math.isfinite(x):
+        raise PlateFileError(f"{where}'{key}' must be a finite number (got {key}={value!r})")
+    return x
+
+
 def plate_from_dict(data: object, *, source: str = "<dict>") -> PlateParameters:
     """Build a plate from the plate-file mapping, with errors naming the file and field."""
     if not isinstance(data, dict):
         raise PlateFileError(f"{source}: a plate file must be a mapping with 'bending' and "
                              f"'longitudinal' (got {type(data).__name__})")
-    unknown = set(data) - {"bending", "longitudinal"}
+    unknown = sorted(map(repr, set(data) - {"bending", "longitudinal"}))
     if unknown:
-        raise PlateFileError(f"{source}: unknown key(s) {sorted(unknown)}; a plate file has "
+        raise PlateFileError(f"{source}: unknown key(s) [{', '.join(unknown)}]; a plate file has "
                              f"exactly 'bending' and 'longitudinal'")
     modes = {}
     for name in ("bending", "longitudinal"):
@@ -148,28 +159,28 @@ def plate_from_dict(data: object, *, source: str = "<dict>") -> PlateParameters:
         missing = {"resonance_hz", "bandwidth_rad_s", "gain_m_s_per_v"} - set(entry)
         if missing:
             raise PlateFileError(f"{source}: '{name}' is missing {sorted(missing)}")
-        bad = set(entry) - _MODE_KEYS
+        bad = sorted(map(repr, set(entry) - _MODE_KEYS))
         if bad:
-            raise PlateFileError(f"{source}: '{name}' has unknown key(s) {sorted(bad)}; "
+            raise PlateFileError(f"{source}: '{name}' has unknown key(s) [{', '.join(bad)}]; "
                                  f"allowed: {sorted(_MODE_KEYS)}")
+        where = f"{source}: '{name}': "
         try:
-            modes[name] = ModeParameters(**{k: float(v) for k, v in entry.items()})
+            modes[name] = ModeParameters(**{k: _number(where, k, v) for k, v in entry.items()})
+        except PlateFileError:
+            raise
         except (TypeError, ValueError) as exc:
-            raise PlateFileError(f"{source}: '{name}': {exc}") from exc
+            raise PlateFileError(f"{where}{exc}") from exc
     return PlateParameters(**modes)
 
 
 def load_plate(path: str | Path) -> PlateParameters:
-    """Read a plate file (YAML, the shape of :func:`save_plate`)."""
+    """Read a plate file (YAML, the shape of :func:`save_plate`), bounded like every file
+    psychoclick reads (:mod:`psychoclick.experiment.yaml_lines`: size, nesting, aliases,
+    duplicate keys)."""
+    from psychoclick.experiment.yaml_lines import load_yaml_with_lines
+
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as exc:
-        raise PlateFileError(f"{path}: cannot read plate file ({exc.strerror})") from exc
-    try:
-        data = yaml.safe_load(text)
-    except yaml.YAMLError as exc:
-        raise PlateFileError(f"{path}: not valid YAML ({exc})") from exc
+    data, _ = load_yaml_with_lines(path, what="plate", error=PlateFileError)
     return plate_from_dict(data, source=str(path))
 
 
