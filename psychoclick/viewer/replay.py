@@ -8,22 +8,24 @@ recording, and show it (native viewer, ``.rrd`` file or web viewer on localhost)
   full session (see `psychoclick.viewer.recording`);
 * :meth:`Replay.save` writes the recording to a file and opens nothing;
 * :func:`open_in_viewer` opens an existing ``.rrd`` in the native viewer, :func:`spawn_viewer`
-  streams a replay to one, :func:`serve_web` serves it over gRPC with the web viewer over
-  HTTP on localhost until ``wait`` returns.
+  streams a replay to one; both raise :class:`ViewerError` when the viewer does not start,
+  so that nobody is told it opened when it did not;
+* :func:`serve_web` serves it with the web viewer on one address (127.0.0.1 by default,
+  :mod:`psychoclick.viewer.web`) until ``wait`` returns.
 
-Without a display (Linux with neither ``DISPLAY`` nor ``WAYLAND_DISPLAY``, see
-:func:`has_display`) the native viewer cannot start (it would stall). Nothing here reads a
-clock or sleeps. The command line is :mod:`psychoclick.cli.replay`.
+Without a usable display the native viewer cannot start and the SDK would wait for it
+forever: :func:`has_display` says whether one is configured, :func:`display_problem`
+(:mod:`psychoclick.viewer.display`) whether it answers, in bounded time. Every wait here is
+bounded; nothing reads a clock. The command line is :mod:`psychoclick.cli.replay`.
 """
 
 from __future__ import annotations
 
 import json
-import os
 import subprocess
 import sys
+import tempfile
 import threading
-import urllib.parse
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -43,9 +45,30 @@ from psychoclick.session.format import (
 )
 from psychoclick.viewer.blueprint import make_blueprint
 from psychoclick.viewer.decimation import RecordingOptions
+from psychoclick.viewer.display import display_problem, has_display
 from psychoclick.viewer.inputs import normalize_trials
 from psychoclick.viewer.recording import default_recording_id, log_session, write_recording
 from psychoclick.viewer.slots import SessionSlots, session_slots, trace_extents
+from psychoclick.viewer.web import (
+    WebAddresses,
+    WebServeError,
+    last_message,
+    serve_rrd,
+    web_viewer_url,
+)
+
+__all__ = [  # the display and web helpers are part of this module's interface
+    "Replay", "ReplayError", "ViewerError", "WebAddresses", "WebServeError", "build_replay",
+    "describe", "display_problem", "has_display", "open_in_viewer", "read_session_meta",
+    "read_trials", "select_trials", "serve_web", "spawn_viewer", "wait_for_interrupt",
+    "web_viewer_url",
+]
+
+#: a viewer still running this long after its start has opened (one that cannot open its
+#: window exits within a second: "Failed to open connection to X server")
+VIEWER_START_S = 2.0
+#: streaming a selection to a spawned viewer; beyond this it is not listening
+VIEWER_FLUSH_TIMEOUT_S = 120.0
 
 # Text columns of trials.csv: read as text whatever they look like ("001" is a participant
 # id, not the number 1), with empty cells as "".
@@ -54,6 +77,10 @@ _TEXT_COLUMNS = ("session", "participant", "condition", "response", "flags", "st
 
 class ReplayError(PsychoclickError, ValueError):
     """The replay selection names trials or participants the session does not have."""
+
+
+class ViewerError(PsychoclickError, RuntimeError):
+    """The native viewer did not start, or did not take the recording."""
 
 
 @dataclass(frozen=True, eq=False)
@@ -236,20 +263,6 @@ def build_replay(
     )
 
 
-def has_display(environ: Mapping[str, str] | None = None, platform: str | None = None) -> bool:
-    """Whether a native viewer window can open (on Linux: an X11 or Wayland display)."""
-    environ = os.environ if environ is None else environ
-    platform = sys.platform if platform is None else platform
-    if platform.startswith(("darwin", "win32", "cygwin")):
-        return True
-    return bool(environ.get("DISPLAY") or environ.get("WAYLAND_DISPLAY"))
-
-
-def web_viewer_url(grpc_uri: str, web_port: int) -> str:
-    """URL of the local web viewer connected to the gRPC server at ``grpc_uri``."""
-    return f"http://localhost:{web_port}/?url={urllib.parse.quote(grpc_uri, safe=':/')}"
-
-
 def describe(replay: Replay) -> str:
     """What a replay shows, for messages: '3 trials of P01, P02'."""
     n = len(replay.trials)
@@ -258,17 +271,35 @@ def describe(replay: Replay) -> str:
 
 
 def open_in_viewer(path: Path) -> None:
-    """Start the native viewer on an .rrd file, detached from this process."""
-    subprocess.Popen(
-        [*_viewer_command(), str(path)],
-        start_new_session=True,
-        stdout=subprocess.DEVNULL,
-        stderr=subprocess.DEVNULL,
-    )
+    """Start the native viewer on an .rrd file, detached from this process.
+
+    Raises:
+        ViewerError: the viewer failed within :data:`VIEWER_START_S` (its last message).
+    """
+    # Its messages go to an unlinked file: a pipe would break once we are gone.
+    with tempfile.TemporaryFile() as log:
+        process = subprocess.Popen(
+            [*_viewer_command(), str(path)],
+            start_new_session=True,
+            stdin=subprocess.DEVNULL,
+            stdout=subprocess.DEVNULL,
+            stderr=log,
+        )
+        try:
+            code = process.wait(timeout=VIEWER_START_S)
+        except subprocess.TimeoutExpired:
+            return  # still running: its window is open
+        if code != 0:  # 0: handed the file to a viewer already running, and left
+            raise ViewerError(f"the Rerun viewer did not open (exit {code}): {last_message(log)}")
 
 
 def spawn_viewer(replay: Replay) -> None:
-    """Start (or reuse, if one listens on the default port) a native viewer and stream to it."""
+    """Start (or reuse, if one listens on the default port) a native viewer and stream to it.
+
+    Raises:
+        ViewerError: the viewer did not take the recording within
+            :data:`VIEWER_FLUSH_TIMEOUT_S` (it did not start).
+    """
     rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
     command = _viewer_command()
     try:
@@ -279,7 +310,11 @@ def spawn_viewer(replay: Replay) -> None:
             executable_path=command[0] if len(command) == 1 else None,
         )
         replay.log_to(rec)
-        rec.flush()
+        try:
+            rec.flush(timeout_sec=VIEWER_FLUSH_TIMEOUT_S)
+        except RuntimeError as exc:  # what rerun raises when the flush times out
+            raise ViewerError(f"the Rerun viewer did not take the recording within "
+                              f"{VIEWER_FLUSH_TIMEOUT_S:g} s (did it start?)") from exc
     finally:
         rec.disconnect()
 
@@ -293,26 +328,31 @@ def wait_for_interrupt() -> None:
 
 
 def serve_web(
-    replay: Replay, web_port: int, grpc_port: int, what: str, wait: Callable[[], None]
+    replay: Replay,
+    addresses: WebAddresses,
+    what: str,
+    wait: Callable[[], None],
+    *,
+    saved: Path | None = None,
 ) -> None:
-    """Serve ``replay`` over gRPC (``grpc_port``) and the web viewer over HTTP (``web_port``)
-    on localhost, print the URL, and keep serving until ``wait()`` returns."""
-    rec = rr.RecordingStream("psychoclick", recording_id=replay.recording_id)
-    try:
-        # The gRPC server buffers everything logged, so a browser opened later sees it all.
-        uri = rec.serve_grpc(
-            grpc_port=grpc_port, default_blueprint=replay.blueprint(), server_memory_limit="4GiB"
-        )
-        rr.serve_web_viewer(web_port=web_port, open_browser=False, connect_to=uri)
-        replay.log_to(rec)
-        rec.flush()
-        print(
-            f"serving {what}: open {web_viewer_url(uri, web_port)} in a browser (Ctrl-C to stop)",
-            flush=True,
-        )
-        wait()
-    finally:
-        rec.disconnect()
+    """Serve ``replay`` (the recording file ``saved`` if it was just written, else a
+    temporary one) with the web viewer at ``addresses``, print the URL and where it really
+    listens, and keep serving until ``wait()`` returns.
+
+    Raises:
+        WebServeError: a port is taken, or the server did not start.
+    """
+
+    def announce(url: str) -> None:
+        print(f"serving {what}: open {url} in a browser (listening on {addresses.listening}; "
+              f"Ctrl-C to stop)", flush=True)
+
+    if saved is not None:
+        serve_rrd(saved, addresses, announce=announce, wait=wait)
+        return
+    with tempfile.TemporaryDirectory(prefix="psychoclick-replay-") as scratch:
+        path = replay.save(Path(scratch) / "replay.rrd")
+        serve_rrd(path, addresses, announce=announce, wait=wait)
 
 
 # --------------------------------------------------------------------------- internals

@@ -70,6 +70,7 @@ def test_native_viewer_paths(
 ) -> None:
     """With a display: the session's recording.rrd is opened as is, a selection is streamed."""
     monkeypatch.setattr(replay, "has_display", lambda environ=None: True)
+    monkeypatch.setattr(replay, "display_problem", lambda environ=None: None)  # it answers
     trials, traces, meta = tables
     write_recording(session_dir / RECORDING_FILE, trials, traces, session_meta=meta)
     opened: list[Path] = []
@@ -129,12 +130,34 @@ def test_web_prints_a_url_that_serves_the_viewer(
     web_port, grpc_port = _free_port(), _free_port()
     pages: list[int] = []
 
+    listening: list[set[str]] = []
+
     def visit() -> None:  # stands in for "serve until Ctrl-C"
         with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=10) as page:
             pages.append(page.status)
+        listening.append(_listening_addresses({web_port, grpc_port}))
 
     argv = [str(session_dir), "--trial", "0", "--web", "--web-port", str(web_port)]
     code = replay_main([*argv, "--grpc-port", str(grpc_port)], environ={}, wait=visit)
     assert code == 0 and pages == [200]
     out = capsys.readouterr().out
     assert f"http://localhost:{web_port}/?url=rerun%2Bhttp://127.0.0.1:{grpc_port}/proxy" in out
+    # Bound to the loopback only (the SDK's own servers listen on 0.0.0.0), and said so.
+    assert f"listening on 127.0.0.1:{web_port} (web viewer) and 127.0.0.1:{grpc_port}" in out
+    if listening[0] is not None:
+        assert listening == [{"127.0.0.1"}]
+    assert out.count("\n") == 1
+
+
+def _listening_addresses(ports: set[int]) -> set[str] | None:
+    """The IPv4 addresses that listen on ``ports`` (Linux's /proc/net/tcp; None elsewhere)."""
+    table = Path("/proc/net/tcp")
+    if not table.is_file():
+        return None
+    addresses = set()
+    for line in table.read_text().splitlines()[1:]:
+        local, state = line.split()[1], line.split()[3]
+        address, port = local.split(":")
+        if state == "0A" and int(port, 16) in ports:  # 0A: LISTEN
+            addresses.add(socket.inet_ntoa(bytes.fromhex(address)[::-1]))
+    return addresses
