@@ -20,7 +20,6 @@ from pathlib import Path
 
 import numpy as np
 import pyarrow as pa
-import pyarrow.compute as pc
 import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
@@ -157,48 +156,63 @@ def inside(directory: Path, path: Path) -> Path:
 
 
 def merge_traces(session_dir: Path) -> Path | None:
-    """traces/*.arrow (and a traces.parquet a killed merge left) -> traces.parquet (zstd,
-    byte-stream-split floats: ~2x smaller), written to a temporary name and renamed, then
-    the parts removed: a kill at any instant leaves either the parts or the merged file
-    holding every trace, and running it again finishes the job."""
+    """traces/*.arrow (and a traces.parquet a killed merge or a repair left) ->
+    traces.parquet (zstd, byte-stream-split floats: ~2x smaller), ordered by participant
+    and trial, one row group per trial. It streams: one trial in memory at a time, whatever
+    the session's length. Written to a temporary name and renamed, then the parts removed:
+    a kill at any instant leaves either the parts or the merged file holding every trace,
+    and running it again finishes the job."""
+    import heapq
+
     import pyarrow.feather as feather
 
     part_dir = session_dir / TRACE_PARTS_DIR
-    parts = sorted(part_dir.glob("*.arrow")) if part_dir.is_dir() else []
+    parts = {parse_part_name(p.name): p for p in sorted(part_dir.glob("*.arrow"))} \
+        if part_dir.is_dir() else {}
+    parts.pop(None, None)
     out = session_dir / TRACES_FILE
-    if not parts:
-        if part_dir.is_dir():
-            for p in part_dir.iterdir():
-                p.unlink()
-            part_dir.rmdir()
-        return out if out.exists() else None
-    tables = [feather.read_table(p) for p in parts]
-    if out.exists():
-        done = {parse_part_name(p.name) for p in parts}
-        old = pq.read_table(out)
-        keep = [k not in done for k in zip(old["participant"].to_pylist(),
-                                           old["trial_index"].to_pylist(), strict=True)]
-        old = old.filter(pa.array(keep)).cast(tables[0].schema.set(
-            0, pa.field("participant", pa.string())))
-        tables = [t.set_column(0, "participant", t["participant"].cast(pa.string()))
-                  for t in tables] + [old]
-        table = pa.concat_tables(tables)
-        # the merged order: by participant, then trial (as a first merge writes it)
-        order = pc.sort_indices(table, sort_keys=[("participant", "ascending"),
-                                                          ("trial_index", "ascending")])
-        table = table.take(order)
-    else:
-        table = pa.concat_tables(tables).unify_dictionaries()
-        table = table.set_column(0, "participant", table["participant"].cast(pa.string()))
-    tmp = out.with_name(out.name + ".tmp")
-    floats = ["t_s", *TRACE_FLOATS]
-    pq.write_table(table, tmp, compression="zstd", use_dictionary=["participant"],
-                   use_byte_stream_split=floats)
-    os.replace(tmp, out)
-    for p in part_dir.iterdir():
-        p.unlink()
-    part_dir.rmdir()
-    return out
+    if parts:
+        def from_parts():
+            for key in sorted(parts):
+                table = feather.read_table(parts[key])
+                yield key, table.set_column(0, "participant", table["participant"].cast(pa.string()))
+
+        sources = [from_parts()]
+        if out.exists():
+            sources.append(_merged_trials(out, skip=set(parts)))
+        tmp = out.with_name(out.name + ".tmp")
+        writer = None
+        try:
+            for _, table in heapq.merge(*sources, key=lambda kv: kv[0]):
+                if writer is None:
+                    writer = pq.ParquetWriter(tmp, table.schema, compression="zstd",
+                                              use_dictionary=["participant"],
+                                              use_byte_stream_split=["t_s", *TRACE_FLOATS])
+                writer.write_table(table, row_group_size=max(table.num_rows, 1))
+        finally:
+            if writer is not None:
+                writer.close()
+        os.replace(tmp, out)
+    if part_dir.is_dir():
+        for p in part_dir.iterdir():
+            p.unlink()
+        part_dir.rmdir()
+    return out if out.exists() else None
+
+
+def _merged_trials(path: Path, skip: set):
+    """(key, table) of each trial of a merged traces file, in its order, but ``skip``."""
+    pf = pq.ParquetFile(path)
+    for g in range(pf.num_row_groups):
+        table = pf.read_row_group(g)
+        pids, idx = table["participant"].to_pylist(), table["trial_index"].to_pylist()
+        start = 0
+        for i in range(1, len(pids) + 1):
+            if i == len(pids) or (pids[i], idx[i]) != (pids[start], idx[start]):
+                key = (pids[start], idx[start])
+                if key not in skip:
+                    yield key, table.slice(start, i - start)
+                start = i
 
 
 def new_session_dir(out: Path, name: str) -> tuple[Path, Path]:
