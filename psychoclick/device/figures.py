@@ -6,7 +6,7 @@ from __future__ import annotations
 import math
 from pathlib import Path
 
-from psychoclick.device.simulated import TrialResult
+from psychoclick.device.backend import TrialResult
 from psychoclick.session.format import COMPONENTS
 
 

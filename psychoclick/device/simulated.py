@@ -1,12 +1,10 @@
-"""Device backends: what runs a press and reports what happened.
+"""The simulated device: the plate, controller, force sensor and DSP logic in-process.
 
-:class:`DeviceBackend` is the contract (a ``typing.Protocol``, like Gymnasium's ``Env``): reset
-with a seed, run one trial from a :class:`~psychoclick.device.trial_spec.TrialSpec`, close; usable
-as a context manager; it returns frozen :class:`TrialResult` objects. The simulated plate
-(:class:`SimulatedDevice`) implements it; a hardware backend would talk to the DSP over USB
-(the paper's laptop sends f1 and the set-points) and report the measured traces. The
-``press`` argument is the simulated finger: a hardware backend measures the real one and
-ignores it. ``tests/test_device.py`` holds the conformance check every backend must pass.
+:class:`SimulatedDevice` implements the contract of :mod:`psychoclick.device.backend`
+(:class:`DeviceBackend`, whose result classes this module re-exports for the modules that
+import them from here). The hardware path, :mod:`psychoclick.device.serial_backend`, talks
+to the DSP over the wire protocol of docs/wire-protocol.md; ``psychoclick emulate`` is this
+simulation behind that protocol.
 """
 
 from __future__ import annotations
@@ -14,12 +12,19 @@ from __future__ import annotations
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Protocol, Self, runtime_checkable
+from typing import Self
 
 import numpy as np
-import pandas as pd
 
 from psychoclick.device import click
+from psychoclick.device.backend import (
+    DeviceBackend,
+    FeatureResult,
+    TrialEvents,
+    TrialResult,
+    trial_events,
+    trial_result,
+)
 from psychoclick.device.force import (
     force_ranges,
     force_trace,
@@ -33,106 +38,18 @@ from psychoclick.device.tactile import (
     WINDOW_S,
     TactileFeatures,
     TactileModel,
-    features,
-    tactile_traces,
     window_features,
 )
 from psychoclick.device.trial_spec import TrialSpec
 from psychoclick.errors import DeviceError
-from psychoclick.physics.components import COMPONENTS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.loop import simulate
 from psychoclick.physics.plate import PlateParameters
 from psychoclick.seedtree import child_normals, seed_array
 
-
-@dataclass(frozen=True, kw_only=True)
-class TrialEvents:
-    """Event times from the trial start, in s (None when not reached), and flags."""
-
-    t_f1_s: float | None
-    t_f2_s: float | None
-    t_release_s: float | None
-    flags: tuple[str, ...]
-
-
-@dataclass(frozen=True, kw_only=True, eq=False)
-class TrialResult:
-    """One press: traces at the force/control rate, events and tactile features."""
-
-    spec: TrialSpec
-    press: PressProfile
-    seed: int
-    sample_period_s: float
-    force_true_n: np.ndarray
-    force_n: np.ndarray  # as the sensor measured it
-    state: np.ndarray
-    setpoints_m_s: np.ndarray  # (T, 4)
-    u_m_s: np.ndarray  # (T, 4) measured (d,q) velocities
-    v_v: np.ndarray  # (T, 4) applied voltages
-    friction_coefficient: np.ndarray
-    lateral_force_n: np.ndarray
-    events: TrialEvents
-    features: TactileFeatures
-
-    @property
-    def t_s(self) -> np.ndarray:
-        return np.arange(self.force_n.size) * self.sample_period_s
-
-    @property
-    def peak_force_n(self) -> float:
-        return float(self.force_true_n.max())
-
-    def to_pandas(self) -> pd.DataFrame:
-        """The traces with the columns of docs/data-format.md."""
-        data = {"t_s": self.t_s, "force_n": self.force_n, "state": self.state}
-        for j, c in enumerate(COMPONENTS):
-            data[f"ref_{c}_m_s"] = self.setpoints_m_s[:, j]
-        for j, c in enumerate(COMPONENTS):
-            data[f"u_{c}_m_s"] = self.u_m_s[:, j]
-        for j, c in enumerate(COMPONENTS):
-            data[f"v_{c}_v"] = self.v_v[:, j]
-        data["friction_coefficient"] = self.friction_coefficient
-        data["lateral_force_n"] = self.lateral_force_n
-        return pd.DataFrame(data)
-
-    def equals(self, other: TrialResult) -> bool:
-        """Bitwise equality of every trace, event and feature."""
-        arrays = ("force_true_n", "force_n", "state", "setpoints_m_s", "u_m_s", "v_v",
-                  "friction_coefficient", "lateral_force_n")
-        return (self.spec == other.spec and self.events == other.events
-                and self.features == other.features and self.seed == other.seed
-                and all(np.array_equal(getattr(self, a), getattr(other, a)) for a in arrays))
-
-
-@dataclass(frozen=True, kw_only=True)
-class FeatureResult:
-    """What a participant model needs from a press, without the traces."""
-
-    spec: TrialSpec
-    seed: int
-    events: TrialEvents
-    features: TactileFeatures
-    peak_force_n: float
-
-
-@runtime_checkable
-class DeviceBackend(Protocol):
-    """The contract of a device (simulated or hardware)."""
-
-    name: str
-
-    def reset(self, *, seed: int | None = None) -> None: ...
-
-    def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None
-                  ) -> TrialResult: ...
-
-    def close(self) -> None: ...
-
-    def __enter__(self) -> Self: ...
-
-    def __exit__(self, *exc) -> None: ...
+__all__ = ["DeviceBackend", "FeatureArrays", "FeatureResult", "SimulatedDevice", "TrialEvents",
+           "TrialResult"]
 
 
 @dataclass(kw_only=True)
@@ -215,14 +132,16 @@ class SimulatedDevice:
                            settings=settings, controller_plate=self.controller_plate,
                            finger=self.finger, fidelity=fidelity, closed_loop=not open_loop,
                            parallel=False)
-            mu, lateral, stim = tactile_traces(res.u_m_s, force, drive_hz, self.tactile,
-                                               parallel=False)
             for j, i in enumerate(idx):
-                n = prepared[i]["n"]
+                p = prepared[i]
+                n = p["n"]
                 # views into the batch arrays: no copy on the hot path
-                out[i] = self._finish(specs[i], presses[i], seeds[i], prepared[i],
-                                      res.u_m_s[j, :n], res.v_v[j, :n], mu[j, :n],
-                                      lateral[j, :n], stim[j, :n])
+                out[i] = trial_result(
+                    spec=specs[i], press=presses[i], seed=seeds[i],
+                    sample_period_s=self.sample_period_s, events=p["events"],
+                    force_true_n=p["force_true"], force_n=p["force_meas"],
+                    setpoints_m_s=p["setpoints"], u_m_s=res.u_m_s[j, :n], v_v=res.v_v[j, :n],
+                    tactile=self.tactile)
 
         # two chunks at a time on two threads: the compiled stages release the GIL, and a
         # chunk's arrays stay in its core's cache (numba's own threads inside one chunk lost
@@ -255,9 +174,10 @@ class SimulatedDevice:
         index = np.array([table.setdefault(s, len(table)) for s in specs], dtype=np.int64)
         fa = self.feature_arrays(list(table), index, PressArrays.from_profiles(presses),
                                  np.array([int(s) for s in seeds], dtype=object))
-        events = [self._events(click.ClickEvents(
+        events = [trial_events(click.ClickEvents(
             k_f1=None if a < 0 else int(a), k_f2=None if b < 0 else int(b),
-            k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))))
+            k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))),
+            self.sample_period_s)
             for a, b, c, f in zip(fa.k_f1, fa.k_f2, fa.k_release, fa.flags, strict=True)]
         return [FeatureResult(spec=spec, seed=int(seed), events=ev,
                               features=fa.features_of(j, self.sample_period_s),
@@ -357,13 +277,6 @@ class SimulatedDevice:
         return click.detect_events_batch(meas, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
                                          release_n=rel[rows])
 
-    def _events(self, ev: click.ClickEvents) -> TrialEvents:
-        def t(k):
-            return None if k is None else k * self.sample_period_s
-
-        return TrialEvents(t_f1_s=t(ev.k_f1), t_f2_s=t(ev.k_f2), t_release_s=t(ev.k_release),
-                           flags=ev.flags)
-
     def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int) -> dict:
         f_true = force_trace(press, sample_period_s=self.sample_period_s)
         f_meas = sensor_reading(f_true, press, self.press_model.sensor_noise_n, seed,
@@ -385,18 +298,6 @@ class SimulatedDevice:
             vv = (cmd[:, 2 * m] + 1j * cmd[:, 2 * m + 1]) / per_volt
             v[:, 2 * m], v[:, 2 * m + 1] = vv.real, vv.imag
         return v
-
-    def _finish(self, spec, press, seed, p, u, v, mu, lateral, stim) -> TrialResult:
-        ev: click.ClickEvents = p["events"]
-        feats = features(mu, stim, ev.k_f1, ev.k_f2, self.sample_period_s, self.tactile)
-        return TrialResult(
-            spec=spec, press=press, seed=seed, sample_period_s=self.sample_period_s,
-            force_true_n=p["force_true"], force_n=p["force_meas"],
-            state=click.state_trace(ev, p["n"]), setpoints_m_s=p["setpoints"], u_m_s=u, v_v=v,
-            friction_coefficient=mu, lateral_force_n=lateral,
-            events=self._events(ev),
-            features=feats,
-        )
 
 
 @dataclass(frozen=True, kw_only=True, eq=False)
