@@ -19,6 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
+from support import FUZZ
 
 from psychoclick.cli import arguments
 from psychoclick.errors import OutputPathError
@@ -234,9 +235,15 @@ def test_bad_input_is_one_line_and_writes_nothing(case: Case, tmp_path: Path):
     cwd.mkdir()
     before = _tree(tmp_path)
     argv = case.argv(tmp_path)
-    out = subprocess.run([sys.executable, "-m", "psychoclick", *argv], capture_output=True,
-                         text=True, cwd=cwd, timeout=TIMEOUT_S)
+    kind = "command-line flags and output paths"
+    try:
+        out = subprocess.run([sys.executable, "-m", "psychoclick", *argv], capture_output=True,
+                             text=True, cwd=cwd, timeout=TIMEOUT_S)
+    except subprocess.TimeoutExpired:
+        FUZZ.tried(kind, "hang")
+        raise
     err = out.stderr
+    FUZZ.outcome_of(kind, out.returncode, err)
     assert "Traceback" not in err, err
     assert out.returncode == case.code, err
     lines = [line for line in err.splitlines() if line.strip()]
