@@ -53,6 +53,9 @@ COMMANDS: tuple[Command, ...] = (
     Command(name="replicate", module="psychoclick.cli.replicate",
             help="simulate N replications of a protocol: distributions of the statistics "
                  "and power of the test"),
+    Command(name="power", module="psychoclick.cli.power",
+            help="power of the report's tests (or a threshold's precision) against the "
+                 "number of participants, over a grid of protocol fields"),
     Command(name="calibrate", module="psychoclick.cli.calibrate",
             help="fit (or --check) the participant population on Table 1"),
     Command(name="press", module="psychoclick.cli.press",
@@ -62,6 +65,10 @@ COMMANDS: tuple[Command, ...] = (
     Command(name="identify", module="psychoclick.cli.identify",
             help="system identification by frequency sweep and circle fits (paper Fig. 5); "
                  "writes a plate file"),
+    Command(name="emulate", module="psychoclick.cli.emulate",
+            help="be the device: the simulated plate behind the wire protocol, on TCP or a pty"),
+    Command(name="device", module="psychoclick.cli.device",
+            help="ask a device (hardware or psychoclick emulate) who it is: its hello"),
 )
 
 _BY_NAME = {c.name: c for c in COMMANDS}

@@ -1,0 +1,82 @@
+"""Emulators for the device tests: ``psychoclick emulate`` as a process on 127.0.0.1 (never
+another address), its URL read from its first stdout line, killed at the end; or its TCP
+server in a thread of the test process."""
+
+from __future__ import annotations
+
+import select
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[2]
+#: start-up (imports and the kernels' warm-up) takes ~2.5 s alone, more on a busy machine
+START_TIMEOUT_S = 60.0
+
+
+class EmulatorProcess:
+    """``psychoclick emulate --tcp 127.0.0.1:0 ARGS`` (or ``--pty``) as a child process."""
+
+    def __init__(self, *args: str, pty: bool = False):
+        where = ["--pty"] if pty else ["--tcp", "127.0.0.1:0"]
+        self.proc = subprocess.Popen(
+            [sys.executable, "-m", "psychoclick", "emulate", *where, *args], cwd=ROOT,
+            stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+        self._url: str | None = None
+
+    @property
+    def url(self) -> str:
+        """The address it listens on (waits for the first stdout line)."""
+        if self._url is None:
+            deadline = time.monotonic() + START_TIMEOUT_S
+            while not select.select([self.proc.stdout], [], [], 0.5)[0]:
+                if self.proc.poll() is not None or time.monotonic() > deadline:
+                    self.kill()
+                    raise RuntimeError(f"the emulator did not start: {self.proc.stderr.read()}")
+            line = self.proc.stdout.readline().strip()
+            prefix = "listening on "
+            assert line.startswith(prefix), line
+            self._url = line[len(prefix):]
+            if not pty_url(self._url):
+                assert self._url.startswith("socket://127.0.0.1:"), self._url
+        return self._url
+
+    def kill(self) -> None:
+        if self.proc.poll() is None:
+            self.proc.kill()
+        self.proc.wait(timeout=30)
+        for stream in (self.proc.stdout, self.proc.stderr):
+            stream.close()
+
+
+def pty_url(url: str) -> bool:
+    return url.startswith("serial:///dev/")
+
+
+@contextmanager
+def thread_emulator(**faults: int):
+    """The emulator's TCP server (psychoclick.device.emulator.serve_tcp) in a thread of this
+    process, at max speed with the given faults: the host's side of a fault without the
+    2.5 s start of a process. Yields its URL; stops when the block ends."""
+    from psychoclick.device.emulator import EmulatorSettings, Faults, serve_tcp, warm_up
+
+    settings = EmulatorSettings(speed="max", faults=Faults(**faults))
+    warm_up(settings)  # as the command does: the first trial must not outlast a timeout
+    stop, ready, urls = threading.Event(), threading.Event(), []
+
+    def announce(line: str) -> None:
+        urls.append(line.removeprefix("listening on "))
+        ready.set()
+
+    thread = threading.Thread(target=serve_tcp, args=("127.0.0.1", 0, settings, announce),
+                              kwargs={"stop": stop}, daemon=True)
+    thread.start()
+    assert ready.wait(30), "the emulator thread did not start"
+    try:
+        yield urls[0]
+    finally:
+        stop.set()
+        thread.join(timeout=30)
