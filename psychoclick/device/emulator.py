@@ -359,11 +359,17 @@ class DeviceSession:
                             force_exponent=cfg.finger_force_exponent)
         device = SimulatedDevice(plate=self.settings.plate, finger=finger)
         r = device.run_trial(spec, press, seed=seed)
-        n_full = r.force_n.size
-        n = min(n_full, cfg.max_samples)
         k = {name: None if t is None else int(round(t / SAMPLE_PERIOD_S))
              for name, t in (("k_f1", r.events.t_f1_s), ("k_f2", r.events.t_f2_s),
                              ("k_release", r.events.t_release_s))}
+        # the trial ends when the emulated press is over, or tail_samples after the
+        # release, or after max_samples, whichever comes first
+        n, end_reason = r.force_n.size, wire.END_PRESS_OVER
+        if k["k_release"] is not None and cfg.tail_samples != wire.NO_LIMIT:
+            if k["k_release"] + 1 + cfg.tail_samples < n:
+                n, end_reason = k["k_release"] + 1 + cfg.tail_samples, wire.END_RELEASED
+        if cfg.max_samples < n:
+            n, end_reason = cfg.max_samples, wire.END_MAX_SAMPLES
         events = click.ClickEvents(**k, flags=r.events.flags)
         pending = sorted((v, kind) for kind, v in ((wire.EV_F1, k["k_f1"]),
                                                    (wire.EV_F2, k["k_f2"]),
@@ -381,7 +387,7 @@ class DeviceSession:
                       records=records, n=n, stride=d, channels=cfg.channels,
                       per_frame=min(cfg.samples_per_frame,
                                     wire.max_samples_per_frame(cfg.channels)),
-                      end_reason=wire.END_PRESS_OVER if n == n_full else wire.END_MAX_SAMPLES,
+                      end_reason=end_reason,
                       pending_events=pending)
 
     def _stream(self, now: float) -> None:
@@ -422,11 +428,19 @@ class DeviceSession:
         self.next_heartbeat = self.clock() + HEARTBEAT_S
         sent = (tr.pos - 1) * tr.stride + 1 if tr.pos else 0
         n = tr.n if tr.pos == tr.records.shape[0] else sent
-        flags = sum(b for name, b in click.FLAG_BITS if name in tr.events.flags)
+        # the flags of the events that streamed, as click.detect_events sets them (no f1:
+        # no_f1 and no_f2 only); for a whole trial, the simulation's own flags
+        bits = dict(click.FLAG_BITS)
+        sent_ev = tr.sent_events
+        if wire.EV_F1 not in sent_ev:
+            flags = bits["no_f1"] | bits["no_f2"]
+        else:
+            flags = ((bits["no_f2"] if wire.EV_F2 not in sent_ev else 0)
+                     | (bits["no_release"] if wire.EV_RELEASE not in sent_ev else 0))
         self._send(wire.Summary(
-            trial_id=tr.trial_id, n_samples=n, k_f1=tr.sent_events.get(wire.EV_F1, -1),
-            k_f2=tr.sent_events.get(wire.EV_F2, -1),
-            k_release=tr.sent_events.get(wire.EV_RELEASE, -1), flags=flags,
+            trial_id=tr.trial_id, n_samples=n, k_f1=sent_ev.get(wire.EV_F1, -1),
+            k_f2=sent_ev.get(wire.EV_F2, -1), k_release=sent_ev.get(wire.EV_RELEASE, -1),
+            flags=flags,
             end_reason=end_reason, overruns=tr.overruns,
             busy_mean_us=1e6 * tr.busy_s / max(n, 1), busy_max_us=1e6 * tr.busy_max_s,
             late_max_us=1e6 * tr.late_max_s))

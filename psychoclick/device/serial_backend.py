@@ -216,7 +216,8 @@ class SerialDevice:
     timeout_s: the longest silence of the device before a trial fails. decimation: stream
     every k-th sample (traces at k x 100 us; 1 for sessions: the features need 10 kHz).
     tail_s / max_trial_s: the device ends a trial this long after the release, or after
-    max_trial_s in any case. simulate_press: give an emulator the host's press and seed.
+    max_trial_s in any case (an emulator given the host's press runs it to its end, as the
+    simulation does). simulate_press: give an emulator the host's press and seed.
     """
 
     url: str
@@ -348,7 +349,8 @@ class SerialDevice:
             spec, self.finger, sample_period_s=period, channels=channels,
             decimation=self.decimation,
             samples_per_frame=min(self.samples_per_frame, wire.max_samples_per_frame(channels)),
-            tail_samples=int(round(self.tail_s / period)),
+            # an emulator runs the press to its end, as the simulation does
+            tail_samples=wire.NO_LIMIT if sim else int(round(self.tail_s / period)),
             max_samples=int(round(self.max_trial_s / period)))
         commands = [cfg]
         if sim:

@@ -28,6 +28,8 @@ PROTOCOL_MINOR = 0
 #: the largest frame before SLIP encoding (header + payload + CRC); encoded, at most
 #: 2 * MAX_FRAME_BYTES + 2
 MAX_FRAME_BYTES = 1024
+#: tail_samples / max_samples of CONFIGURE: no limit (the emulator: until the press is over)
+NO_LIMIT = 0xFFFFFFFF
 HEADER = struct.Struct("<BBH")
 CRC = struct.Struct("<I")
 END, ESC, ESC_END, ESC_ESC = b"\xc0", b"\xdb", b"\xdb\xdc", b"\xdb\xdd"

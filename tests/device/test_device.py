@@ -5,8 +5,8 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from psychoclick.device.press_model import PressModel, PressProfile
 from psychoclick.device.backend import DeviceBackend, TrialResult
+from psychoclick.device.press_model import PressModel, PressProfile
 from psychoclick.device.simulated import SimulatedDevice, click
 from psychoclick.device.trial_spec import C0, C1, C2, Condition, TrialSpec
 from psychoclick.errors import DeviceError, ParameterError

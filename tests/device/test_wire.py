@@ -257,3 +257,32 @@ def test_a_live_setpoint_applies_from_the_next_sample(realtime_pair):
     after = ref[k:m.k_release]
     # from k on, the new set-points (U_Bq inverted after f2)
     assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)
+
+
+def _run(link, cfg, seed=1):
+    sim = wire.SimTrial(seed=seed, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
+                        release_rate_n_s=10.0)
+    for m in (cfg, sim, wire.Arm(trial_id=1)):
+        assert _errors_until_ack(link, link.send(m)) == []
+    n = 0
+    while not isinstance(m := link.receive(), wire.Summary):
+        n += m.values.shape[0] if isinstance(m, wire.Samples) else 0
+    return m, n
+
+
+def test_a_trial_ends_at_the_tail_after_the_release_or_at_max_samples(pair):
+    link = pair.link
+    link.handshake()
+    base = configure_message(TrialSpec(condition=C1), FingerLoad(), sample_period_s=1e-4,
+                             channels=wire.CH_FORCE, decimation=1, samples_per_frame=25,
+                             tail_samples=wire.NO_LIMIT, max_samples=wire.NO_LIMIT)
+    from dataclasses import replace
+
+    whole, n = _run(link, base)
+    assert whole.end_reason == wire.END_PRESS_OVER and n == whole.n_samples
+    tail, n = _run(link, replace(base, tail_samples=100))
+    assert tail.end_reason == wire.END_RELEASED and n == tail.n_samples == tail.k_release + 101
+    short, n = _run(link, replace(base, max_samples=500))
+    assert short.end_reason == wire.END_MAX_SAMPLES and n == 500 and short.k_f1 == -1
+    # the flags of what streamed (click.detect_events' rule)
+    assert whole.flags == 0 and short.flags == 1 | 2
