@@ -22,13 +22,14 @@ from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import TrialSpec
 from psychoclick.experiment.design import max_run_feasible
 from psychoclick.experiment.schema import (
+    BOUND_REASONS,
     MAX_STUDY_TRIALS,
     MAX_TRIALS_PER_PARTICIPANT,
     PARAMETER_BOUNDS,
     ConditionModel,
     ProtocolModel,
 )
-from psychoclick.experiment.yaml_lines import Loc
+from psychoclick.experiment.yaml_lines import Loc, format_loc, shown_path
 from psychoclick.physics.plate import PlateParameters
 
 
@@ -43,8 +44,8 @@ class Issue:
     severity: Literal["error", "warning"] = "error"
 
     def format(self, path: Path) -> str:
-        where = f"{path}:{self.line}" if self.line else f"{path}"
-        field = ".".join(str(p) for p in self.loc) or "(top level)"
+        where = f"{shown_path(path)}:{self.line}" if self.line else shown_path(path)
+        field = format_loc(self.loc)
         shown = repr(self.value)
         if len(shown) > 60:  # a 1 MiB string is not repeated in the message
             shown = shown[:57] + "..."
@@ -100,6 +101,9 @@ def _dict_value(model):
     return None
 
 
+_BOUND_ERRORS = {"greater_than", "greater_than_equal", "less_than", "less_than_equal"}
+
+
 def _clean_loc(loc) -> Loc:
     # pydantic marks a dict key's error with a trailing "[key]" and a validator's with
     # "function-..."; the file's path is the key itself
@@ -122,6 +126,8 @@ def _pydantic_issues(exc: ValidationError, lines) -> list[Issue]:
         msg = e["msg"]
         if msg.startswith("Value error, "):
             msg = msg[len("Value error, "):]
+        if e["type"] in _BOUND_ERRORS and loc and loc[-1] in BOUND_REASONS:
+            msg += f" ({BOUND_REASONS[loc[-1]]})"
         value = e.get("input")
         if isinstance(value, dict | list):
             value = None
@@ -369,7 +375,8 @@ def _procedure_issues(model: ProtocolModel, issue) -> tuple[int, set[str]]:
             if cap > MAX_TRIALS_PER_PARTICIPANT:
                 bad.add(name)
                 issue(loc + (cap_key,), f"must be <= {MAX_TRIALS_PER_PARTICIPANT}", cap)
-            total += max(cap, 0)
+            else:  # an over-large cap is its own error, not also the total's
+                total += max(cap, 0)
         for key in ("min_value", "max_value"):
             v = cfg.get(key)
             if v is None:

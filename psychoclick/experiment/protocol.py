@@ -14,6 +14,7 @@ back to the same trial specs (tested), so a session's ``protocol.yaml`` is all i
 from __future__ import annotations
 
 import hashlib
+import math
 from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from pathlib import Path
@@ -147,8 +148,14 @@ def _resolve_conditions(model: ProtocolModel) -> dict[str, ResolvedCondition]:
     out: dict[str, ResolvedCondition] = {}
     for name, cm in model.conditions.items():
         base: Loc = ("conditions", name)
-        cond = Condition(name=name, bending_on=cm.bending_on, longitudinal_on=cm.longitudinal_on,
-                         invert_bending_at=cm.invert_bending_at, catch=cm.catch)
+        try:
+            cond = Condition(name=name, bending_on=cm.bending_on, longitudinal_on=cm.longitudinal_on,
+                             invert_bending_at=cm.invert_bending_at, catch=cm.catch)
+        except ParameterError:
+            # an inversion before the bending starts: physical_issues reports it at its line;
+            # without the inversion the other checks of this condition still run
+            cond = Condition(name=name, bending_on=cm.bending_on, longitudinal_on=cm.longitudinal_on,
+                             catch=cm.catch)
         common = dict(condition=cond, controller=settings, open_loop=ctrl.open_loop,
                       fidelity=model.device.fidelity,
                       drive_frequency_hz=model.device.drive_frequency_hz)
@@ -211,7 +218,8 @@ def _adaptive_extremes(model: ProtocolModel, resolved: Mapping[str, ResolvedCond
             continue
         for key in ("min_value", "max_value"):
             level = cfg.get(key)
-            if isinstance(level, bool) or not isinstance(level, int | float):
+            if isinstance(level, bool) or not isinstance(level, int | float) \
+                    or not math.isfinite(level):
                 continue  # the procedure's own parser reports it
             loc = ("design", "adaptive", "procedures", name, key)
             common = dict(name=f"{cond} ({name} {key})", source=cond, model=rc.model, loc=rc.loc,
@@ -363,7 +371,8 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
     adaptive, problems = _adaptive(model, skip)
     for loc, message in problems:
         issue(loc, message)
-    checked = {**conditions, **_adaptive_extremes(model, conditions, skip)}
+    unparsed = skip | {loc[3] for loc, _ in problems}  # each problem once: not probed again
+    checked = {**conditions, **_adaptive_extremes(model, conditions, unparsed)}
     issues += physical_issues(model, lines, plate, checked,
                               population.press if population is not None else None)
     if any(i.severity == "error" for i in issues) or population is None or finger is None:

@@ -96,6 +96,11 @@ assert set(STIMULUS_PARAMETERS) <= set(PARAMETER_BOUNDS)
 VOLTAGE_LIMIT = Bound(0, 1000, lo_open=True, unit="V")
 #: at least two DSP periods (the controller's discrete design needs them), at most 1 s
 RESPONSE_TIME = Bound(2 * SAMPLE_PERIOD_S, 1.0, unit="s")
+#: why a bound is where it is, added to the message when a value breaks it
+BOUND_REASONS = {
+    "response_time_s": "the discrete PI needs at least two 100 us DSP sample periods",
+    "voltage_limit_v": "a piezo drive amplifier's range: at most 1000 V",
+}
 FINGER_BOUNDS = {"bending_damping_n_s_m_at_1n": Bound(0, 1000, unit="N s/m"),
                  "longitudinal_damping_n_s_m_at_1n": Bound(0, 1000, unit="N s/m"),
                  "force_exponent": Bound(0, 2, lo_open=True)}

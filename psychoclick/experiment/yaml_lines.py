@@ -31,6 +31,7 @@ MAX_DEPTH = 32
 #: the most values (scalars, lists, mappings) after aliases are expanded
 MAX_NODES = 100_000
 
+_WORD = re.compile(r"[A-Za-z0-9_@-]+")
 _MERGE_TAG = "tag:yaml.org,2002:merge"
 _STR_TAG = "tag:yaml.org,2002:str"
 #: YAML 1.2's float with an exponent and no dot (1e-3), which YAML 1.1 reads as text
@@ -44,8 +45,21 @@ class _TooMany(Exception):
     """More than MAX_NODES values: stop expanding at once."""
 
 
-def _where(path: Path, line: int | None) -> str:
-    return f"{path}:{line}" if line else str(path)
+def shown_path(path: str | Path) -> str:
+    """A path as messages show it: as is, or quoted if it holds a newline or a control
+    character (a message is one line)."""
+    text = str(path)
+    return text if text.isprintable() else repr(text)
+
+
+def format_loc(loc: Loc) -> str:
+    """``design.parametric.levels.0``; a key that is not a plain word is quoted."""
+    return ".".join(str(p) if isinstance(p, int) or _WORD.fullmatch(p) else repr(p)
+                    for p in loc) or "(top level)"
+
+
+def _where(name: str, line: int | None) -> str:
+    return f"{name}:{line}" if line else name
 
 
 def _one_line(text: object) -> str:
@@ -56,42 +70,45 @@ def read_text(path: Path, *, what: str, error: type[Exception] = ProtocolError) 
     """The text of a regular file of at most MAX_FILE_BYTES, or ``error`` with one line.
 
     The file is stat-ed before it is opened: a FIFO or a device would block or never end."""
+    name = shown_path(path)
     try:
         st = os.stat(path)
     except FileNotFoundError:
-        raise error(f"{path}: cannot read {what} file (no such file)") from None
+        raise error(f"{name}: cannot read {what} file (no such file)") from None
     except OSError as exc:
-        raise error(f"{path}: cannot read {what} file ({exc.strerror})") from None
+        raise error(f"{name}: cannot read {what} file ({exc.strerror})") from None
+    except ValueError:  # a NUL byte in the path
+        raise error(f"{name}: not a valid file name (it holds a NUL byte)") from None
     if stat.S_ISDIR(st.st_mode):
-        raise error(f"{path}: is a directory, not a {what} file")
+        raise error(f"{name}: is a directory, not a {what} file")
     if not stat.S_ISREG(st.st_mode):
-        raise error(f"{path}: not a regular file (a pipe, socket or device); a {what} file "
+        raise error(f"{name}: not a regular file (a pipe, socket or device); a {what} file "
                     f"must be a plain file")
     if st.st_size > MAX_FILE_BYTES:
-        raise error(f"{path}: {st.st_size} bytes, more than the {MAX_FILE_BYTES} bytes (1 MiB) "
+        raise error(f"{name}: {st.st_size} bytes, more than the {MAX_FILE_BYTES} bytes (1 MiB) "
                     f"a {what} file may have")
     try:
         with open(path, "rb") as fh:
             data = fh.read(MAX_FILE_BYTES + 1)
     except OSError as exc:
-        raise error(f"{path}: cannot read {what} file ({exc.strerror})") from None
+        raise error(f"{name}: cannot read {what} file ({exc.strerror})") from None
     if len(data) > MAX_FILE_BYTES:  # grew since the stat
-        raise error(f"{path}: more than the {MAX_FILE_BYTES} bytes (1 MiB) a {what} file may have")
+        raise error(f"{name}: more than the {MAX_FILE_BYTES} bytes (1 MiB) a {what} file may have")
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
         line = data.count(b"\n", 0, exc.start) + 1
-        raise error(f"{path}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
+        raise error(f"{name}:{line}: not UTF-8 text (byte 0x{data[exc.start]:02x} at offset "
                     f"{exc.start}); a {what} file is YAML text") from None
     bad = yaml.reader.Reader.NON_PRINTABLE.search(text)
     if bad:
         line = text.count("\n", 0, bad.start()) + 1
-        raise error(f"{path}:{line}: a control character (U+{ord(bad.group()):04X}) that YAML "
+        raise error(f"{name}:{line}: a control character (U+{ord(bad.group()):04X}) that YAML "
                     f"does not allow; a {what} file is text")
     return text
 
 
-def _check_depth(text: str, path: Path, error: type[Exception]) -> None:
+def _check_depth(text: str, name: str, error: type[Exception]) -> None:
     """Nesting deeper than MAX_DEPTH is refused before composing: PyYAML's composer
     recurses once per level (5,000 levels overflow the stack). The event parser does not."""
     depth = 0
@@ -99,7 +116,7 @@ def _check_depth(text: str, path: Path, error: type[Exception]) -> None:
         if isinstance(event, yaml.CollectionStartEvent):
             depth += 1
             if depth > MAX_DEPTH:
-                raise error(f"{path}:{event.start_mark.line + 1}: nested more than {MAX_DEPTH} "
+                raise error(f"{name}:{event.start_mark.line + 1}: nested more than {MAX_DEPTH} "
                             f"levels deep")
         elif isinstance(event, yaml.CollectionEndEvent):
             depth -= 1
@@ -147,10 +164,13 @@ class _Builder:
             return float(node.value)
         try:
             return self.constructor.construct_object(node, deep=True)
-        except Exception as exc:  # noqa: BLE001 - PyYAML's constructors raise anything on bad input
-            reason = getattr(exc, "problem", None) or exc
-            self.problem(node, loc, f"cannot read the value {node.value[:40]!r} ({_one_line(reason)})")
-            return None
+        except yaml.YAMLError as exc:
+            self.problem(node, loc, f"cannot read the value {node.value[:40]!r} "
+                                    f"({_one_line(getattr(exc, 'problem', None) or exc)})")
+        except Exception:  # noqa: BLE001 - PyYAML's constructors raise anything on bad input
+            tag = node.tag.replace("tag:yaml.org,2002:", "!!")
+            self.problem(node, loc, f"cannot read the value {node.value[:40]!r}: not a valid {tag}")
+        return None
 
     def mapping(self, node, loc: Loc, depth: int, active: frozenset[int]) -> dict:
         out: dict = {}
@@ -193,9 +213,8 @@ class _Builder:
         return out
 
 
-def _format(path: Path, line: int, loc: Loc, message: str) -> str:
-    field = ".".join(str(p) for p in loc) or "(top level)"
-    return f"{path}:{line}: {field}: {message}"
+def _format(name: str, line: int, loc: Loc, message: str) -> str:
+    return f"{name}:{line}: {format_loc(loc)}: {message}"
 
 
 def _raise(error: type[Exception], lines: list[str]):
@@ -210,31 +229,32 @@ def load_yaml_with_lines(path: Path, *, what: str = "protocol",
     """(data, {path tuple: line}) or ``error`` with one line per problem (a ProtocolError
     also lists them in ``issues``). ``what`` names the kind of file in the messages."""
     path = Path(path)
+    name = shown_path(path)
     text = read_text(path, what=what, error=error)
     for i, line in enumerate(text.splitlines(), start=1):
         stripped = line.lstrip(" ")
         if stripped.startswith("\t"):
-            raise error(f"{path}:{i}: a tab is used for indentation; YAML needs spaces")
-    empty = f"{path}: the file is empty; a {what} file is a YAML mapping (see the README)"
+            raise error(f"{name}:{i}: a tab is used for indentation; YAML needs spaces")
+    empty = f"{name}: the file is empty; a {what} file is a YAML mapping (see the README)"
     if all(ln.strip().startswith("#") or not ln.strip() for ln in text.splitlines()):
         raise error(empty)
     try:
-        _check_depth(text, path, error)
+        _check_depth(text, name, error)
         node = yaml.compose(text, Loader=_Loader)
     except yaml.MarkedYAMLError as exc:
         mark = exc.problem_mark or exc.context_mark
         reason = _one_line(exc.problem or exc.context)
-        raise error(f"{_where(path, mark.line + 1 if mark else None)}: not valid YAML: {reason}") from None
+        raise error(f"{_where(name, mark.line + 1 if mark else None)}: not valid YAML: {reason}") from None
     except yaml.YAMLError as exc:
-        raise error(f"{path}: not valid YAML: {_one_line(exc)}") from None
+        raise error(f"{name}: not valid YAML: {_one_line(exc)}") from None
     if node is None:
         raise error(empty)
     builder = _Builder()
     try:
         data = builder.build(node, (), 0, frozenset())
     except _TooMany:
-        raise error(f"{path}: more than {MAX_NODES} values once aliases are expanded (an alias "
+        raise error(f"{name}: more than {MAX_NODES} values once aliases are expanded (an alias "
                     f"bomb?); a {what} file needs a few hundred") from None
     if builder.problems:
-        _raise(error, [_format(path, *p) for p in sorted(builder.problems, key=lambda p: p[0])])
+        _raise(error, [_format(name, *p) for p in sorted(builder.problems, key=lambda p: p[0])])
     return data, builder.lines

@@ -133,6 +133,11 @@ def _check_keys(data: dict, known: set[str], what: str, where: str) -> None:
         raise ParameterError(f"{where}unknown {what} key(s) {', '.join(hints)}")
 
 
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _numbers(data: dict, where: str) -> dict[str, float]:
     """Every value a finite number (not a bool, not text), as a float."""
     import math
@@ -140,13 +145,13 @@ def _numbers(data: dict, where: str) -> dict[str, float]:
     out = {}
     for key, value in data.items():
         if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ParameterError(f"{where}'{key}' must be a number (got {key}={value!r})")
+            raise ParameterError(f"{where}'{key}' must be a number (got {key}={_shown(value)})")
         try:
             x = float(value)
         except OverflowError:  # an integer beyond the float range
             x = math.inf
         if not math.isfinite(x):
-            raise ParameterError(f"{where}'{key}' must be a finite number (got {key}={value!r})")
+            raise ParameterError(f"{where}'{key}' must be a finite number (got {key}={_shown(value)})")
         out[key] = x
     return out
 
@@ -194,11 +199,11 @@ def population_from_dict(data: object, *, source: str = "<dict>") -> Population:
 def load_population(path: str | Path) -> Population:
     """Read a population file (YAML, bounded like every file psychoclick reads:
     :mod:`psychoclick.experiment.yaml_lines`)."""
-    from psychoclick.experiment.yaml_lines import load_yaml_with_lines
+    from psychoclick.experiment.yaml_lines import load_yaml_with_lines, shown_path
 
     path = Path(path)
     data, _ = load_yaml_with_lines(path, what="population", error=ParameterError)
-    return population_from_dict(data, source=str(path))
+    return population_from_dict(data, source=shown_path(path))
 
 
 def save_population(pop: Population, path: str | Path, *, header: str = "") -> Path:

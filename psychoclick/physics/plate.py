@@ -127,16 +127,21 @@ class PlateParameters:
 _MODE_KEYS = {"resonance_hz", "bandwidth_rad_s", "gain_m_s_per_v", "modal_mass_kg"}
 
 
+def _shown(value: object) -> str:
+    text = repr(value)
+    return text if len(text) <= 60 else text[:57] + "..."
+
+
 def _number(where: str, key: str, value: object) -> float:
     """A finite number (not a bool, not text) as a float."""
     if isinstance(value, bool) or not isinstance(value, int | float):
-        raise PlateFileError(f"{where}'{key}' must be a number (got {key}={value!r})")
+        raise PlateFileError(f"{where}'{key}' must be a number (got {key}={_shown(value)})")
     try:
         x = float(value)
     except OverflowError:  # an integer beyond the float range
         x = math.inf
     if not math.isfinite(x):
-        raise PlateFileError(f"{where}'{key}' must be a finite number (got {key}={value!r})")
+        raise PlateFileError(f"{where}'{key}' must be a finite number (got {key}={_shown(value)})")
     return x
 
 
@@ -177,11 +182,11 @@ def load_plate(path: str | Path) -> PlateParameters:
     """Read a plate file (YAML, the shape of :func:`save_plate`), bounded like every file
     psychoclick reads (:mod:`psychoclick.experiment.yaml_lines`: size, nesting, aliases,
     duplicate keys)."""
-    from psychoclick.experiment.yaml_lines import load_yaml_with_lines
+    from psychoclick.experiment.yaml_lines import load_yaml_with_lines, shown_path
 
     path = Path(path)
     data, _ = load_yaml_with_lines(path, what="plate", error=PlateFileError)
-    return plate_from_dict(data, source=str(path))
+    return plate_from_dict(data, source=shown_path(path))
 
 
 def save_plate(plate: PlateParameters, path: str | Path) -> Path:

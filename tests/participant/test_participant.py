@@ -276,3 +276,45 @@ def test_population_file_errors(tmp_path):
     bad.write_text("threshold_median_n: [1, \n")
     with pytest.raises(ParameterError, match="not valid YAML"):
         load_population(bad)
+
+
+# --- the population file: bounded and finite (issue 13) ---
+
+@pytest.mark.parametrize("data, match", [
+    ({"threshold_log_sd": float("nan")}, r"'threshold_log_sd' must be a finite number \(got threshold_log_sd=nan\)"),
+    ({"threshold_log_sd": float("inf")}, r"'threshold_log_sd' must be a finite number \(got threshold_log_sd=inf\)"),
+    ({"lapse_mean": True}, r"'lapse_mean' must be a number \(got lapse_mean=True\)"),
+    ({"width_median": "0.5"}, r"'width_median' must be a number \(got width_median='0.5'\)"),
+    ({"threshold_log_sd": 50}, r"'threshold_log_sd' must be in \[0, 3\] \(got threshold_log_sd=50.0\)"),
+    ({"lapse_concentration": 1e-9}, r"'lapse_concentration' must be in \[0.1, 10000\]"),
+    ({"press": {"peak_force_median_n": float("inf")}},
+     r"press: 'peak_force_median_n' must be a finite number \(got peak_force_median_n=inf\)"),
+    ({"press": {"hold_within_sigma": 100}}, r"press: 'hold_within_sigma' must be in \[0, 2\]"),
+    ({"press": {"hold_median_s": -1}}, r"press: 'hold_median_s' must be >= 0"),
+    ({1: 2, "x": 3}, r"unknown population key\(s\) '1', 'x'"),
+])
+def test_every_population_number_is_finite_and_bounded(data, match):
+    with pytest.raises(ParameterError, match=match) as exc:
+        population_from_dict(data, source="pop.yaml")
+    assert str(exc.value).startswith("pop.yaml: ") and "\n" not in str(exc.value)
+    with pytest.raises(ParameterError) as exc:
+        population_from_dict(data, source="")
+    assert not str(exc.value).startswith(":")
+
+
+def test_a_binary_population_file_is_one_line(tmp_path):
+    bad = tmp_path / "pop.yaml"
+    bad.write_bytes(b"\xff\xd8\xff\xe0JFIF\x00")
+    with pytest.raises(ParameterError, match="not UTF-8") as exc:
+        load_population(bad)
+    assert str(bad) in str(exc.value)
+
+
+def test_the_paper_population_is_within_the_bounds():
+    from psychoclick.participant.population import POPULATION_BOUNDS, PRESS_BOUNDS
+
+    pop = paper_population()
+    for key, (lo, hi) in POPULATION_BOUNDS.items():
+        assert lo <= getattr(pop, key) <= hi, key
+    for key, (lo, hi) in PRESS_BOUNDS.items():
+        assert lo <= getattr(pop.press, key) <= hi, key
