@@ -226,7 +226,7 @@ class SerialDevice:
     tactile: TactileModel = field(default_factory=TactileModel)
     timeout_s: float = 1.0
     decimation: int = 1
-    samples_per_frame: int = 25
+    samples_per_frame: int = 100
     tail_s: float = 0.1
     max_trial_s: float = 30.0
     simulate_press: bool = True

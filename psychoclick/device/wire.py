@@ -27,7 +27,7 @@ PROTOCOL_MAJOR = 1
 PROTOCOL_MINOR = 0
 #: the largest frame before SLIP encoding (header + payload + CRC); encoded, at most
 #: 2 * MAX_FRAME_BYTES + 2
-MAX_FRAME_BYTES = 1024
+MAX_FRAME_BYTES = 4096
 #: tail_samples / max_samples of CONFIGURE: no limit (the emulator: until the press is over)
 NO_LIMIT = 0xFFFFFFFF
 HEADER = struct.Struct("<BBH")

@@ -60,8 +60,8 @@ def test_message_layouts_are_the_documented_sizes():
     assert {m: m._FORMAT.size for m in sizes} == sizes
     assert wire.HelloInfo._FORMAT.size == 48 and wire.Samples._FORMAT.size == 16
     assert wire.Error._FORMAT.size == 6
-    assert wire.max_samples_per_frame(wire.CH_FORCE | wire.CH_VELOCITY | wire.CH_VOLTAGE) == 27
-    assert wire.max_samples_per_frame(sum(wire.CHANNEL_WIDTHS)) == 17
+    assert wire.max_samples_per_frame(wire.CH_FORCE | wire.CH_VELOCITY | wire.CH_VOLTAGE) == 113
+    assert wire.max_samples_per_frame(sum(wire.CHANNEL_WIDTHS)) == 72
 
 
 def test_messages_round_trip():
