@@ -33,8 +33,8 @@ def ensure_env() -> Path:
     if not STAMP.exists() or STAMP.read_text() != want:
         print("installing psychoclick and its dependencies into .venv ...", flush=True)
         subprocess.run([str(PY), "-m", "pip", "install", "-q", "--upgrade", "pip"], check=True)
-        subprocess.run([str(PY), "-m", "pip", "install", "-q", "-e", f"{ROOT}[test,bench]"],
-                       check=True)
+        subprocess.run([str(PY), "-m", "pip", "install", "-q", "-e",
+                        f"{ROOT}[test,bench,cluster]"], check=True)
         STAMP.write_text(want)
     return PY
 

@@ -12,6 +12,20 @@ EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
   psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
 """
+#: --executor's help (the same in power and replicate)
+EXECUTOR_HELP = ("where the replications run: local:N (N processes on this machine), "
+                 "dask-local:N (a Dask LocalCluster of N worker processes on 127.0.0.1) or "
+                 "tcp://HOST:PORT (a running Dask scheduler whose workers have psychoclick); "
+                 "the results are identical on each (default: local:2, or local:N with "
+                 "--workers N)")
+
+
+def executor(text: str):
+    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
+    only, so parsing stays light)."""
+    from psychoclick.simulate.executors import executor_argument
+
+    return executor_argument(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -23,9 +37,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, default=0, metavar="S",
                         help="seed of the simulated replications, an integer in [0, 2**63); a "
                              "fit is judged on fresh ones from seed + 1 (default: %(default)s)")
-    parser.add_argument("--workers", type=workers, default=2, metavar="N",
-                        help=f"processes simulating the replications, 1 to {MAX_WORKERS} "
-                             f"(default: %(default)s)")
+    parser.add_argument("--workers", type=workers, metavar="N",
+                        help=f"processes simulating the replications, 1 to {MAX_WORKERS}: a "
+                             f"synonym of --executor local:N (default: 2)")
+    parser.add_argument("--executor", type=executor, metavar="SPEC", help=EXECUTOR_HELP)
     parser.add_argument("--check", action="store_true",
                         help="do not fit: simulate the default population and compare "
                              "(default: fit)")
@@ -34,12 +49,12 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "file)")
 
 
-def _bank(study, n, seed, label, workers):
+def _bank(study, n, seed, label, executor):
     from psychoclick.progress import progress_bar
     from psychoclick.simulate.calibration import build_bank
 
     with progress_bar(label, total=n) as advance:
-        return build_bank(study, n, seed, progress=advance, workers=workers)
+        return build_bank(study, n, seed, progress=advance, executor=executor)
 
 
 def run(args: argparse.Namespace) -> int:
@@ -58,17 +73,20 @@ def run(args: argparse.Namespace) -> int:
         success_rates,
         write_json,
     )
+    from psychoclick.simulate.executors import choose
 
     out = check_out_dir(args.out)
     table = load_target(args.target) if args.target else PAPER_TABLE
     # what the run writes is checked before the simulation, so before the first write
     files = output_files(out, "calibration.json", *(() if args.check else ("population.yaml",)))
     calibration_file = files[0]
+    # a spec: each bank opens it (and a Dask one connects) for its own simulation
+    spec = choose(args.executor, args.workers)
     t0 = time.perf_counter()
     if args.check:
         pop = paper_population()
         study = paper_study(population=pop)
-        bank = _bank(study, args.replicates, args.seed, "simulating replications", args.workers)
+        bank = _bank(study, args.replicates, args.seed, "simulating replications", spec)
         summary = quantile_summary(replicate_stats(success_rates(bank, pop), bank.conditions), table)
         report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
                   "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
@@ -82,12 +100,12 @@ def run(args: argparse.Namespace) -> int:
         return 0
     start = Population()
     study = paper_study(population=start)
-    fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank", args.workers)
+    fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank", spec)
     before = loss(fit_bank, start, table)
     pop, after = fit(fit_bank, start, table)
     # judge the fit on fresh replications, not the ones it was fitted on
     check_bank = _bank(paper_study(population=pop), args.replicates, args.seed + 1,
-                       "checking on fresh replications", args.workers)
+                       "checking on fresh replications", spec)
     summary = quantile_summary(replicate_stats(success_rates(check_bank, pop), check_bank.conditions), table)
     population_file = files[1]
     make_out_dir(out)

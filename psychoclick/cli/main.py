@@ -53,6 +53,9 @@ COMMANDS: tuple[Command, ...] = (
     Command(name="replicate", module="psychoclick.cli.replicate",
             help="simulate N replications of a protocol: distributions of the statistics "
                  "and power of the test"),
+    Command(name="power", module="psychoclick.cli.power",
+            help="power of the report's tests (or a threshold's precision) against the "
+                 "number of participants, over a grid of protocol fields"),
     Command(name="calibrate", module="psychoclick.cli.calibrate",
             help="fit (or --check) the participant population on Table 1"),
     Command(name="press", module="psychoclick.cli.press",

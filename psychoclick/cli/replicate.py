@@ -31,6 +31,20 @@ MIN_PARTICIPANTS, MAX_PARTICIPANTS = 2, 1_000
 MAX_SESSIONS = 1_000_000
 #: what an adaptive protocol's replications write
 ADAPTIVE_FILES = ("thresholds.csv", "summary.json")
+#: --executor's help (the same in power and calibrate)
+EXECUTOR_HELP = ("where the replications run: local:N (N processes on this machine), "
+                 "dask-local:N (a Dask LocalCluster of N worker processes on 127.0.0.1) or "
+                 "tcp://HOST:PORT (a running Dask scheduler whose workers have psychoclick); "
+                 "the results are identical on each (default: local:2, or local:N with "
+                 "--workers N)")
+
+
+def executor(text: str):
+    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
+    only, so parsing stays light)."""
+    from psychoclick.simulate.executors import executor_argument
+
+    return executor_argument(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -47,8 +61,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--seed", type=seed, metavar="S",
                         help="master seed, an integer in [0, 2**63): replication r runs from "
                              "replicate_seed(seed, r) (default: the protocol's seed)")
-    parser.add_argument("--workers", type=workers, default=2, metavar="N",
-                        help=f"worker processes, 1 to {MAX_WORKERS} (default: %(default)s)")
+    parser.add_argument("--workers", type=workers, metavar="N",
+                        help=f"worker processes on this machine, 1 to {MAX_WORKERS}: a synonym "
+                             f"of --executor local:N (default: 2)")
+    parser.add_argument("--executor", type=executor, metavar="SPEC", help=EXECUTOR_HELP)
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE",
                         help="override a protocol field, e.g. --set stimulus.f2_n=0.5 "
                              "(repeatable; default: none)")
@@ -60,6 +76,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from psychoclick.outputs import check_out_dir, output_files
     from psychoclick.progress import progress_bar
+    from psychoclick.simulate.executors import choose, open_executor
     from psychoclick.simulate.replicate import FILES, replicate
 
     check_out_dir(args.out)
@@ -74,11 +91,14 @@ def run(args: argparse.Namespace) -> int:
     if args.replicates * k > MAX_SESSIONS:
         raise ParameterError(f"'replicates' x 'participants' must be at most {MAX_SESSIONS} "
                              f"(got replicates={args.replicates}, participants={k})")
+    spec = choose(args.executor, args.workers)
     if study.adaptive is not None:
-        return _run_adaptive(args, study)
-    with progress_bar("replications", total=args.replicates) as advance:
+        return _run_adaptive(args, study, spec)
+    # opened before the progress bar: a scheduler that does not answer fails first
+    with open_executor(spec) as executor, \
+            progress_bar("replications", total=args.replicates) as advance:
         result = replicate(study, args.replicates, study.seed, participants=args.participants,
-                           workers=args.workers, progress=advance, reference=reference)
+                           executor=executor, progress=advance, reference=reference)
     csv, js = result.write(args.out)
     _print_replications(result.summary)
     print(f"wrote {csv} and {js}")
@@ -113,7 +133,7 @@ def _load(args: argparse.Namespace):
                             + "; ".join(lines), exc.issues) from exc
 
 
-def _run_adaptive(args: argparse.Namespace, study) -> int:
+def _run_adaptive(args: argparse.Namespace, study, spec) -> int:
     """An adaptive protocol: predicted thresholds and trial counts (adaptive_replicate)."""
     import json
 
@@ -123,11 +143,13 @@ def _run_adaptive(args: argparse.Namespace, study) -> int:
     from psychoclick.outputs import make_out_dir, output_files
     from psychoclick.progress import progress_bar
     from psychoclick.simulate.adaptive_replicate import predict
+    from psychoclick.simulate.executors import open_executor
 
-    with progress_bar("replications", total=args.replicates) as advance:
+    with open_executor(spec) as executor, \
+            progress_bar("replications", total=args.replicates) as advance:
         pred = predict(study, args.replicates, study.seed,
                        participants_per_replicate=args.participants,
-                       workers=args.workers, progress=advance)
+                       executor=executor, progress=advance)
     thresholds, summary = output_files(args.out, *ADAPTIVE_FILES)
     make_out_dir(args.out)
     pred.table.to_csv(thresholds, index=False)

@@ -123,11 +123,13 @@ def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | N
 
 
 def predict(study: Study, replicates: int, seed: int, *, participants_per_replicate: int | None = None,
-            workers: int = 2, progress=None) -> AdaptivePrediction:
-    """Simulate ``replicates`` replications of an adaptive study (module docstring)."""
+            workers: int = 2, progress=None, executor=None) -> AdaptivePrediction:
+    """Simulate ``replicates`` replications of an adaptive study (module docstring), on
+    ``executor`` (default ``local:workers``)."""
     chunks = [list(range(k, min(k + 2, replicates))) for k in range(0, replicates, 2)]
     parts = map_chunks(_run_chunk, [(study, seed, c, participants_per_replicate) for c in chunks],
-                       workers=workers, sizes=[len(c) for c in chunks], progress=progress)
+                       workers=workers, executor=executor, sizes=[len(c) for c in chunks],
+                       progress=progress)
     rows = [row for part in parts for row in part]
     table = pd.DataFrame(rows).sort_values(["replicate", "participant", "procedure"]).reset_index(drop=True)
     return AdaptivePrediction(table=table, summary=summarise(table))

@@ -37,7 +37,7 @@ from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.study import Study, draw_arrays, participant_normals, participants
 from psychoclick.participant.model import effective_stimulus_n, p_yes
 from psychoclick.participant.population import Population, paper_population
-from psychoclick.simulate.pool import map_chunks
+from psychoclick.simulate.pool import map_chunks, resolve
 from psychoclick.simulate.summary import percentile_of, quantiles
 
 #: The paper's Table 1 (success %, 10 participants x 10 presentations) and the text's 95 %.
@@ -84,23 +84,25 @@ class Bank:
 
 def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice | None = None,
                *, progress=None, start: int = 0, workers: int = 1,
-               chunk_size: int | None = None) -> Bank:
+               chunk_size: int | None = None, executor=None) -> Bank:
     """Simulate the physics of ``replicates`` replications (r = start, start + 1, ...).
 
     Replication r is the study with seed :func:`replicate_seed` (seed, r), whatever else runs,
-    so the bank does not depend on ``workers`` or ``chunk_size``: with workers > 1, chunks
-    of replications are built in that many processes (:mod:`psychoclick.simulate.pool`)
-    and joined in order. ``progress(n)`` is called as replications complete."""
+    so the bank does not depend on ``workers``, ``executor`` or ``chunk_size``: chunks of
+    replications are built on ``executor`` (a spec or an open executor of
+    :mod:`psychoclick.simulate.executors`; default ``local:workers``, in-process for one
+    worker) and joined in order. ``progress(n)`` is called as replications complete."""
     require(replicates >= 0, f"'replicates' must be >= 0 (got replicates={replicates})")
     require(workers >= 1, f"'workers' must be >= 1 (got workers={workers})")
-    if workers == 1 or replicates <= 1:
+    executor = resolve(executor, workers)
+    if executor.inline or replicates <= 1:
         return _build_chunk(study, start, replicates, seed, device, progress)
     if chunk_size is None:
-        chunk_size = min(max(math.ceil(replicates / (4 * workers)), 1), 25)
+        chunk_size = min(max(math.ceil(replicates / (4 * executor.parallelism)), 1), 25)
     chunks = [(r, min(chunk_size, start + replicates - r))
               for r in range(start, start + replicates, chunk_size)]
     banks = map_chunks(_build_chunk, [(study, r, n, seed, device) for r, n in chunks],
-                       workers=workers, sizes=[n for _, n in chunks], progress=progress)
+                       executor=executor, sizes=[n for _, n in chunks], progress=progress)
     return concat_banks(banks)
 
 

@@ -19,7 +19,8 @@ process ("forkserver"), not by forking the caller (unsafe once numba's OpenMP th
 run), so a script that calls :func:`replicate` with workers > 1 needs the usual
 ``if __name__ == "__main__":`` guard.
 
-Running on a cluster is not supported yet (issue 16 brings Dask executors).
+``executor=`` runs them on a Dask cluster instead (:mod:`psychoclick.simulate.executors`),
+with the same table.
 """
 
 from __future__ import annotations
@@ -98,10 +99,11 @@ def column(condition: str, stat: str) -> str:
 
 
 def replicate(study: Study, replicates: int, seed: int, *, participants: int | None = None,
-              workers: int = 2, progress=None, reference: dict | None = None
-              ) -> ReplicationResult:
+              workers: int = 2, progress=None, reference: dict | None = None,
+              executor=None) -> ReplicationResult:
     """``replicates`` replications of ``study`` from ``seed`` with ``participants`` new
-    participants each (default: the study's count), on ``workers`` processes.
+    participants each (default: the study's count), on ``executor`` (an
+    :mod:`~psychoclick.simulate.executors` spec or open executor; default ``local:workers``).
 
     ``progress(n)`` is called as replications complete; ``reference`` is a table
     ``{condition: {median_pct, std_pct, mean_pct}}`` (any subset) whose values the summary
@@ -114,7 +116,8 @@ def replicate(study: Study, replicates: int, seed: int, *, participants: int | N
         raise ParameterError("replicate needs a fixed trial list: an adaptive design chooses "
                              "each trial from the answers (use a parametric design)")
     st = with_participants(study, k)
-    bank = build_bank(st, replicates, seed, workers=workers, progress=progress)
+    bank = build_bank(st, replicates, seed, workers=workers, executor=executor,
+                      progress=progress)
     rates = success_rates(bank, st.population)
     stats = replicate_stats(rates, bank.conditions)
     table = pd.DataFrame({"replicate": np.arange(replicates),

@@ -1,0 +1,627 @@
+"""Power analysis before recruiting anyone: how many participants a study needs, and which
+stimulus (f2 - f1, U_B, repetitions...) makes its effect detectable (issue 16).
+
+A *grid* is the cartesian product of protocol fields and values
+(``stimulus.f2_n=0.5,0.7,1.0``); every grid point is the protocol with those overrides,
+resolved and checked like a ``--set``. Each grid point is replicated R times with the
+participant model, replication r from ``replicate_seed(seed, r)`` for every grid point
+(common random numbers: the grid values are compared on the same simulated people and
+presses). A replication simulates the largest participant count; the study with N
+participants is its first N (participant i is drawn from its position in the list,
+:mod:`psychoclick.experiment.study`), so the power curve over N is nested, as a real study
+recruiting more people would be.
+
+Fixed designs (the paper's, constant stimuli). Per replication and N, every pair of
+conditions gets the report's tests (:func:`analysis.inference.pairwise_tests`): the exact
+McNemar test on the trials matched by participant x repetition when the design is
+balanced (it always is when every participant runs the same design), else the Wilcoxon
+signed-rank test on the participants' success rates, each Holm-corrected over every pair
+the report tests (catch conditions included), with the same functions
+(:func:`analysis.stats.signed_rank_test`, :func:`analysis.stats.holm`, statsmodels'
+``mcnemar(exact=True)``). The power of a comparison of two non-catch conditions is the
+fraction of replications whose Holm-adjusted p-value of the report's primary test is below
+alpha, i.e. the chance that the report of a real study will call the difference
+significant; its Clopper-Pearson interval says how precise R replications make it. The
+effect size is the report's matched-pairs rank-biserial r (and the mean difference of
+success rates, in points).
+
+Adaptive designs. The threshold's precision against N: per procedure, the half-width of the
+95 % t interval of the participants' mean threshold estimate
+(:func:`analysis.stats.mean_t_interval`), relative to that mean, across replications.
+
+Everything that simulates runs in chunks on an executor (:mod:`psychoclick.simulate.executors`),
+so the tables are bit-identical on every executor.
+"""
+
+from __future__ import annotations
+
+import gc
+import itertools
+import json
+import math
+from collections.abc import Callable, Iterator, Mapping, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from functools import lru_cache
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from psychoclick.errors import ParameterError, ProtocolError, require
+from psychoclick.experiment.study import Study
+from psychoclick.outputs import make_out_dir, output_files
+from psychoclick.simulate.calibration import answers, build_bank
+from psychoclick.simulate.pool import map_chunks, resolve
+from psychoclick.simulate.replicate import with_participants
+from psychoclick.simulate.summary import quantiles
+
+#: what a fixed design's analysis writes, and an adaptive design's
+POWER_FILES = ("power.csv", "power.png", "power.svg", "summary.json")
+PRECISION_FILES = ("precision.csv", "precision.png", "precision.svg", "summary.json")
+#: the confidence of the Clopper-Pearson interval of a power, and of a threshold's t interval
+CONFIDENCE = 0.95
+#: at most this many grid points (each is a study simulated R times)
+MAX_GRID_POINTS = 100
+#: replications per chunk at most: a chunk of the largest study stays a few seconds
+MAX_CHUNK = 25
+
+
+# --- the grid ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class GridAxis:
+    """One ``--grid FIELD=V1,V2,...``: a protocol field and the values it takes."""
+
+    field: str
+    values: tuple[object, ...]
+
+    def __post_init__(self) -> None:
+        require(bool(self.field), "'field' must be a protocol field path (got field='')")
+        require(len(self.values) >= 1, f"'values' of {self.field} must not be empty")
+        require(len(set(map(repr, self.values))) == len(self.values),
+                f"'values' of {self.field} must differ (got {list(self.values)})")
+
+
+def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
+    """``["stimulus.f2_n=0.5,0.7,1.0", ...]`` -> axes (each value parsed as YAML, as
+    ``--set`` does); ProtocolError, naming the item, for anything else."""
+    import yaml
+
+    axes, seen = [], set()
+    for item in items:
+        field, sep, values = item.partition("=")
+        field = field.strip()
+        if not sep or not field or not values.strip():
+            raise ProtocolError(f"--grid {item!r}: expected FIELD.PATH=V1,V2,..., e.g. "
+                                f"stimulus.f2_n=0.5,0.7,1.0")
+        if field in seen:
+            raise ProtocolError(f"--grid {item!r}: {field} is already a grid axis")
+        seen.add(field)
+        parsed = []
+        for text in values.split(","):
+            try:
+                parsed.append(yaml.safe_load(text))
+            except yaml.YAMLError as exc:
+                raise ProtocolError(f"--grid {item!r}: {text.strip()!r} is not a YAML "
+                                    f"value") from exc
+        try:
+            axes.append(GridAxis(field=field, values=tuple(parsed)))
+        except ParameterError as exc:
+            raise ProtocolError(f"--grid {item!r}: {exc}") from exc
+    return tuple(axes)
+
+
+def grid_points(axes: Sequence[GridAxis]) -> list[dict[str, object]]:
+    """Every combination of the axes' values, the first axis slowest (``[{}]``: no grid)."""
+    return [dict(zip((a.field for a in axes), combo, strict=True))
+            for combo in itertools.product(*(a.values for a in axes))]
+
+
+def grid_label(point: Mapping[str, object]) -> str:
+    """``stimulus.f2_n=0.5 design.repetitions=5``, or ``protocol`` for no override."""
+    return " ".join(f"{k}={v}" for k, v in point.items()) or "protocol"
+
+
+def load_grid(protocol: str | Path, axes: Sequence[GridAxis], *, seed: int | None = None
+              ) -> list[tuple[dict[str, object], Study]]:
+    """(overrides, study) of every grid point, each resolved and checked before anything
+    is simulated; a protocol error names the grid point, on one line."""
+    from psychoclick.experiment.protocol import load_study
+
+    points = grid_points(axes)
+    require(len(points) <= MAX_GRID_POINTS, f"the grid must have at most {MAX_GRID_POINTS} "
+                                            f"points (got {len(points)})")
+    out = []
+    for point in points:
+        try:
+            study, _ = load_study(protocol, seed=seed, overrides=point)
+        except ProtocolError as exc:
+            where = "" if not point else f" at grid point {grid_label(point)}"
+            raise ProtocolError(f"{protocol}{where}: " + "; ".join(str(exc).splitlines()),
+                                exc.issues) from exc
+        out.append((point, study))
+    if len({s.adaptive is not None for _, s in out}) > 1:
+        raise ProtocolError(f"--grid: every grid point must be adaptive or none "
+                            f"({protocol})")
+    return out
+
+
+# --- settings ---------------------------------------------------------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class PowerSettings:
+    """``participants``: the counts N (sorted, each >= 2); ``replicates``: R per grid
+    point; ``alpha``: the significance level of the Holm-adjusted p-values;
+    ``target_power``: the power the summary asks the smallest N for; ``target_precision``:
+    for adaptive designs, the 95 % interval's half-width relative to the threshold."""
+
+    participants: tuple[int, ...]
+    replicates: int
+    seed: int
+    alpha: float = 0.05
+    target_power: float = 0.8
+    target_precision: float = 0.1
+
+    def __post_init__(self) -> None:
+        n = self.participants
+        require(len(n) >= 1 and all(k >= 2 for k in n) and list(n) == sorted(set(n)),
+                f"'participants' must be increasing counts >= 2 (got participants={list(n)})")
+        require(self.replicates >= 1, f"'replicates' must be >= 1 (got {self.replicates})")
+        require(0 < self.alpha < 1, f"'alpha' must be in (0, 1) (got alpha={self.alpha})")
+        require(0 < self.target_power < 1,
+                f"'target_power' must be in (0, 1) (got target_power={self.target_power})")
+        require(self.target_precision > 0,
+                f"'target_precision' must be > 0 (got {self.target_precision})")
+
+    @property
+    def max_participants(self) -> int:
+        return self.participants[-1]
+
+
+def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
+    """The exact (Clopper-Pearson 1934) interval of a binomial proportion k / n: it never
+    undercovers, which matters at the 0 % and 100 % a power often sits at."""
+    from scipy.stats import beta
+
+    tail = (1 - confidence) / 2
+    low = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
+    high = 1.0 if k == n else float(beta.ppf(1 - tail, k + 1, n - k))
+    return low, high
+
+
+# --- fixed designs: the report's tests on every replication -----------------------------
+
+
+@dataclass(frozen=True, kw_only=True)
+class PairTests:
+    """The report's pairwise tests on replications ``start`` .. ``start + R - 1`` of one
+    grid point, at every N, for the compared pairs: arrays (R, len(N), pairs)."""
+
+    wilcoxon_p: np.ndarray
+    wilcoxon_p_holm: np.ndarray
+    mcnemar_p: np.ndarray  # NaN when the design is not balanced
+    mcnemar_p_holm: np.ndarray
+    rank_biserial: np.ndarray
+    mean_difference_pct: np.ndarray
+
+
+def report_pairs(study: Study) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
+    """(every pair the report tests, in its order; the pairs of non-catch conditions)."""
+    names = list(study.conditions)
+    family = list(itertools.combinations(names, 2))
+    catch = {c for c in names if study.conditions[c].condition.catch}
+    return family, [(a, b) for a, b in family if a not in catch and b not in catch]
+
+
+def is_balanced(study: Study) -> bool:
+    """What the report decides (:func:`analysis.inference.is_balanced`) for a session of
+    this design: every participant presented every condition equally often. Every
+    simulated participant runs the same design, so one participant's counts decide."""
+    from analysis.inference import is_balanced as report_is_balanced
+    from psychoclick.experiment.design import plan
+
+    counts: dict[str, int] = {}
+    for pt in plan(study.design, np.random.default_rng(0)):
+        if not pt.is_practice:
+            counts[pt.condition] = counts.get(pt.condition, 0) + 1
+    names = list(study.conditions)
+    rates = pd.DataFrame({"participant": "P", "condition": names,
+                          "trials": [counts.get(c, np.nan) for c in names]})
+    return report_is_balanced(rates, ["P"], names)
+
+
+@lru_cache(maxsize=1 << 16)
+def _signed_rank_p(differences: tuple[float, ...]) -> float:
+    """The report's Wilcoxon p of paired rates whose differences are ``differences``
+    (sorted: the test depends only on their multiset; a - b is passed as (a - b) - 0,
+    bit for bit the same differences)."""
+    from analysis.stats import signed_rank_test
+
+    d = np.array(differences)
+    return signed_rank_test(d, np.zeros_like(d)).p_value
+
+
+@lru_cache(maxsize=1 << 16)
+def _mcnemar_p(a_only: int, b_only: int) -> float:
+    """The report's exact McNemar p (statsmodels, ``exact=True``): a binomial test of the
+    discordant blocks, which alone it depends on."""
+    from statsmodels.stats.contingency_tables import mcnemar
+
+    return float(mcnemar(np.array([[0, a_only], [b_only, 0]]), exact=True).pvalue)
+
+
+@lru_cache(maxsize=1 << 16)
+def _holm(p_values: tuple[float, ...]) -> tuple[float, ...]:
+    from analysis.stats import holm
+
+    return tuple(holm(np.array(p_values)))
+
+
+@contextmanager
+def _frozen_heap() -> Iterator[None]:
+    """statsmodels' Holm (under :func:`analysis.stats.holm`) calls ``gc.collect()`` on every
+    call, which scans the whole heap: 0.2 s in a process that has loaded numba, scipy and
+    pandas, for a correction of three p-values. ``gc.freeze()`` sets the objects that exist
+    now aside from the collector (what they are and when they are freed is unchanged), so
+    the collection scans only what the tests create; ``gc.unfreeze()`` gives them back."""
+    gc.freeze()
+    try:
+        yield
+    finally:
+        gc.unfreeze()
+
+
+def pair_tests(study: Study, seed: int, start: int, count: int,
+               participants: tuple[int, ...], balanced: bool) -> PairTests:
+    """Replications ``start`` .. ``start + count - 1`` of ``study`` (with at least
+    max(participants) participants) and the report's tests on their first N participants,
+    for every N: one chunk of :func:`power`, a pure function of its arguments."""
+    bank = build_bank(study, count, seed, start=start)
+    _, yes = answers(bank, study.population)
+    # a success is "yes" on a stimulus trial and "no" on a catch trial, as in the report
+    correct = np.where(bank.catch[bank.cond], ~yes, yes)
+    names = list(study.conditions)
+    masks = [(bank.cond == c) & bank.analysed for c in range(len(names))]
+    successes = np.stack([(correct & m).sum(-1) for m in masks], axis=-1)
+    trials = np.stack([m.sum(-1) for m in masks], axis=-1)
+    with np.errstate(invalid="ignore", divide="ignore"):
+        rates = successes / trials  # the report's successes / trials, bit for bit
+    family, compared = report_pairs(study)
+    col = {c: j for j, c in enumerate(names)}
+    n_rep, shape = count, (count, len(participants), len(family))
+    wilcoxon, mcnemar_p = np.full(shape, np.nan), np.full(shape, np.nan)
+    if balanced:
+        # trial k of condition c for a participant is its k-th presentation (the report's
+        # "repetition"); every participant has the same count of each
+        matched = [correct[m].reshape(n_rep, bank.cond.shape[1], -1) for m in masks]
+    for q, (a, b) in enumerate(family):
+        d = rates[..., col[a]] - rates[..., col[b]]
+        for j, n in enumerate(participants):
+            for r in range(n_rep):
+                wilcoxon[r, j, q] = _signed_rank_p(tuple(np.sort(d[r, :n])))
+        if balanced:
+            sa, sb = matched[col[a]], matched[col[b]]
+            a_only = np.cumsum((sa & ~sb).sum(-1), axis=1)  # (R, P): blocks of the first N
+            b_only = np.cumsum((~sa & sb).sum(-1), axis=1)
+            for j, n in enumerate(participants):
+                for r in range(n_rep):
+                    mcnemar_p[r, j, q] = _mcnemar_p(int(a_only[r, n - 1]), int(b_only[r, n - 1]))
+
+    def holm_over_family(p: np.ndarray) -> np.ndarray:
+        out = np.full_like(p, np.nan)
+        with _frozen_heap():
+            for r, j in np.ndindex(p.shape[:2]):
+                out[r, j] = _holm(tuple(p[r, j]))
+        return out
+
+    from analysis.stats import rank_biserial
+
+    keep = [family.index(pair) for pair in compared]
+    effect = np.full((count, len(participants), len(compared)), np.nan)
+    difference = np.full_like(effect, np.nan)
+    for q, (a, b) in enumerate(compared):
+        d = rates[..., col[a]] - rates[..., col[b]]
+        for j, n in enumerate(participants):
+            effect[:, j, q] = rank_biserial(d[:, :n])
+            difference[:, j, q] = 100 * d[:, :n].mean(axis=1)
+    return PairTests(wilcoxon_p=wilcoxon[..., keep],
+                     wilcoxon_p_holm=holm_over_family(wilcoxon)[..., keep],
+                     mcnemar_p=mcnemar_p[..., keep],
+                     mcnemar_p_holm=(holm_over_family(mcnemar_p) if balanced
+                                     else mcnemar_p)[..., keep],
+                     rank_biserial=effect, mean_difference_pct=difference)
+
+
+def _concat(parts: Sequence[PairTests]) -> PairTests:
+    return PairTests(**{k: np.concatenate([getattr(p, k) for p in parts])
+                        for k in PairTests.__dataclass_fields__})
+
+
+def chunk_bounds(replicates: int, parallelism: int) -> list[tuple[int, int]]:
+    """(start, count) of the chunks of one grid point: about four per worker, at most
+    :data:`MAX_CHUNK` replications each (the table does not depend on it)."""
+    size = min(max(math.ceil(replicates / (4 * max(parallelism, 1))), 1), MAX_CHUNK)
+    return [(r, min(size, replicates - r)) for r in range(0, replicates, size)]
+
+
+@dataclass(frozen=True, kw_only=True)
+class PowerResult:
+    """``table``: the rows of power.csv (or precision.csv); ``summary``: summary.json;
+    ``kind``: "power" (fixed designs) or "precision" (adaptive)."""
+
+    table: pd.DataFrame
+    summary: dict
+    kind: str
+
+    @property
+    def files(self) -> tuple[str, ...]:
+        return POWER_FILES if self.kind == "power" else PRECISION_FILES
+
+    def write(self, out: str | Path) -> list[Path]:
+        """The table (CSV), its figure (PNG and SVG) and the summary (JSON) in ``out``;
+        every path checked to lie in ``out`` before the first is written."""
+        csv, png, svg, js = output_files(out, *self.files)
+        make_out_dir(out)
+        self.table.to_csv(csv, index=False)
+        fig = figure(self)
+        try:
+            fig.savefig(png, dpi=110)
+            fig.savefig(svg)
+        finally:
+            import matplotlib.pyplot as plt
+
+            plt.close(fig)
+        js.write_text(json.dumps(self.summary, indent=2) + "\n")
+        return [csv, png, svg, js]
+
+
+def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSettings, *,
+          executor=None, progress: Callable[[int], None] | None = None) -> PowerResult:
+    """The power analysis of a grid of studies (:func:`load_grid`) on ``executor`` (a spec
+    or an open executor; default in this process). ``progress(n)`` as replications
+    complete (``replicates`` per grid point)."""
+    require(len(grid) >= 1, "the grid must have at least one point")
+    if grid[0][1].adaptive is not None:
+        return _precision(grid, settings, executor=executor, progress=progress)
+    from analysis.inference import MCNEMAR, WILCOXON
+
+    executor = resolve(executor, None)
+    n_max = settings.max_participants
+    studies, balanced, compared = [], [], []
+    for point, study in grid:
+        family, pairs = report_pairs(study)
+        if not pairs:
+            raise ParameterError(f"{study.name} ({grid_label(point)}): power compares pairs "
+                                 f"of non-catch conditions, and the study has fewer than two "
+                                 f"(conditions: {list(study.conditions)})")
+        studies.append(with_participants(study, n_max))
+        balanced.append(is_balanced(study))
+        compared.append(pairs)
+    bounds = chunk_bounds(settings.replicates, executor.parallelism)
+    chunks = [(st, settings.seed, r, n, settings.participants, bal)
+              for st, bal in zip(studies, balanced, strict=True) for r, n in bounds]
+    parts = map_chunks(pair_tests, chunks, executor=executor,
+                       sizes=[n for _ in studies for _, n in bounds], progress=progress)
+    axes = list(grid[0][0])
+    rows = []
+    for g, ((point, _), bal, pairs) in enumerate(zip(grid, balanced, compared, strict=True)):
+        tests = _concat(parts[g * len(bounds):(g + 1) * len(bounds)])
+        primary = MCNEMAR if bal else WILCOXON
+        p_holm = tests.mcnemar_p_holm if bal else tests.wilcoxon_p_holm
+        p_raw = tests.mcnemar_p if bal else tests.wilcoxon_p
+        for j, n in enumerate(settings.participants):
+            for q, (a, b) in enumerate(pairs):
+                hits = int(np.sum(p_holm[:, j, q] < settings.alpha))
+                low, high = clopper_pearson(hits, settings.replicates)
+                effect = tests.rank_biserial[:, j, q]
+                diff = tests.mean_difference_pct[:, j, q]
+                rows.append({
+                    "grid": grid_label(point), **point, "participants": n,
+                    "condition_a": a, "condition_b": b, "test": primary,
+                    "alpha": settings.alpha, "replicates": settings.replicates,
+                    "significant": hits, "power": hits / settings.replicates,
+                    "power_ci_low": low, "power_ci_high": high,
+                    "power_unadjusted": float(np.mean(p_raw[:, j, q] < settings.alpha)),
+                    "power_wilcoxon": float(np.mean(tests.wilcoxon_p_holm[:, j, q]
+                                                    < settings.alpha)),
+                    "power_mcnemar": (float(np.mean(tests.mcnemar_p_holm[:, j, q]
+                                                    < settings.alpha)) if bal else np.nan),
+                    "p_holm_q50": float(np.median(p_holm[:, j, q])),
+                    "rank_biserial_mean": float(effect.mean()),
+                    **quantiles(effect, prefix="rank_biserial_"),
+                    "mean_difference_pct_mean": float(diff.mean()),
+                    **quantiles(diff, prefix="mean_difference_pct_"),
+                })
+    table = pd.DataFrame(rows)
+    results = []
+    for (label, a, b), g in table.groupby(["grid", "condition_a", "condition_b"], sort=False):
+        reached = g[g["power"] >= settings.target_power]
+        confident = g[g["power_ci_low"] >= settings.target_power]
+        first = reached.iloc[0] if len(reached) else None
+        results.append({
+            "grid": label, **{k: _plain(g[k].iloc[0]) for k in axes},
+            "condition_a": a, "condition_b": b, "test": g["test"].iloc[0],
+            "smallest_n": None if first is None else int(first["participants"]),
+            "power_at_smallest_n": None if first is None else float(first["power"]),
+            "power_ci_at_smallest_n": (None if first is None else
+                                       [float(first["power_ci_low"]),
+                                        float(first["power_ci_high"])]),
+            "smallest_n_ci_low_reaching_target": (int(confident.iloc[0]["participants"])
+                                                  if len(confident) else None),
+            "power_at_largest_n": float(g["power"].iloc[-1]),
+        })
+    summary = {
+        "study": grid[0][1].name, "design": "fixed", "replicates": settings.replicates,
+        "seed": settings.seed, "participants": list(settings.participants),
+        "alpha": settings.alpha, "target_power": settings.target_power,
+        "grid": {k: [_plain(v) for v in dict.fromkeys(p[k] for p, _ in grid)] for k in axes},
+        "method": ("power: fraction of replications whose Holm-adjusted p of the report's "
+                   "primary test (exact McNemar on matched trials if balanced, else "
+                   "Wilcoxon signed-rank on success rates; Holm over every pair the report "
+                   "tests) is below alpha; Clopper-Pearson 95 % intervals; the N-participant "
+                   "study is the first N of each replication"),
+        "results": results,
+    }
+    return PowerResult(table=table, summary=summary, kind="power")
+
+
+def _plain(v):
+    return v.item() if isinstance(v, np.generic) else v
+
+
+# --- adaptive designs: the threshold's precision ----------------------------------------
+
+
+def _precision(grid, settings: PowerSettings, *, executor, progress) -> PowerResult:
+    from analysis.stats import mean_t_interval
+    from psychoclick.simulate.adaptive_replicate import predict
+
+    axes = list(grid[0][0])
+    rows = []
+    for point, study in grid:
+        pred = predict(study, settings.replicates, settings.seed,
+                       participants_per_replicate=settings.max_participants,
+                       executor=executor, progress=progress)
+        t = pred.table
+        ids = sorted(t["participant"].unique())  # P01, P02, ...: positions in the list
+        for n in settings.participants:
+            first = t[t["participant"].isin(ids[:n])]
+            for name, g in first.groupby("procedure", sort=True):
+                means, halves, relative, errors, missing = [], [], [], [], 0
+                for _, rep in g.groupby("replicate", sort=True):
+                    est = pd.to_numeric(rep["estimate"], errors="coerce").to_numpy(float)
+                    true = pd.to_numeric(rep["true_threshold"], errors="coerce").to_numpy(float)
+                    missing += int(np.isnan(est).sum())
+                    m = mean_t_interval(est, CONFIDENCE)
+                    half = (m.high - m.low) / 2
+                    means.append(m.mean)
+                    halves.append(half)
+                    relative.append(half / m.mean if m.mean > 0 else np.nan)
+                    errors.append(m.mean - np.nanmean(true) if np.isfinite(true).any()
+                                  else np.nan)
+                rel = np.array(relative)
+                finite = rel[np.isfinite(rel)]
+                within = int(np.sum(finite <= settings.target_precision))
+                low, high = clopper_pearson(within, len(rel))
+                rows.append({
+                    "grid": grid_label(point), **point, "participants": n,
+                    "procedure": name, "condition": g["condition"].iloc[0],
+                    "method": g["method"].iloc[0], "replicates": len(rel),
+                    "threshold_mean": float(np.nanmean(means)),
+                    "threshold_sd": float(np.nanstd(means, ddof=1)) if len(means) > 1 else np.nan,
+                    **_q(halves, "half_width_"), **_q(relative, "relative_half_width_"),
+                    "error_mean": float(np.nanmean(errors)) if np.isfinite(errors).any() else np.nan,
+                    "within_target": within, "assurance": within / len(rel),
+                    "assurance_ci_low": low, "assurance_ci_high": high,
+                    "no_estimate": missing,
+                })
+    table = pd.DataFrame(rows)
+    results = []
+    for (label, name), g in table.groupby(["grid", "procedure"], sort=False):
+        reached = g[g["relative_half_width_q50"] <= settings.target_precision]
+        assured = g[g["assurance"] >= settings.target_power]
+        results.append({
+            "grid": label, **{k: _plain(g[k].iloc[0]) for k in axes}, "procedure": name,
+            "smallest_n": int(reached.iloc[0]["participants"]) if len(reached) else None,
+            "smallest_n_assured": int(assured.iloc[0]["participants"]) if len(assured) else None,
+            "relative_half_width_at_largest_n": float(g["relative_half_width_q50"].iloc[-1]),
+        })
+    summary = {
+        "study": grid[0][1].name, "design": "adaptive", "parameter": grid[0][1].adaptive.parameter,
+        "replicates": settings.replicates, "seed": settings.seed,
+        "participants": list(settings.participants),
+        "target_precision": settings.target_precision, "target_power": settings.target_power,
+        "grid": {k: [_plain(v) for v in dict.fromkeys(p[k] for p, _ in grid)] for k in axes},
+        "method": ("precision: half-width of the 95 % t interval of the participants' mean "
+                   "threshold estimate, relative to it; smallest_n: the median reaches "
+                   "target_precision; smallest_n_assured: a fraction target_power of the "
+                   "replications reach it"),
+        "results": results,
+    }
+    return PowerResult(table=table, summary=summary, kind="precision")
+
+
+def _q(values, prefix: str) -> dict[str, float]:
+    v = np.asarray(values, float)
+    v = v[np.isfinite(v)]
+    if v.size == 0:
+        return {f"{prefix}{k}": np.nan for k in ("q05", "q50", "q95")}
+    return quantiles(v, prefix=prefix)
+
+
+# --- the figure -------------------------------------------------------------------------
+
+
+def figure(result: PowerResult):
+    """Power (or relative precision) against N: one panel per comparison (procedure), one
+    colour per grid value, the target as a grey dashed line. Power: the report's primary
+    test solid, with its Clopper-Pearson interval; where that is McNemar, the Wilcoxon
+    test the report also prints dotted, in the same colour."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
+
+    t, s = result.table, result.summary
+    if result.kind == "power":
+        panels = list(dict.fromkeys(zip(t["condition_a"], t["condition_b"], strict=True)))
+        select = lambda g, p: g[(g["condition_a"] == p[0]) & (g["condition_b"] == p[1])]  # noqa: E731
+        title = lambda p: f"{p[0]} vs {p[1]}"  # noqa: E731
+        y, low, high, target = "power", "power_ci_low", "power_ci_high", s["target_power"]
+        ylabel = f"power (Holm, alpha = {s['alpha']:g})"
+    else:
+        panels = list(dict.fromkeys(t["procedure"]))
+        select = lambda g, p: g[g["procedure"] == p]  # noqa: E731
+        title = str
+        y, low, high = ("relative_half_width_q50", "relative_half_width_q05",
+                        "relative_half_width_q95")
+        target = s["target_precision"]
+        ylabel = "95 % CI half-width / threshold"
+    cols = min(len(panels), 3)
+    rows = math.ceil(len(panels) / cols)
+    fig, axs = plt.subplots(rows, cols, figsize=(4.2 * cols, 3.2 * rows), squeeze=False,
+                            sharey=True)
+    grids = list(dict.fromkeys(t["grid"]))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    second = result.kind == "power" and bool(t["power_mcnemar"].notna().any())
+    for ax, panel in zip(axs.flat, panels, strict=False):
+        g = select(t, panel)
+        for k, label in enumerate(grids):
+            c = g[g["grid"] == label]
+            colour = colours[k % len(colours)]
+            # a small shift apart, so that curves at the same power stay visible
+            x = c["participants"] + 0.1 * (k - (len(grids) - 1) / 2)
+            ax.errorbar(x, c[y], yerr=[c[y] - c[low], c[high] - c[y]], marker="o", ms=4,
+                        capsize=2, color=colour, label=label)
+            if second:
+                ax.plot(x, c["power_wilcoxon"], ls=":", marker="s", ms=3, color=colour)
+        ax.axhline(target, ls="--", color="0.4", lw=1)
+        ax.set_title(title(panel))
+        ax.set_xlabel("participants N")
+        ax.set_xticks(s["participants"])
+        ax.grid(alpha=0.3)
+        if result.kind == "power":
+            ax.set_ylim(-0.02, 1.02)
+    for ax in axs[:, 0]:
+        ax.set_ylabel(ylabel)
+    for ax in list(axs.flat)[len(panels):]:
+        ax.set_visible(False)
+    handles, labels = axs.flat[0].get_legend_handles_labels()
+    if grids == ["protocol"]:
+        handles, labels = [], []
+    if second:
+        handles += [Line2D([], [], color="0.3", marker="o", ms=4),
+                    Line2D([], [], color="0.3", ls=":", marker="s", ms=3)]
+        labels += [f"{t['test'].iloc[0]} (primary)", "Wilcoxon signed-rank"]
+    if handles:
+        axs.flat[0].legend(handles, labels, fontsize=7,
+                           loc="lower right" if result.kind == "power" else "upper right")
+    band = "Clopper-Pearson 95 %" if result.kind == "power" else "q05-q95 of replications"
+    fig.suptitle(f"{s['study']}: {s['replicates']} replications per point (bars: {band})",
+                 fontsize=9)
+    fig.tight_layout()
+    return fig
