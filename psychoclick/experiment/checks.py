@@ -1,10 +1,12 @@
 """Checking a protocol: every problem at once, each with its file line, field path, rule and
 value (``FILE:LINE: field.path: rule (got VALUE)``).
 
-Two passes: the schema (:mod:`psychoclick.experiment.schema`, translated from pydantic's
-errors, with did-you-mean for unknown keys) and the physical checks, which run on the
-*resolved* trial specs (:func:`physical_issues`), the very objects a session runs, so that
-``validate`` and ``run`` cannot disagree.
+Three passes: the schema (:mod:`psychoclick.experiment.schema`, translated from pydantic's
+errors, with did-you-mean for unknown keys, one line per field), the sizes
+(:func:`size_issues`: trials per participant and per study, a ``max_run`` some order keeps,
+each adaptive procedure capped and kept within its parameter's bounds) and the physical
+checks, which run on the *resolved* trial specs (:func:`physical_issues`), the very objects
+a session runs, so that ``validate`` and ``run`` cannot disagree.
 """
 
 from __future__ import annotations

@@ -37,7 +37,7 @@ from psychoclick.experiment.checks import (
 from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.schema import PARAMETER_BOUNDS, ConditionModel, ProtocolModel
 from psychoclick.experiment.study import Study
-from psychoclick.experiment.yaml_lines import Loc, load_yaml_with_lines
+from psychoclick.experiment.yaml_lines import Loc, load_yaml_with_lines, parse_value
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
     Population,
@@ -288,13 +288,14 @@ def _adaptive(model: ProtocolModel, skip: set[str]
 
 
 def parse_overrides(items: list[str] | None) -> dict[str, object]:
-    """``["stimulus.f2_n=0.5", ...]`` -> {"stimulus.f2_n": 0.5} (values parsed as YAML)."""
+    """``["stimulus.f2_n=0.5", ...]`` -> {"stimulus.f2_n": 0.5} (values parsed as YAML, by
+    the rules of a protocol file: ``1e-3`` is a number)."""
     out: dict[str, object] = {}
     for item in items or []:
         key, sep, value = item.partition("=")
         if not sep or not key:
             raise ProtocolError(f"--set {item!r}: expected FIELD.PATH=VALUE, e.g. stimulus.f2_n=0.5")
-        out[key.strip()] = yaml.safe_load(value)
+        out[key.strip()] = parse_value(value, where=f"--set {key.strip()}")
     return out
 
 

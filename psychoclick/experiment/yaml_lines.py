@@ -108,11 +108,11 @@ def read_text(path: Path, *, what: str, error: type[Exception] = ProtocolError) 
     return text
 
 
-def _check_depth(text: str, name: str, error: type[Exception]) -> None:
+def _check_depth(text: str, name: str, error: type[Exception], loader=_Loader) -> None:
     """Nesting deeper than MAX_DEPTH is refused before composing: PyYAML's composer
     recurses once per level (5,000 levels overflow the stack). The event parser does not."""
     depth = 0
-    for event in yaml.parse(text, Loader=_Loader):
+    for event in yaml.parse(text, Loader=loader):
         if isinstance(event, yaml.CollectionStartEvent):
             depth += 1
             if depth > MAX_DEPTH:
@@ -224,6 +224,30 @@ def _raise(error: type[Exception], lines: list[str]):
     raise error(message)
 
 
+def _compose_and_build(text: str, name: str, what: str, error: type[Exception]):
+    """(data, lines) of YAML ``text`` (None for no document), every problem one line."""
+    try:
+        _check_depth(text, name, error)
+        node = yaml.compose(text, Loader=_Loader)
+    except yaml.MarkedYAMLError as exc:
+        mark = exc.problem_mark or exc.context_mark
+        reason = _one_line(exc.problem or exc.context)
+        raise error(f"{_where(name, mark.line + 1 if mark else None)}: not valid YAML: {reason}") from None
+    except yaml.YAMLError as exc:
+        raise error(f"{name}: not valid YAML: {_one_line(exc)}") from None
+    if node is None:
+        return None, {}
+    builder = _Builder()
+    try:
+        data = builder.build(node, (), 0, frozenset())
+    except _TooMany:
+        raise error(f"{name}: more than {MAX_NODES} values once aliases are expanded (an alias "
+                    f"bomb?); a {what} needs a few hundred") from None
+    if builder.problems:
+        _raise(error, [_format(name, *p) for p in sorted(builder.problems, key=lambda p: p[0])])
+    return data, builder.lines
+
+
 def load_yaml_with_lines(path: Path, *, what: str = "protocol",
                          error: type[Exception] = ProtocolError) -> tuple[object, dict[Loc, int]]:
     """(data, {path tuple: line}) or ``error`` with one line per problem (a ProtocolError
@@ -238,23 +262,28 @@ def load_yaml_with_lines(path: Path, *, what: str = "protocol",
     empty = f"{name}: the file is empty; a {what} file is a YAML mapping (see the README)"
     if all(ln.strip().startswith("#") or not ln.strip() for ln in text.splitlines()):
         raise error(empty)
-    try:
-        _check_depth(text, name, error)
-        node = yaml.compose(text, Loader=_Loader)
-    except yaml.MarkedYAMLError as exc:
-        mark = exc.problem_mark or exc.context_mark
-        reason = _one_line(exc.problem or exc.context)
-        raise error(f"{_where(name, mark.line + 1 if mark else None)}: not valid YAML: {reason}") from None
-    except yaml.YAMLError as exc:
-        raise error(f"{name}: not valid YAML: {_one_line(exc)}") from None
-    if node is None:
+    data, lines = _compose_and_build(text, name, f"{what} file", error)
+    if data is None and not lines:
         raise error(empty)
+    return data, lines
+
+
+def parse_value(text: str, *, where: str) -> object:
+    """One YAML value from a command line (``--set FIELD=VALUE``), read by the rules of a
+    file: ``1e-3`` a number, nesting and alias expansion bounded, keys unique and text.
+    Invalid YAML (syntax, an unknown tag) raises PyYAML's own error, which the command
+    reports with its ``--set`` item; the bounds raise a ProtocolError naming ``where``."""
+    name = shown_path(where)
+    _check_depth(text, name, ProtocolError, loader=yaml.SafeLoader)
+    yaml.safe_load(text)  # PyYAML's errors, as before (no expansion: aliases stay shared)
+    node = yaml.compose(text, Loader=yaml.SafeLoader)
+    if node is None:
+        return None
     builder = _Builder()
     try:
-        data = builder.build(node, (), 0, frozenset())
+        value = builder.build(node, (), 0, frozenset())
     except _TooMany:
-        raise error(f"{name}: more than {MAX_NODES} values once aliases are expanded (an alias "
-                    f"bomb?); a {what} file needs a few hundred") from None
+        raise ProtocolError(f"{name}: more than {MAX_NODES} values once aliases are expanded") from None
     if builder.problems:
-        _raise(error, [_format(name, *p) for p in sorted(builder.problems, key=lambda p: p[0])])
-    return data, builder.lines
+        raise ProtocolError(f"{name}: {builder.problems[0][2]}")
+    return value

@@ -110,3 +110,22 @@ def test_a_path_with_a_newline_is_shown_quoted_on_one_line(tmp_path):
     with pytest.raises(ProtocolError) as exc:
         load_yaml_with_lines(tmp_path / "a\nb.yaml")
     assert "\n" not in str(exc.value) and "'" in str(exc.value)
+
+
+def test_set_values_follow_the_file_rules():
+    import yaml
+
+    from psychoclick.experiment.protocol import parse_overrides
+
+    assert parse_overrides(["stimulus.f2_n=1e-3", "name='1e-3'", "design.practice=[C1, C0]"]) == {
+        "stimulus.f2_n": 1e-3, "name": "1e-3", "design.practice": ["C1", "C0"]}
+    # invalid YAML is PyYAML's error (the command names its --set item); the bounds are ours
+    for bad in ("a=*x", "a=[1", "a=!!python/object:os.system x"):
+        with pytest.raises(yaml.YAMLError):
+            parse_overrides([bad])
+    bomb = "a=[&a [" + ", ".join(["1"] * 1000) + "], [" + ", ".join(["*a"] * 200) + "]]"
+    for bad, words in (("a={x: 1, x: 2}", "duplicate key 'x'"), ("a=&r [*r]", "recursive"),
+                       ("a=" + "[" * 40 + "]" * 40, "nested more than"), (bomb, "aliases")):
+        with pytest.raises(ProtocolError, match=words) as exc:
+            parse_overrides([bad])
+        assert str(exc.value).startswith("--set a") and "\n" not in str(exc.value)
