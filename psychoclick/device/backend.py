@@ -3,7 +3,9 @@
 :class:`DeviceBackend` is a ``typing.Protocol``, like Gymnasium's ``Env``: reset with a seed,
 run one trial from a :class:`~psychoclick.device.trial_spec.TrialSpec`, close; usable as a
 context manager; it returns frozen :class:`TrialResult` objects. The ``press`` argument is the
-simulated finger: a hardware backend measures the real one and ignores it.
+simulated finger: a hardware backend measures the real one and ignores it. A backend may
+say ``reproducible`` (True: the same spec, press and seed give the same trial, so a missing
+trace can be recomputed; absent means False).
 
 :func:`trial_result` is the one way a backend turns traces into a :class:`TrialResult`: the
 simulated plate hands it the traces it computed, the serial backend the traces the device

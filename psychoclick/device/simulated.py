@@ -68,6 +68,9 @@ class SimulatedDevice:
     press_model: PressModel = field(default_factory=PressModel)
     sample_period_s: float = SAMPLE_PERIOD_S
     name: str = "simulated"
+    #: the same spec, press and seed give the same trial (what a resume relies on to
+    #: recompute a missing trace); a hardware backend says False
+    reproducible = True
     CHUNK = 8
     THREADS = 2
     _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)

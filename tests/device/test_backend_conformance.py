@@ -34,6 +34,7 @@ def test_backend_conformance(make_backend):
     batch equals one at a time, a closed device refuses work and reset reopens it."""
     with make_backend() as dev:
         assert isinstance(dev, DeviceBackend) and isinstance(dev.name, str)
+        assert dev.reproducible  # both: the same spec, press and seed, the same trial
         dev.reset(seed=5)
         r1 = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
         r2 = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
@@ -111,6 +112,9 @@ def test_open_backend_by_url(max_emulator):
     with open_backend(max_emulator.url, plate=PlateParameters(), finger=finger,
                       timeout_s=2.0) as dev:
         assert isinstance(dev, SerialDevice) and dev.finger == finger and dev.reproducible
+    # without the host's press an emulator draws its own, as hardware has a real finger
+    with open_backend(max_emulator.url, simulate_press=False) as dev:
+        assert not dev.reproducible
     with pytest.raises(DeviceError, match="no device backend 'mylab'.*serial, simulated"):
         open_backend("mylab://bench-3")
     with pytest.raises(DeviceError, match="SCHEME://"):
