@@ -42,7 +42,7 @@ def test_realtime_holds_10_khz(emulators):
 def test_a_pty_is_the_devices_serial_port(emulators, capsys):
     emu = emulators("--speed", "max", pty=True)
     assert emu.url.startswith("serial:///dev/")
-    with SerialDevice(url=emu.url) as dev:
+    with SerialDevice(url=f"{emu.url}?baudrate=115200") as dev:  # accepted, and ignored
         got = dev.run_trial(SPEC, PRESS, seed=4)
     assert got.events == SimulatedDevice().run_trial(SPEC, PRESS, seed=4).events
     # the emulator keeps its end of the pty open: the port can be opened again
@@ -70,3 +70,21 @@ def test_emulate_usage_errors(capsys):
     assert cli.main(["emulate"]) == 2  # --tcp or --pty is required
     assert cli.main(["emulate", "--tcp", "0", "--fault", "explode=1"]) == 1
     assert "'--fault' must be KEY=N" in capsys.readouterr().err
+
+
+def test_the_plate_file_is_the_devices_plate(emulators, tmp_path, capsys):
+    from dataclasses import replace
+
+    from psychoclick.physics.plate import PlateParameters, load_plate, save_plate
+
+    paper = PlateParameters()
+    plate = replace(paper, bending=replace(paper.bending, resonance_hz=34_120.0))
+    path = save_plate(plate, tmp_path / "plate.yaml")
+    emu = emulators("--speed", "max", "--plate", str(path))
+    assert cli.main(["device", "info", emu.url]) == 0
+    assert "plate bending: resonance 34120 Hz" in capsys.readouterr().out
+    stored = load_plate(path)
+    with SerialDevice(url=emu.url, plate=stored) as dev:
+        got = dev.run_trial(SPEC, PRESS, seed=6)
+    expected = SimulatedDevice(plate=stored).run_trial(SPEC, PRESS, seed=6)
+    assert np.array_equal(got.u_m_s, expected.u_m_s.astype(np.float32).astype(float))
