@@ -170,7 +170,14 @@ class Link:
                                   "echo mode): no device answers")
             if msg_type == wire.HELLO_INFO:
                 self.rx_expected = (seq + 1) & 0xFFFF
-                return wire.HelloInfo.unpack(payload)
+                hello = wire.HelloInfo.unpack(payload)
+                if hello.sample_rate_hz <= 0 or wire.max_samples_per_frame(
+                        wire.CH_FORCE | wire.CH_VELOCITY | wire.CH_VOLTAGE,
+                        hello.max_frame_bytes) < 1:
+                    raise DeviceError(f"the device's hello is not usable (sample rate "
+                                      f"{hello.sample_rate_hz} Hz, frames of at most "
+                                      f"{hello.max_frame_bytes} bytes)")
+                return hello
 
 
 def plate_tuple(plate: PlateParameters) -> tuple[float, ...]:
@@ -348,7 +355,8 @@ class SerialDevice:
         cfg = configure_message(
             spec, self.finger, sample_period_s=period, channels=channels,
             decimation=self.decimation,
-            samples_per_frame=min(self.samples_per_frame, wire.max_samples_per_frame(channels)),
+            samples_per_frame=min(self.samples_per_frame, wire.max_samples_per_frame(
+                channels, hello.max_frame_bytes)),
             # an emulator runs the press to its end, as the simulation does
             tail_samples=wire.NO_LIMIT if sim else int(round(self.tail_s / period)),
             max_samples=int(round(self.max_trial_s / period)))

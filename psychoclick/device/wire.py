@@ -447,10 +447,10 @@ def channel_columns(channels: int) -> dict[int, slice]:
     return out
 
 
-def max_samples_per_frame(channels: int) -> int:
-    """The most records a SAMPLES frame of this channel mask holds within MAX_FRAME_BYTES."""
-    room = MAX_FRAME_BYTES - HEADER.size - CRC.size - Samples._FORMAT.size
-    return room // (4 * record_width(channels))
+def max_samples_per_frame(channels: int, max_frame_bytes: int = MAX_FRAME_BYTES) -> int:
+    """The most records a SAMPLES frame of this channel mask holds within a frame size."""
+    room = min(max_frame_bytes, MAX_FRAME_BYTES) - HEADER.size - CRC.size - Samples._FORMAT.size
+    return max(room // (4 * record_width(channels)), 0)
 
 
 def decode_message(msg_type: int, payload: bytes):
