@@ -606,6 +606,9 @@ def figure(result: PowerResult):
         ax.grid(alpha=0.3)
         if result.kind == "power":
             ax.set_ylim(-0.02, 1.02)
+        else:
+            # the t interval of 2 participants is 6 times that of 4: a log scale shows both
+            ax.set_yscale("log")
     for ax in axs[:, 0]:
         ax.set_ylabel(ylabel)
     for ax in list(axs.flat)[len(panels):]:
