@@ -12,6 +12,7 @@ HELP = "run a session of a protocol (or resume an interrupted one)"
 EXAMPLES = """examples:
   psychoclick run protocols/paper.yaml --seed 3 --report
   psychoclick run --resume sessions/paper-20250101T120000Z
+  psychoclick run protocols/paper.yaml --device socket://127.0.0.1:40123
 """
 
 
@@ -29,6 +30,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--participant", choices=("model", "human"), default="model",
                         help="who answers: the participant model, or a person at this "
                              "terminal (default: %(default)s)")
+    parser.add_argument("--device", metavar="URL",
+                        help="run on this device instead of the protocol's: serial:///dev/ttyACM0"
+                             "?baudrate=N, socket://127.0.0.1:PORT (psychoclick emulate), or a "
+                             "lab backend's URL (default: the protocol's device.backend)")
     parser.add_argument("--resume", type=Path, metavar="SESSION_DIR",
                         help="finish an interrupted session (default: start a new one)")
     parser.add_argument("--no-rerun", action="store_true",
@@ -67,7 +72,8 @@ def run(args: argparse.Namespace) -> int:
         # the protocol validated above is the one that runs (it is loaded once)
         summary = run_session(loaded if args.resume is None else args.protocol, out=args.out, seed=args.seed, participant_ids=ids,
                               responder=responder, responder_name=args.participant,
-                              resume=args.resume, rerun=not args.no_rerun)
+                              resume=args.resume, rerun=not args.no_rerun,
+                              device_url=args.device)
     except ProtocolError as exc:
         print(str(exc), file=sys.stderr)
         return 1

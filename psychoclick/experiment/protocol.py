@@ -89,11 +89,17 @@ class ResolvedProtocol:
                      stimulus_parameter=par.parameter if par else ad.parameter if ad else None,
                      stimulus_levels=self.levels, adaptive=ad)
 
-    def device(self):
-        """The simulated device of this protocol (plate and finger)."""
-        from psychoclick.device.simulated import SimulatedDevice
+    @property
+    def device_url(self) -> str | None:
+        """The protocol's device: None for the simulation, else its URL."""
+        return self.model.device.url if self.model.device.backend == "serial" else None
 
-        return SimulatedDevice(plate=self.plate, finger=self.finger)
+    def device(self, url: str | None = None):
+        """The device this protocol runs on: ``url`` (e.g. ``psychoclick run --device``), else
+        the protocol's ``device.url``, else the simulated plate and finger."""
+        from psychoclick.device.backends import open_backend
+
+        return open_backend(url or self.device_url, plate=self.plate, finger=self.finger)
 
     def to_yaml(self, *, seed: int, plate_file: str | None = None) -> str:
         """The resolved protocol: every default filled in, every condition with every

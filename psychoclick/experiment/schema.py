@@ -162,6 +162,19 @@ class DeviceModel(_Strict):
     fidelity: Literal["averaged", "carrier"] = "averaged"
     controller: ControllerModel = ControllerModel()
     finger: FingerModel = FingerModel()  # type: ignore[valid-type]
+    #: who runs the trials: the in-process simulation, or a device over the wire protocol
+    #: (docs/wire-protocol.md) at ``url``; ``psychoclick run --device URL`` overrides both
+    backend: Literal["simulated", "serial"] = "simulated"
+    url: Annotated[str, Field(max_length=MAX_PATH_CHARS)] | None = Field(
+        None, description="the device's URL (serial:///dev/ttyACM0?baudrate=..., socket://HOST:PORT)")
+
+    @model_validator(mode="after")
+    def _url_with_serial(self):
+        if self.backend == "serial" and not self.url:
+            raise ValueError("'backend: serial' needs the device's 'url'")
+        if self.backend == "simulated" and self.url:
+            raise ValueError("'url' is for 'backend: serial'")
+        return self
 
 
 class ParticipantsModel(_Strict):

@@ -26,8 +26,8 @@ from pathlib import Path
 
 import pandas as pd
 
-from psychoclick.device.simulated import SimulatedDevice, TrialResult
-from psychoclick.errors import SessionError
+from psychoclick.device.backend import DeviceBackend, TrialResult
+from psychoclick.errors import DeviceError, SessionError
 from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
 from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
 from psychoclick.participant.model import Participant
@@ -129,6 +129,7 @@ def run_session(
     rerun: bool = True,
     progress: bool | None = None,
     on_trial: Callable[[int, int], None] | None = None,
+    device_url: str | None = None,
 ) -> SessionSummary:
     """Run (or resume) a session. ``responder`` answers each press (None: the participant
     model); it may return True/False, or "undo" to re-ask the previous trial, or raise
@@ -140,7 +141,8 @@ def run_session(
     what it thinks: the record's sha256, and the PROTOCOL, ``seed`` and participants if
     given; it then repairs what can be repaired (a torn row, unmerged or missing traces, a
     missing recording)."""
-    opts = dict(responder=responder, rerun=rerun, progress=progress, on_trial=on_trial)
+    opts = dict(responder=responder, rerun=rerun, progress=progress, on_trial=on_trial,
+                device_url=device_url)
     if resume is not None:
         session_dir = Path(resume)
         if not session_dir.is_dir():
@@ -164,7 +166,8 @@ def run_session(
                     "protocol_sha256": resolved.sha256, "seed": seed,
                     "versions": _versions(), "platform": platform.platform(),
                     "started_utc": utc_now(), "ended_utc": None, "status": "running",
-                    "responder": responder_name, "participant_ids": ids}
+                    "responder": responder_name, "participant_ids": ids,
+                    "device": device_url or resolved.device_url or "simulated"}
             write_meta(staging, meta)
             session_dir = publish_session_dir(staging, final)
         except BaseException:
@@ -206,13 +209,16 @@ def _check_resume(session_dir: Path, protocol_path, seed, participant_ids
 
 
 def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder, rerun,
-         progress, on_trial) -> SessionSummary:
+         progress, on_trial, device_url) -> SessionSummary:
     from psychoclick.progress import progress_bar
 
     study = resolved.study(seed=meta["seed"])
     ids = check_participants(meta.get("participant_ids"), study.participant_ids)
     meta["participant_ids"] = ids
-    device = resolved.device()
+    # a resume may name the device anew (a port can change), else it runs on the session's
+    url = device_url or (None if meta.get("device", "simulated") == "simulated" else meta["device"])
+    device = resolved.device(url)
+    meta["device"] = url or "simulated"
     device.reset(seed=meta["seed"])
     people = participants(study, ids)
     plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
@@ -226,6 +232,10 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         raise SessionError(f"{session_dir}: cannot resume: {'; '.join(check.problems)}")
     _drop_unrecorded_parts(session_dir, done)
     if check.missing_traces:
+        if not getattr(device, "reproducible", False):
+            raise SessionError(f"{session_dir}: {len(check.missing_traces)} recorded trial(s) have "
+                               f"no traces, and {meta['device']} cannot recompute them (a real "
+                               f"press): {list(check.missing_traces[:10])}")
         recompute_traces(session_dir, check.missing_traces, _redo(study, device, people, session_dir))
     todo = [(p, d) for p, d in plan if (p.id, d.planned.trial_index) not in done]
     writer = TrialWriter(session_dir / TRIALS_FILE, columns)
@@ -246,13 +256,24 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         trials = finalize(session_dir, meta, rerun=rerun)
         table = summary_stats(success_table(_typed(trials)))
     except KeyboardInterrupt:
-        meta["status"] = "aborted"
-        meta["ended_utc"] = utc_now()
-        write_meta(session_dir, meta)
+        _abort(session_dir, meta)
+    except DeviceError as exc:
+        # the trial in flight is not recorded (its row is written after its traces, both
+        # after the trial ended); every finished trial is kept, and --resume re-runs it
+        _abort(session_dir, meta)
+        raise DeviceError(f"{exc}; session aborted with every finished trial kept. Resume "
+                          f"with: psychoclick run --resume {session_dir}") from None
     finally:
         writer.close()
+        device.close()
     return SessionSummary(path=session_dir, status=meta["status"],
                           n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table)
+
+
+def _abort(session_dir: Path, meta: dict) -> None:
+    meta["status"] = "aborted"
+    meta["ended_utc"] = utc_now()
+    write_meta(session_dir, meta)
 
 
 def _drop_unrecorded_parts(session_dir: Path, done: set[tuple[str, int]]) -> None:
@@ -304,7 +325,7 @@ class _Run:
     """What every trial of a running session is recorded with."""
 
     study: Study
-    device: SimulatedDevice
+    device: DeviceBackend
     writer: TrialWriter
     session_dir: Path
 
@@ -319,8 +340,13 @@ class _Run:
                                     self.session_dir.name, wall_time_utc=utc_now(), **extra))
 
     def model(self, todo, advance, on_trial) -> None:
-        for start in range(0, len(todo), CHUNK):
-            chunk = todo[start:start + CHUNK]
+        from psychoclick.device.simulated import SimulatedDevice
+
+        # the simulation computes trials in batches (speed); any other device runs and
+        # records one trial at a time, so a failure loses at most the trial in flight
+        size = CHUNK if isinstance(self.device, SimulatedDevice) else 1
+        for start in range(0, len(todo), size):
+            chunk = todo[start:start + size]
             results = self.device.run_batch([d.spec for _, d in chunk], [d.press for _, d in chunk],
                                             [d.device_seed for _, d in chunk])
             for k, ((person, draw), result) in enumerate(zip(chunk, results, strict=True)):

@@ -227,3 +227,13 @@ def test_an_adaptive_procedure_is_parsed_once_and_its_error_has_file_line(tmp_pa
         "least 1 (got n_up=0)" in errors[0]
     good = load_protocol(ROOT / "protocols" / "ub_staircase.yaml")
     assert set(good.adaptive.procedures) == set(good.model.design.adaptive.procedures)
+
+
+def test_the_device_backend_is_a_protocol_field_checked_by_validate(tmp_path):
+    text = PAPER.read_text().replace("  fidelity: averaged\n", "  fidelity: averaged\n  backend: serial\n")
+    resolved, errors, _ = validate_file(_write(tmp_path, text))
+    assert resolved is None and any("'backend: serial' needs the device's 'url'" in e for e in errors)
+    ok = text.replace("  backend: serial\n", "  backend: serial\n  url: socket://127.0.0.1:40123\n")
+    resolved, errors, _ = validate_file(_write(tmp_path, ok, "ok.yaml"))
+    assert errors == [] and resolved.device_url == "socket://127.0.0.1:40123"
+    assert load_protocol(PAPER).device_url is None

@@ -1,0 +1,102 @@
+"""A session runs through the wire protocol exactly as in process (issue 14): the same
+trials.csv (but wall_*, session) and traces equal to float32 rounding, over TCP and a pty;
+a device that dies aborts the session with every finished trial kept, and --resume after
+the device is back gives the files of an uninterrupted run."""
+
+import json
+import subprocess
+import sys
+
+import numpy as np
+import pandas as pd
+import pytest
+from device.emulation import EmulatorProcess
+
+from psychoclick.errors import DeviceError
+from psychoclick.session.runner import run_session
+from psychoclick.session.verify import verify
+
+SMALL = """name: wire
+seed: 21
+participants: {count: 2}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+  C2: {bending_on: f2}
+design: {repetitions: 2, order: random, practice: [C1]}
+"""
+
+
+@pytest.fixture(scope="module")
+def protocol(tmp_path_factory):
+    f = tmp_path_factory.mktemp("p") / "wire.yaml"
+    f.write_text(SMALL)
+    return f
+
+
+@pytest.fixture(scope="module")
+def reference(protocol, tmp_path_factory):
+    return run_session(protocol, out=tmp_path_factory.mktemp("ref"), rerun=False,
+                       progress=False).path
+
+
+def _rows(session):
+    df = pd.read_csv(session / "trials.csv", keep_default_na=False)
+    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+
+
+def _same(session, reference):
+    a, b = _rows(session), _rows(reference)
+    physical = [c for c in a.columns if c not in ("p_yes", "stimulus_n") and not c.endswith("friction_drop")]
+    pd.testing.assert_frame_equal(a[physical], b[physical])
+    for c in ("p_yes", "stimulus_n", "friction_drop", "max_friction_drop"):
+        np.testing.assert_allclose(pd.to_numeric(a[c]), pd.to_numeric(b[c]), rtol=1e-5, atol=1e-7)
+    ta, tb = pd.read_parquet(session / "traces.parquet"), pd.read_parquet(reference / "traces.parquet")
+    assert list(ta.columns) == list(tb.columns) and len(ta) == len(tb)
+    for c in ta.columns:
+        if c in ("participant", "trial_index", "state", "t_s"):
+            assert (ta[c].to_numpy() == tb[c].to_numpy()).all(), c
+        else:
+            np.testing.assert_allclose(ta[c], tb[c], rtol=2e-6, atol=1e-6, err_msg=c)
+
+
+@pytest.mark.parametrize("pty", [False, True], ids=["tcp", "pty"])
+def test_the_session_through_the_emulator_equals_in_process(protocol, reference, tmp_path, pty):
+    emulator = EmulatorProcess("--speed", "max", pty=pty)
+    try:
+        r = subprocess.run([sys.executable, "-m", "psychoclick", "run", str(protocol), "--out",
+                            str(tmp_path), "--no-rerun", "--device", emulator.url],
+                           capture_output=True, text=True, timeout=300)
+    finally:
+        emulator.kill()
+    assert r.returncode == 0, r.stderr
+    (session,) = tmp_path.glob("wire-*")
+    assert json.loads((session / "session.json").read_text())["device"] == emulator.url
+    _same(session, reference)
+    assert verify(session).ok
+
+
+def test_a_dead_device_aborts_keeps_trials_and_resume_finishes(protocol, reference, tmp_path):
+    emulator = EmulatorProcess("--speed", "max")
+    seen = {"n": 0}
+
+    def kill_after_five(i, n):
+        seen["n"] += 1
+        if seen["n"] == 5:
+            emulator.kill()
+
+    with pytest.raises(DeviceError) as exc:
+        run_session(protocol, out=tmp_path, rerun=False, progress=False, on_trial=kill_after_five,
+                    device_url=emulator.url)
+    assert "session aborted" in str(exc.value) and "\n" not in str(exc.value)
+    (session,) = tmp_path.glob("wire-*")
+    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
+    kept = len(_rows(session))
+    assert kept >= 5
+    again = EmulatorProcess("--speed", "max")
+    try:
+        s = run_session(None, resume=session, rerun=False, progress=False, device_url=again.url)
+    finally:
+        again.kill()
+    assert s.status == "complete"
+    _same(session, reference)
