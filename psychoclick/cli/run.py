@@ -12,7 +12,6 @@ HELP = "run a session of a protocol (or resume an interrupted one)"
 EXAMPLES = """examples:
   psychoclick run protocols/paper.yaml --seed 3 --report
   psychoclick run --resume sessions/paper-20250101T120000Z
-  psychoclick run protocols/paper.yaml --device socket://127.0.0.1:40123
 """
 
 
