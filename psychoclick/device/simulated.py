@@ -1,8 +1,7 @@
 """The simulated device: the plate, controller, force sensor and DSP logic in-process.
 
 :class:`SimulatedDevice` implements the contract of :mod:`psychoclick.device.backend`
-(:class:`DeviceBackend`, whose result classes this module re-exports for the modules that
-import them from here). The hardware path, :mod:`psychoclick.device.serial_backend`, talks
+(:class:`DeviceBackend` and its result classes). The hardware path, :mod:`psychoclick.device.serial_backend`, talks
 to the DSP over the wire protocol of docs/wire-protocol.md; ``psychoclick emulate`` is this
 simulation behind that protocol.
 """
@@ -18,9 +17,7 @@ import numpy as np
 
 from psychoclick.device import click
 from psychoclick.device.backend import (
-    DeviceBackend,
     FeatureResult,
-    TrialEvents,
     TrialResult,
     trial_events,
     trial_result,
@@ -47,9 +44,6 @@ from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.loop import simulate
 from psychoclick.physics.plate import PlateParameters
 from psychoclick.seedtree import child_normals, seed_array
-
-__all__ = ["DeviceBackend", "FeatureArrays", "FeatureResult", "SimulatedDevice", "TrialEvents",
-           "TrialResult"]
 
 
 @dataclass(kw_only=True)
