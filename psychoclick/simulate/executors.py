@@ -316,10 +316,13 @@ class DaskExecutor(_Closing):
         try:
             if spec.kind == "dask-local":
                 # bound to the loopback interface only: nothing outside this machine can
-                # reach the scheduler or the workers; no dashboard
+                # reach the scheduler or the workers. No dashboard; the scheduler's own
+                # HTTP endpoint (health, metrics) on a free loopback port, not on 8787,
+                # which another cluster may hold
                 cluster = distributed.LocalCluster(
                     n_workers=spec.workers, threads_per_worker=1, processes=True,
-                    host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR)
+                    host="127.0.0.1", dashboard_address=None, silence_logs=logging.ERROR,
+                    scheduler_kwargs={"dashboard_address": "127.0.0.1:0"})
                 self._stack.callback(cluster.close)
                 address = cluster
             else:

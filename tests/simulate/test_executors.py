@@ -86,10 +86,22 @@ def _chunk_that_kills_its_worker_once(marker: str, k: int, n: int) -> np.ndarray
     return _chunk(k, n)
 
 
+def _listening(*pids: int) -> set[str]:
+    """The addresses the processes listen on (scheduler and nannies run in this one)."""
+    import psutil
+
+    out = set()
+    for pid in pids:
+        proc = psutil.Process(pid)
+        conns = getattr(proc, "net_connections", proc.connections)(kind="inet")
+        out |= {c.laddr.ip for c in conns if c.status == psutil.CONN_LISTEN}
+    return out
+
+
 @pytest.fixture(scope="module")
 def dask_local():
     """One dask-local:2 executor for the module: a LocalCluster of two worker processes,
-    bound to 127.0.0.1, closed at the end."""
+    every socket of it listening on 127.0.0.1 only, closed at the end."""
     import cloudpickle
 
     # the test functions travel by value: the workers cannot import this test module
@@ -99,6 +111,7 @@ def dask_local():
         assert ex.parallelism == 2
         addresses = list(ex._client.scheduler_info()["workers"])
         assert addresses and all(a.startswith("tcp://127.0.0.1:") for a in addresses)
+        assert _listening(os.getpid(), *ex._client.run(os.getpid).values()) == {"127.0.0.1"}
         yield ex
     cloudpickle.unregister_pickle_by_value(sys.modules[__name__])
 
