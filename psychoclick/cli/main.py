@@ -48,6 +48,8 @@ COMMANDS: tuple[Command, ...] = (
             help="check a session directory: rows, unique keys, one trace per row, recording, hashes"),
     Command(name="report", module="psychoclick.cli.report",
             help="statistics report of one or more sessions (Table 1, Figure 13, tests)"),
+    Command(name="export", module="psychoclick.cli.export",
+            help="export sessions as a BIDS dataset (behaviour and physio traces) or PsychoPy CSVs"),
     Command(name="replay", module="psychoclick.cli.replay",
             help="look at a session's trials in the rerun viewer"),
     Command(name="replicate", module="psychoclick.cli.replicate",

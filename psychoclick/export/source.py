@@ -1,0 +1,104 @@
+"""A session as an export reads it: its metadata, its ``trials.csv`` rows as the exact text
+written (the export changes no value: no float re-formatting, no seed through a float), and
+its traces one trial at a time.
+
+The traces are read per trial from ``traces.parquet`` (one row group per trial, as
+:func:`psychoclick.session.store.merge_traces` writes it): the row-group statistics say
+which group holds which (participant, trial_index), so a trial costs one row-group read and
+the whole file is never in memory.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import pyarrow as pa
+import pyarrow.parquet as pq
+
+from psychoclick.errors import SessionError
+from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
+from psychoclick.session.verify import verify
+
+
+@dataclass(frozen=True, kw_only=True)
+class Session:
+    """One verified session: ``rows`` are trials.csv's rows (column -> text), in file order."""
+
+    path: Path
+    meta: dict
+    header: tuple[str, ...]
+    rows: tuple[dict[str, str], ...] = field(repr=False)
+
+    @property
+    def name(self) -> str:
+        return str(self.meta["session"])
+
+    @property
+    def protocol_name(self) -> str:
+        return str(self.meta.get("protocol_name") or self.name.rsplit("-", 1)[0])
+
+    def participants(self) -> list[str]:
+        """The participant ids with rows, in the order of session.json (then of the rows)."""
+        seen = {r["participant"]: None for r in self.rows}
+        listed = [str(p) for p in self.meta.get("participant_ids") or [] if str(p) in seen]
+        return listed + [p for p in seen if p not in listed]
+
+    def rows_of(self, participant: str) -> list[dict[str, str]]:
+        return [r for r in self.rows if r["participant"] == participant]
+
+
+def load_session(path: str | Path) -> Session:
+    """The session at ``path``; a SessionError naming the first problem if it does not
+    verify (``psychoclick verify`` lists them all)."""
+    path = Path(path)
+    check = verify(path)
+    if not check.ok:
+        more = f" (and {len(check.problems) - 1} more: psychoclick verify {path})" \
+            if len(check.problems) > 1 else ""
+        raise SessionError(f"{path}: does not verify: {check.problems[0]}{more}")
+    meta = json.loads((path / SESSION_FILE).read_text(encoding="utf-8"))
+    if meta["status"] != "complete":
+        raise SessionError(f"{path}: the session is {meta['status']}, not complete "
+                           f"(finish it with: psychoclick run --resume {path})")
+    with open(path / TRIALS_FILE, newline="", encoding="utf-8") as fh:
+        reader = csv.DictReader(fh)
+        rows = tuple(reader)
+        header = tuple(reader.fieldnames or ())
+    return Session(path=path, meta=meta, header=header, rows=rows)
+
+
+class TraceReader:
+    """The traces of one session, one trial at a time (see the module docstring)."""
+
+    def __init__(self, session: Session):
+        self._file = pq.ParquetFile(session.path / TRACES_FILE)
+        self._groups: dict[tuple[str, int], list[int]] = {}
+        self._unindexed: list[int] = []
+        names = self._file.schema_arrow.names
+        ip, it = names.index("participant"), names.index("trial_index")
+        meta = self._file.metadata
+        for g in range(meta.num_row_groups):
+            sp, st = meta.row_group(g).column(ip).statistics, meta.row_group(g).column(it).statistics
+            if sp is not None and st is not None and sp.has_min_max and st.has_min_max \
+                    and sp.min == sp.max and st.min == st.max:
+                key = (sp.min.decode() if isinstance(sp.min, bytes) else sp.min, int(st.min))
+                self._groups.setdefault(key, []).append(g)
+            else:  # a group of several trials (not what merge_traces writes): filter it
+                self._unindexed.append(g)
+
+    def trial(self, participant: str, trial_index: int) -> pa.Table:
+        """Every sample of one trial, in time order."""
+        parts = [self._file.read_row_group(g) for g in self._groups.get((participant, trial_index), [])]
+        for g in self._unindexed:
+            t = self._file.read_row_group(g)
+            mask = pa.compute.and_(pa.compute.equal(t["participant"], participant),
+                                   pa.compute.equal(t["trial_index"], trial_index))
+            parts.append(t.filter(mask))
+        if not parts:
+            raise SessionError(f"{TRACES_FILE}: no trace for participant {participant} "
+                               f"trial {trial_index}")
+        table = pa.concat_tables(parts)
+        return table.take(pa.compute.sort_indices(table, [("t_s", "ascending")]))

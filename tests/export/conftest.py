@@ -1,0 +1,62 @@
+"""A small real session (2 participants, 1 repetition, a practice trial) shared by the
+export tests, and the official BIDS validator (npm ``bids-validator@1``), installed once
+into ``.cache/npm`` of the repository when npm is present."""
+
+from __future__ import annotations
+
+import shutil
+import subprocess
+from pathlib import Path
+
+import pytest
+
+from psychoclick.session.runner import run_session
+
+ROOT = Path(__file__).resolve().parents[2]
+NPM_CACHE = ROOT / ".cache" / "npm"
+VALIDATOR_PACKAGE = "bids-validator@1"
+VALIDATOR = NPM_CACHE / "node_modules" / ".bin" / "bids-validator"
+
+SMALL = """name: exp_small
+seed: 11
+participants: {ids: [P01, P_02]}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+  C2: {bending_on: f2}
+design: {repetitions: 2, practice: [C1]}
+"""
+
+
+def pytest_report_header(config):
+    if VALIDATOR.exists():
+        return f"export: BIDS validator {VALIDATOR_PACKAGE} from {NPM_CACHE}"
+    if shutil.which("npm"):
+        return (f"export: the BIDS tests install {VALIDATOR_PACKAGE} with npm into "
+                f"{NPM_CACHE} (once)")
+    return "export: npm not found, the BIDS validator test will be skipped"
+
+
+@pytest.fixture(scope="session")
+def session_dir(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("export")
+    protocol = tmp / "exp_small.yaml"
+    protocol.write_text(SMALL)
+    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False).path
+
+
+@pytest.fixture(scope="session")
+def bids_validator() -> Path:
+    """The validator's executable; installs it (saying so on the terminal) if absent."""
+    if not VALIDATOR.exists():
+        npm = shutil.which("npm")
+        if npm is None:
+            pytest.skip("npm not found: cannot install the BIDS validator (bids-validator@1)")
+        NPM_CACHE.mkdir(parents=True, exist_ok=True)
+        print(f"\nexport tests: npm install {VALIDATOR_PACKAGE} into {NPM_CACHE} ...", flush=True)
+        done = subprocess.run([npm, "install", "--prefix", str(NPM_CACHE), "--no-audit",
+                               "--no-fund", VALIDATOR_PACKAGE], capture_output=True, text=True,
+                              timeout=900)
+        if done.returncode != 0 or not VALIDATOR.exists():
+            pytest.fail(f"npm install {VALIDATOR_PACKAGE} failed:\n{done.stderr[-2000:]}")
+    return VALIDATOR
