@@ -24,13 +24,11 @@ Layout (``sub-<label>/[ses-<label>/]beh/``)::
 
 from __future__ import annotations
 
-import csv
 import json
 from collections import Counter
 from pathlib import Path
 
 import psychoclick
-from psychoclick.errors import SessionError
 from psychoclick.export.labels import alphanumeric, labels
 from psychoclick.export.physio import NA, write_physio
 from psychoclick.export.source import Session, TraceReader
@@ -178,6 +176,4 @@ def _readme(stage: Path, with_sessions: bool) -> Path:
                     f"{'; one ses- level per session' if with_sessions else ''}.\n\n"
                     "Layout" + __doc__.split("Layout", 1)[1].replace(":mod:", "")
                     .replace(":data:", "").replace("`", ""), encoding="utf-8")
-    if not path.read_text().strip():
-        raise SessionError("README: empty")
     return path
