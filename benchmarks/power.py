@@ -51,13 +51,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from psychoclick.simulate.executors import open_executor, parse_executor
     from psychoclick.simulate.pool import map_chunks
-    from psychoclick.simulate.power import (
-        PowerSettings,
-        chunk_bounds,
-        load_grid,
-        parse_grid,
-        power,
-    )
+    from psychoclick.simulate.power import PowerSettings, chunk_bounds, power
+    from psychoclick.simulate.power_grid import load_grid, parse_grid
 
     w = args.workers
     paper = load_grid(PAPER, ())

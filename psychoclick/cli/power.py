@@ -105,14 +105,8 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.outputs import check_out_dir, output_files
     from psychoclick.progress import progress_bar
     from psychoclick.simulate.executors import choose, open_executor
-    from psychoclick.simulate.power import (
-        POWER_FILES,
-        PRECISION_FILES,
-        PowerSettings,
-        load_grid,
-        parse_grid,
-        power,
-    )
+    from psychoclick.simulate.power import POWER_FILES, PRECISION_FILES, PowerSettings, power
+    from psychoclick.simulate.power_grid import load_grid, parse_grid
 
     check_out_dir(args.out)
     grid = load_grid(args.protocol, parse_grid(args.grid or []), seed=args.seed)

@@ -35,117 +35,36 @@ so the tables are bit-identical on every executor.
 
 from __future__ import annotations
 
-import gc
-import itertools
 import json
 import math
-from collections.abc import Callable, Iterator, Mapping, Sequence
-from contextlib import contextmanager
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from functools import lru_cache
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from psychoclick.errors import ParameterError, ProtocolError, require
+from psychoclick.errors import ParameterError, require
 from psychoclick.experiment.study import Study
 from psychoclick.outputs import make_out_dir, output_files
-from psychoclick.simulate.calibration import answers, build_bank
+from psychoclick.simulate.pair_tests import (
+    CONFIDENCE,
+    clopper_pearson,
+    concat,
+    is_balanced,
+    pair_tests,
+    report_pairs,
+)
 from psychoclick.simulate.pool import map_chunks, resolve
+from psychoclick.simulate.power_grid import grid_label
 from psychoclick.simulate.replicate import with_participants
 from psychoclick.simulate.summary import quantiles
 
 #: what a fixed design's analysis writes, and an adaptive design's
 POWER_FILES = ("power.csv", "power.png", "power.svg", "summary.json")
 PRECISION_FILES = ("precision.csv", "precision.png", "precision.svg", "summary.json")
-#: the confidence of the Clopper-Pearson interval of a power, and of a threshold's t interval
-CONFIDENCE = 0.95
-#: at most this many grid points (each is a study simulated R times)
-MAX_GRID_POINTS = 100
 #: replications per chunk at most: a chunk of the largest study stays a few seconds
 MAX_CHUNK = 25
-
-
-# --- the grid ---------------------------------------------------------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class GridAxis:
-    """One ``--grid FIELD=V1,V2,...``: a protocol field and the values it takes."""
-
-    field: str
-    values: tuple[object, ...]
-
-    def __post_init__(self) -> None:
-        require(bool(self.field), "'field' must be a protocol field path (got field='')")
-        require(len(self.values) >= 1, f"'values' of {self.field} must not be empty")
-        require(len(set(map(repr, self.values))) == len(self.values),
-                f"'values' of {self.field} must differ (got {list(self.values)})")
-
-
-def parse_grid(items: Sequence[str]) -> tuple[GridAxis, ...]:
-    """``["stimulus.f2_n=0.5,0.7,1.0", ...]`` -> axes (each value parsed as YAML, as
-    ``--set`` does); ProtocolError, naming the item, for anything else."""
-    import yaml
-
-    axes, seen = [], set()
-    for item in items:
-        field, sep, values = item.partition("=")
-        field = field.strip()
-        if not sep or not field or not values.strip():
-            raise ProtocolError(f"--grid {item!r}: expected FIELD.PATH=V1,V2,..., e.g. "
-                                f"stimulus.f2_n=0.5,0.7,1.0")
-        if field in seen:
-            raise ProtocolError(f"--grid {item!r}: {field} is already a grid axis")
-        seen.add(field)
-        parsed = []
-        for text in values.split(","):
-            try:
-                parsed.append(yaml.safe_load(text))
-            except yaml.YAMLError as exc:
-                raise ProtocolError(f"--grid {item!r}: {text.strip()!r} is not a YAML "
-                                    f"value") from exc
-        try:
-            axes.append(GridAxis(field=field, values=tuple(parsed)))
-        except ParameterError as exc:
-            raise ProtocolError(f"--grid {item!r}: {exc}") from exc
-    return tuple(axes)
-
-
-def grid_points(axes: Sequence[GridAxis]) -> list[dict[str, object]]:
-    """Every combination of the axes' values, the first axis slowest (``[{}]``: no grid)."""
-    return [dict(zip((a.field for a in axes), combo, strict=True))
-            for combo in itertools.product(*(a.values for a in axes))]
-
-
-def grid_label(point: Mapping[str, object]) -> str:
-    """``stimulus.f2_n=0.5 design.repetitions=5``, or ``protocol`` for no override."""
-    return " ".join(f"{k}={v}" for k, v in point.items()) or "protocol"
-
-
-def load_grid(protocol: str | Path, axes: Sequence[GridAxis], *, seed: int | None = None
-              ) -> list[tuple[dict[str, object], Study]]:
-    """(overrides, study) of every grid point, each resolved and checked before anything
-    is simulated; a protocol error names the grid point, on one line."""
-    from psychoclick.experiment.protocol import load_study
-
-    points = grid_points(axes)
-    require(len(points) <= MAX_GRID_POINTS, f"the grid must have at most {MAX_GRID_POINTS} "
-                                            f"points (got {len(points)})")
-    out = []
-    for point in points:
-        try:
-            study, _ = load_study(protocol, seed=seed, overrides=point)
-        except ProtocolError as exc:
-            where = "" if not point else f" at grid point {grid_label(point)}"
-            raise ProtocolError(f"{protocol}{where}: " + "; ".join(str(exc).splitlines()),
-                                exc.issues) from exc
-        out.append((point, study))
-    if len({s.adaptive is not None for _, s in out}) > 1:
-        raise ProtocolError(f"--grid: every grid point must be adaptive or none "
-                            f"({protocol})")
-    return out
 
 
 # --- settings ---------------------------------------------------------------------------
@@ -179,165 +98,6 @@ class PowerSettings:
     @property
     def max_participants(self) -> int:
         return self.participants[-1]
-
-
-def clopper_pearson(k: int, n: int, confidence: float = CONFIDENCE) -> tuple[float, float]:
-    """The exact (Clopper-Pearson 1934) interval of a binomial proportion k / n: it never
-    undercovers, which matters at the 0 % and 100 % a power often sits at."""
-    from scipy.stats import beta
-
-    tail = (1 - confidence) / 2
-    low = 0.0 if k == 0 else float(beta.ppf(tail, k, n - k + 1))
-    high = 1.0 if k == n else float(beta.ppf(1 - tail, k + 1, n - k))
-    return low, high
-
-
-# --- fixed designs: the report's tests on every replication -----------------------------
-
-
-@dataclass(frozen=True, kw_only=True)
-class PairTests:
-    """The report's pairwise tests on replications ``start`` .. ``start + R - 1`` of one
-    grid point, at every N, for the compared pairs: arrays (R, len(N), pairs)."""
-
-    wilcoxon_p: np.ndarray
-    wilcoxon_p_holm: np.ndarray
-    mcnemar_p: np.ndarray  # NaN when the design is not balanced
-    mcnemar_p_holm: np.ndarray
-    rank_biserial: np.ndarray
-    mean_difference_pct: np.ndarray
-
-
-def report_pairs(study: Study) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-    """(every pair the report tests, in its order; the pairs of non-catch conditions)."""
-    names = list(study.conditions)
-    family = list(itertools.combinations(names, 2))
-    catch = {c for c in names if study.conditions[c].condition.catch}
-    return family, [(a, b) for a, b in family if a not in catch and b not in catch]
-
-
-def is_balanced(study: Study) -> bool:
-    """What the report decides (:func:`analysis.inference.is_balanced`) for a session of
-    this design: every participant presented every condition equally often. Every
-    simulated participant runs the same design, so one participant's counts decide."""
-    from analysis.inference import is_balanced as report_is_balanced
-    from psychoclick.experiment.design import plan
-
-    counts: dict[str, int] = {}
-    for pt in plan(study.design, np.random.default_rng(0)):
-        if not pt.is_practice:
-            counts[pt.condition] = counts.get(pt.condition, 0) + 1
-    names = list(study.conditions)
-    rates = pd.DataFrame({"participant": "P", "condition": names,
-                          "trials": [counts.get(c, np.nan) for c in names]})
-    return report_is_balanced(rates, ["P"], names)
-
-
-@lru_cache(maxsize=1 << 16)
-def _signed_rank_p(differences: tuple[float, ...]) -> float:
-    """The report's Wilcoxon p of paired rates whose differences are ``differences``
-    (sorted: the test depends only on their multiset; a - b is passed as (a - b) - 0,
-    bit for bit the same differences)."""
-    from analysis.stats import signed_rank_test
-
-    d = np.array(differences)
-    return signed_rank_test(d, np.zeros_like(d)).p_value
-
-
-@lru_cache(maxsize=1 << 16)
-def _mcnemar_p(a_only: int, b_only: int) -> float:
-    """The report's exact McNemar p (statsmodels, ``exact=True``): a binomial test of the
-    discordant blocks, which alone it depends on."""
-    from statsmodels.stats.contingency_tables import mcnemar
-
-    return float(mcnemar(np.array([[0, a_only], [b_only, 0]]), exact=True).pvalue)
-
-
-@lru_cache(maxsize=1 << 16)
-def _holm(p_values: tuple[float, ...]) -> tuple[float, ...]:
-    from analysis.stats import holm
-
-    return tuple(holm(np.array(p_values)))
-
-
-@contextmanager
-def _frozen_heap() -> Iterator[None]:
-    """statsmodels' Holm (under :func:`analysis.stats.holm`) calls ``gc.collect()`` on every
-    call, which scans the whole heap: 0.2 s in a process that has loaded numba, scipy and
-    pandas, for a correction of three p-values. ``gc.freeze()`` sets the objects that exist
-    now aside from the collector (what they are and when they are freed is unchanged), so
-    the collection scans only what the tests create; ``gc.unfreeze()`` gives them back."""
-    gc.freeze()
-    try:
-        yield
-    finally:
-        gc.unfreeze()
-
-
-def pair_tests(study: Study, seed: int, start: int, count: int,
-               participants: tuple[int, ...], balanced: bool) -> PairTests:
-    """Replications ``start`` .. ``start + count - 1`` of ``study`` (with at least
-    max(participants) participants) and the report's tests on their first N participants,
-    for every N: one chunk of :func:`power`, a pure function of its arguments."""
-    bank = build_bank(study, count, seed, start=start)
-    _, yes = answers(bank, study.population)
-    # a success is "yes" on a stimulus trial and "no" on a catch trial, as in the report
-    correct = np.where(bank.catch[bank.cond], ~yes, yes)
-    names = list(study.conditions)
-    masks = [(bank.cond == c) & bank.analysed for c in range(len(names))]
-    successes = np.stack([(correct & m).sum(-1) for m in masks], axis=-1)
-    trials = np.stack([m.sum(-1) for m in masks], axis=-1)
-    with np.errstate(invalid="ignore", divide="ignore"):
-        rates = successes / trials  # the report's successes / trials, bit for bit
-    family, compared = report_pairs(study)
-    col = {c: j for j, c in enumerate(names)}
-    n_rep, shape = count, (count, len(participants), len(family))
-    wilcoxon, mcnemar_p = np.full(shape, np.nan), np.full(shape, np.nan)
-    if balanced:
-        # trial k of condition c for a participant is its k-th presentation (the report's
-        # "repetition"); every participant has the same count of each
-        matched = [correct[m].reshape(n_rep, bank.cond.shape[1], -1) for m in masks]
-    for q, (a, b) in enumerate(family):
-        d = rates[..., col[a]] - rates[..., col[b]]
-        for j, n in enumerate(participants):
-            for r in range(n_rep):
-                wilcoxon[r, j, q] = _signed_rank_p(tuple(np.sort(d[r, :n])))
-        if balanced:
-            sa, sb = matched[col[a]], matched[col[b]]
-            a_only = np.cumsum((sa & ~sb).sum(-1), axis=1)  # (R, P): blocks of the first N
-            b_only = np.cumsum((~sa & sb).sum(-1), axis=1)
-            for j, n in enumerate(participants):
-                for r in range(n_rep):
-                    mcnemar_p[r, j, q] = _mcnemar_p(int(a_only[r, n - 1]), int(b_only[r, n - 1]))
-
-    def holm_over_family(p: np.ndarray) -> np.ndarray:
-        out = np.full_like(p, np.nan)
-        with _frozen_heap():
-            for r, j in np.ndindex(p.shape[:2]):
-                out[r, j] = _holm(tuple(p[r, j]))
-        return out
-
-    from analysis.stats import rank_biserial
-
-    keep = [family.index(pair) for pair in compared]
-    effect = np.full((count, len(participants), len(compared)), np.nan)
-    difference = np.full_like(effect, np.nan)
-    for q, (a, b) in enumerate(compared):
-        d = rates[..., col[a]] - rates[..., col[b]]
-        for j, n in enumerate(participants):
-            effect[:, j, q] = rank_biserial(d[:, :n])
-            difference[:, j, q] = 100 * d[:, :n].mean(axis=1)
-    return PairTests(wilcoxon_p=wilcoxon[..., keep],
-                     wilcoxon_p_holm=holm_over_family(wilcoxon)[..., keep],
-                     mcnemar_p=mcnemar_p[..., keep],
-                     mcnemar_p_holm=(holm_over_family(mcnemar_p) if balanced
-                                     else mcnemar_p)[..., keep],
-                     rank_biserial=effect, mean_difference_pct=difference)
-
-
-def _concat(parts: Sequence[PairTests]) -> PairTests:
-    return PairTests(**{k: np.concatenate([getattr(p, k) for p in parts])
-                        for k in PairTests.__dataclass_fields__})
 
 
 def chunk_bounds(replicates: int, parallelism: int) -> list[tuple[int, int]]:
@@ -408,7 +168,7 @@ def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSet
     axes = list(grid[0][0])
     rows = []
     for g, ((point, _), bal, pairs) in enumerate(zip(grid, balanced, compared, strict=True)):
-        tests = _concat(parts[g * len(bounds):(g + 1) * len(bounds)])
+        tests = concat(parts[g * len(bounds):(g + 1) * len(bounds)])
         primary = MCNEMAR if bal else WILCOXON
         p_holm = tests.mcnemar_p_holm if bal else tests.wilcoxon_p_holm
         p_raw = tests.mcnemar_p if bal else tests.wilcoxon_p

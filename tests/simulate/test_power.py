@@ -14,19 +14,15 @@ import pytest
 from psychoclick.errors import ParameterError, ProtocolError
 from psychoclick.simulate.calibration import answers, build_bank, paper_study
 from psychoclick.simulate.executors import local
-from psychoclick.simulate.power import (
-    PowerSettings,
-    _concat,
+from psychoclick.simulate.pair_tests import (
     clopper_pearson,
-    grid_label,
-    grid_points,
+    concat,
     is_balanced,
-    load_grid,
     pair_tests,
-    parse_grid,
-    power,
     report_pairs,
 )
+from psychoclick.simulate.power import PowerSettings, power
+from psychoclick.simulate.power_grid import grid_label, grid_points, load_grid, parse_grid
 from psychoclick.simulate.replicate import with_participants
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -100,7 +96,7 @@ def test_the_study_with_n_participants_is_the_first_n_of_the_largest(study, test
 
 
 def test_chunks_join_to_the_whole(study, tests):
-    parts = _concat([pair_tests(study, 3, 0, 1, (3, 5), True),
+    parts = concat([pair_tests(study, 3, 0, 1, (3, 5), True),
                      pair_tests(study, 3, 1, 2, (3, 5), True)])
     for field in tests.__dataclass_fields__:
         assert np.array_equal(getattr(parts, field), getattr(tests, field), equal_nan=True)
