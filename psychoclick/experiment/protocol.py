@@ -87,7 +87,8 @@ class ResolvedProtocol:
                      participant_ids=self.participant_ids, population=self.population,
                      seed=self.model.seed if seed is None else seed,
                      stimulus_parameter=par.parameter if par else ad.parameter if ad else None,
-                     stimulus_levels=self.levels, adaptive=ad)
+                     stimulus_levels=self.levels, adaptive=ad, plate=self.plate,
+                     finger=self.finger)
 
     @property
     def device_url(self) -> str | None:

@@ -26,6 +26,8 @@ from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
 from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population
+from psychoclick.physics.finger import FingerLoad
+from psychoclick.physics.plate import PlateParameters
 
 SEED_BITS = 2**63
 
@@ -45,6 +47,15 @@ class Study:
     stimulus_levels: Mapping[str, float] = field(default_factory=dict)
     #: an adaptive design, or None
     adaptive: AdaptiveDesign | None = None
+    #: the simulated plate and finger (the protocol's device): what replications run on
+    plate: PlateParameters = field(default_factory=PlateParameters)
+    finger: FingerLoad = field(default_factory=FingerLoad)
+
+    def simulated_device(self):
+        """The simulated device of this study (the protocol's plate and finger)."""
+        from psychoclick.device.simulated import SimulatedDevice
+
+        return SimulatedDevice(plate=self.plate, finger=self.finger)
 
     def participant_index(self, pid: str) -> int:
         return self.participant_ids.index(pid)

@@ -76,7 +76,7 @@ def _bounds(proc) -> tuple[float, float]:
 
 
 def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | None) -> list[dict]:
-    device = SimulatedDevice()
+    device = study.simulated_device()  # the protocol's plate and finger
     device.reset(seed=seed)
     design = study.adaptive
     rows: list[dict] = []

@@ -108,7 +108,7 @@ def build_bank(study: Study, replicates: int, seed: int, device: SimulatedDevice
 
 def _build_chunk(study: Study, start: int, count: int, seed: int,
                  device: SimulatedDevice | None = None, progress=None) -> Bank:
-    device = device or SimulatedDevice()
+    device = device or study.simulated_device()  # the protocol's plate and finger
     device.reset(seed=seed)
     names = tuple(study.conditions)
     specs = [study.conditions[c] for c in names]

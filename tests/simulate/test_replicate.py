@@ -362,3 +362,27 @@ def test_feature_path_seed_range():
     for seed in (-1, 2**64):
         with pytest.raises(DeviceError, match="seed"):
             dev.run_features([spec], [press], [seed])
+
+
+def test_replications_run_on_the_protocols_plate(tmp_path):
+    """The replication paths simulate the protocol's device, not the paper's plate."""
+    from pathlib import Path
+
+    from psychoclick.experiment.protocol import load_protocol
+    from psychoclick.physics.plate import PlateParameters, save_plate
+    from psychoclick.simulate.calibration import build_bank
+
+    plate = PlateParameters()
+    weak = plate.__class__(bending=plate.bending.__class__(
+        resonance_hz=plate.bending.resonance_hz, bandwidth_rad_s=plate.bending.bandwidth_rad_s,
+        gain_m_s_per_v=plate.bending.gain_m_s_per_v * 0.9), longitudinal=plate.longitudinal)
+    save_plate(weak, tmp_path / "weak.yaml")
+    root = Path(__file__).resolve().parents[2]
+    text = (root / "protocols" / "paper.yaml").read_text().replace(
+        "  drive_frequency_hz: 34200\n", "  plate: weak.yaml\n  drive_frequency_hz: 34200\n")
+    (tmp_path / "p.yaml").write_text(text)
+    study = load_protocol(tmp_path / "p.yaml").study()
+    assert study.plate == weak and study.simulated_device().plate == weak
+    paper = load_protocol(root / "protocols" / "paper.yaml").study()
+    a, b = build_bank(study, 2, seed=1), build_bank(paper, 2, seed=1)
+    assert not np.array_equal(a.stim_n, b.stim_n)  # a different plate, a different stimulus
