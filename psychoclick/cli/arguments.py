@@ -95,3 +95,19 @@ def float_in(low: float, high: float, *, low_open: bool = False,
 
     parse.__name__ = name
     return parse
+
+
+def executor_help(default: str = "local:2") -> str:
+    """The help of --executor (power, replicate, calibrate)."""
+    return ("where the replications run: local:N (N processes on this machine), dask-local:N "
+            "(a Dask LocalCluster of N worker processes on 127.0.0.1) or tcp://HOST:PORT (a "
+            "running Dask scheduler whose workers have psychoclick); the results are identical "
+            f"on each (default: {default})")
+
+
+def executor(text: str):
+    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
+    only, so parsing stays light)."""
+    from psychoclick.simulate.executors import executor_argument
+
+    return executor_argument(text)

@@ -5,27 +5,21 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from psychoclick.cli.arguments import MAX_REPLICATES, MAX_WORKERS, replicates, seed, workers
+from psychoclick.cli.arguments import (
+    MAX_REPLICATES,
+    MAX_WORKERS,
+    executor,
+    executor_help,
+    replicates,
+    seed,
+    workers,
+)
 
 HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
   psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
 """
-#: --executor's help (the same in power and replicate)
-EXECUTOR_HELP = ("where the replications run: local:N (N processes on this machine), "
-                 "dask-local:N (a Dask LocalCluster of N worker processes on 127.0.0.1) or "
-                 "tcp://HOST:PORT (a running Dask scheduler whose workers have psychoclick); "
-                 "the results are identical on each (default: local:2, or local:N with "
-                 "--workers N)")
-
-
-def executor(text: str):
-    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
-    only, so parsing stays light)."""
-    from psychoclick.simulate.executors import executor_argument
-
-    return executor_argument(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -40,7 +34,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=workers, metavar="N",
                         help=f"processes simulating the replications, 1 to {MAX_WORKERS}: a "
                              f"synonym of --executor local:N (default: 2)")
-    parser.add_argument("--executor", type=executor, metavar="SPEC", help=EXECUTOR_HELP)
+    parser.add_argument("--executor", type=executor, metavar="SPEC", help=executor_help("local:2, or local:N with --workers N"))
     parser.add_argument("--check", action="store_true",
                         help="do not fit: simulate the default population and compare "
                              "(default: fit)")

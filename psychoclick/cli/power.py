@@ -7,7 +7,15 @@ from __future__ import annotations
 
 import argparse
 
-from psychoclick.cli.arguments import MAX_REPLICATES, finite_float, float_in, replicates, seed
+from psychoclick.cli.arguments import (
+    MAX_REPLICATES,
+    executor,
+    executor_help,
+    finite_float,
+    float_in,
+    replicates,
+    seed,
+)
 
 HELP = ("power of the report's tests (or a threshold's precision) against the number of "
         "participants, over a grid of protocol fields")
@@ -21,19 +29,6 @@ MIN_PARTICIPANTS, MAX_PARTICIPANTS, MAX_COUNTS = 2, 1_000, 50
 #: participant sessions simulated in all (replicates x largest N x grid points), the bound
 #: of psychoclick replicate
 MAX_SESSIONS = 1_000_000
-#: --executor's help (the same in replicate and calibrate)
-EXECUTOR_HELP = ("where the replications run: local:N (N processes on this machine), "
-                 "dask-local:N (a Dask LocalCluster of N worker processes on 127.0.0.1) or "
-                 "tcp://HOST:PORT (a running Dask scheduler whose workers have psychoclick); "
-                 "the results are identical on each (default: local:2)")
-
-
-def executor(text: str):
-    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
-    only, so parsing stays light)."""
-    from psychoclick.simulate.executors import executor_argument
-
-    return executor_argument(text)
 
 
 def fraction(text: str) -> float:
@@ -94,7 +89,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="master seed, an integer in [0, 2**63): replication r of every "
                              "grid point runs from replicate_seed(seed, r) (default: the "
                              "protocol's seed)")
-    parser.add_argument("--executor", type=executor, metavar="SPEC", help=EXECUTOR_HELP)
+    parser.add_argument("--executor", type=executor, metavar="SPEC", help=executor_help("local:2"))
     parser.add_argument("--out", required=True, metavar="DIR",
                         help="output directory (required; created if missing; must not be a "
                              "file)")

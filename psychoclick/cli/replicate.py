@@ -10,6 +10,8 @@ import argparse
 from psychoclick.cli.arguments import (
     MAX_REPLICATES,
     MAX_WORKERS,
+    executor,
+    executor_help,
     int_in,
     replicates,
     seed,
@@ -31,20 +33,6 @@ MIN_PARTICIPANTS, MAX_PARTICIPANTS = 2, 1_000
 MAX_SESSIONS = 1_000_000
 #: what an adaptive protocol's replications write
 ADAPTIVE_FILES = ("thresholds.csv", "summary.json")
-#: --executor's help (the same in power and calibrate)
-EXECUTOR_HELP = ("where the replications run: local:N (N processes on this machine), "
-                 "dask-local:N (a Dask LocalCluster of N worker processes on 127.0.0.1) or "
-                 "tcp://HOST:PORT (a running Dask scheduler whose workers have psychoclick); "
-                 "the results are identical on each (default: local:2, or local:N with "
-                 "--workers N)")
-
-
-def executor(text: str):
-    """--executor's type, parsed by :mod:`psychoclick.simulate.executors` (standard library
-    only, so parsing stays light)."""
-    from psychoclick.simulate.executors import executor_argument
-
-    return executor_argument(text)
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -64,7 +52,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--workers", type=workers, metavar="N",
                         help=f"worker processes on this machine, 1 to {MAX_WORKERS}: a synonym "
                              f"of --executor local:N (default: 2)")
-    parser.add_argument("--executor", type=executor, metavar="SPEC", help=EXECUTOR_HELP)
+    parser.add_argument("--executor", type=executor, metavar="SPEC", help=executor_help("local:2, or local:N with --workers N"))
     parser.add_argument("--set", action="append", metavar="FIELD=VALUE",
                         help="override a protocol field, e.g. --set stimulus.f2_n=0.5 "
                              "(repeatable; default: none)")
