@@ -12,6 +12,8 @@ Layout (``sub-<label>/[ses-<label>/]beh/``)::
   Levels for booleans, the response and the conditions, Format) from
   :data:`psychoclick.session.format.TRIAL_COLUMNS`. ``seed`` is a 64-bit integer: its
   Format is ``string`` so that a reader keeps all its digits (a double holds 53 bits);
+  a person's ``response_key`` (text) and ``rt_s`` (Units ``s``) are ``n/a`` for the
+  participant model, which presses no key;
 * labels (:mod:`.labels`): a participant id that is not alphanumeric is mapped, the
   mapping is ``participants.tsv``'s ``source_id``; the task is the protocol's name
   without its ``_``/``-``; when a participant has several sessions every subject gets a

@@ -9,11 +9,15 @@ component's data (a keyboard ``key_resp``: ``.keys``, ``.corr``, ``.rt``), then 
 practice is its own loop ``practice`` (its counters are empty on the main trials' rows, and
 the other way round), as a PsychoPy experiment with a practice loop writes it.
 
-Mapping: ``key_resp.keys`` is the key a human answers with (``y`` / ``n``),
-``key_resp.corr`` 1 / 0, ``key_resp.rt`` empty (the model has no response time; a session's
-rows record none); ``date`` is the session's start in PsychoPy's ``getDateStr`` format. Every
-trials.csv column follows as written (same text, same name). The file is named like
-PsychoPy's ``<participant>_<expName>_<date>.csv``.
+Mapping: ``key_resp.keys`` is the key the person answered with (trials.csv's
+``response_key``, as typed); a row without one (the participant model's) gets the key a
+person answers that response with (``y`` / ``n``), so that a PsychoPy analysis of keys reads
+every row. ``key_resp.rt`` is ``rt_s`` in seconds, as PsychoPy's keyboard records it (empty
+for the model, which has no response time); ``key_resp.corr`` 1 / 0; ``date`` is the
+session's start in PsychoPy's ``getDateStr`` format. Every trials.csv column follows as
+written (same text, same name: the 64-bit ``seed`` keeps every digit, see
+docs/data-format.md on reading it). The file is named like PsychoPy's
+``<participant>_<expName>_<date>.csv``.
 """
 
 from __future__ import annotations
@@ -33,7 +37,8 @@ LOOPS = ("practice", "trials")
 COUNTERS = ("thisRepN", "thisTrialN", "thisN", "thisIndex")
 KEYBOARD = ("key_resp.keys", "key_resp.corr", "key_resp.rt")
 EXTRA_INFO = ("participant", "session", "date", "expName")
-#: the key for each response (psychoclick's human responder answers with y / n)
+#: the key for each response of a row that records none (psychoclick's terminal responder
+#: answers with y / n)
 KEYS = {"yes": "y", "no": "n"}
 
 
@@ -78,10 +83,11 @@ def participant_rows(session: Session, participant: str) -> list[dict[str, str]]
         in_rep[(loop, rep)] = k + 1
         n[loop] += 1
         row.update(r)
-        row.update({"key_resp.keys": KEYS.get(r["response"], r["response"]),
+        row.update({"key_resp.keys": r.get("response_key") or KEYS.get(r["response"], r["response"]),
                     "key_resp.corr": "" if r["correct"] == "" else
                     ("1" if r["correct"] == TRUE_TEXT else "0"),
-                    "key_resp.rt": "", "date": date, "expName": session.protocol_name})
+                    "key_resp.rt": r.get("rt_s", ""), "date": date,
+                    "expName": session.protocol_name})
         out.append(row)
     return out
 

@@ -71,6 +71,10 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
     _c("is_practice", "bool", "", "recorded but not analysed"),
     _c("is_catch", "bool", "", "catch trial: the correct answer is no (C0 in the paper)"),
     _c("response", "str", "", "yes / no"),
+    _c("response_key", "str", "", "the key a person answered with, as typed (y, N, ...; the "
+                                  "line if answers were piped in); empty for the participant model"),
+    _c("rt_s", "float", "s", "response time: from the end of the press (the prompt) to that key, "
+                             "monotonic clock, pauses excluded; empty for the participant model"),
     _c("correct", "bool", "", "response == (no if is_catch else yes)"),
     _c("stimulus_parameter", "str", "", "the trial parameter a design varies (e.g. u_b_m_s), else empty"),
     _c("stimulus_level", "float", "", "its value for this trial, in its unit, else empty"),
@@ -89,7 +93,8 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
     *FEATURE_COLUMNS,
     _c("stimulus_n", "float", "N", "the participant model's effective stimulus"),
     _c("p_yes", "float", "", "the participant model's P(yes) (empty for a human)"),
-    _c("seed", "int", "", "the trial's device seed (entropy of its SeedSequence)"),
+    _c("seed", "int", "", "the trial's device seed (entropy of its SeedSequence), 0 to 2^63-1: "
+                          "read it as text or int64, never as a double"),
     _c("wall_time_utc", "str", "", "wall-clock time the row was written; drop wall_* columns "
                                    "for deterministic comparisons"),
 )

@@ -19,8 +19,10 @@ def _num(x):
 
 def trial_row(study: Study, participant: Participant, draw: TrialDraw, result, response: bool,
               p: float | None, session: str, *, level: float | None = None, procedure: str = "",
-              wall_time_utc: str = "") -> dict:
-    """One row of trials.csv (docs/data-format.md)."""
+              wall_time_utc: str = "", response_key: str = "", rt_s: float | None = None) -> dict:
+    """One row of trials.csv (docs/data-format.md). ``response_key`` and ``rt_s`` (seconds)
+    are what a person answered with (:class:`psychoclick.session.responders.Response`);
+    the participant model has neither, and its rows leave them empty."""
     spec, ev, f = draw.spec, result.events, result.features
     catch = spec.condition.catch
     row = {
@@ -32,6 +34,8 @@ def trial_row(study: Study, participant: Participant, draw: TrialDraw, result, r
         "is_practice": draw.planned.is_practice,
         "is_catch": catch,
         "response": "yes" if response else "no",
+        "response_key": response_key,
+        "rt_s": _num(rt_s),
         "correct": (not response) if catch else response,
         "stimulus_parameter": study.stimulus_parameter or "",
         "stimulus_level": _num(level if level is not None

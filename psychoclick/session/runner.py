@@ -41,6 +41,7 @@ from psychoclick.session.format import (
 )
 from psychoclick.session.lifecycle import finalize, recompute_traces, write_meta
 from psychoclick.session.lock import SessionLock
+from psychoclick.session.responders import Response, as_response
 from psychoclick.session.rows import success_table, summary_stats, trial_row
 from psychoclick.session.store import (
     TrialWriter,
@@ -61,7 +62,7 @@ from psychoclick.session.verify import read_meta, sha256_file, verify
 #: by one, each flushed as it is answered)
 CHUNK = 16
 
-Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], "bool | str"]
+Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], Response | bool | str]
 
 
 def _versions() -> dict[str, str]:
@@ -244,7 +245,10 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
     try:
         total = len(plan) if plan else len(people)
         label = f"{study.name}: {'trials' if plan else 'participants (adaptive)'}"
-        with progress_bar(label, total=total, enabled=progress) as advance:
+        # no live bar while a person answers: its redraw overwrites the prompt (issue 18);
+        # the responder prints its progress between trials (psychoclick.session.responders)
+        with progress_bar(label, total=total,
+                          enabled=progress if responder is None else False) as advance:
             advance(len(plan) - len(todo))
             if study.adaptive:
                 run.adaptive(people, responder, advance, on_trial)
@@ -372,7 +376,9 @@ class _Run:
                 i -= 1
                 advance(-1)
                 continue
-            self.record(person, draw, result, bool(reply), None)
+            answered = as_response(reply)
+            self.record(person, draw, result, answered.answer, None, response_key=answered.key,
+                        rt_s=answered.rt_s)
             history.append((person, draw))
             advance(1)
             i += 1
@@ -403,6 +409,7 @@ class _Run:
                 result = self.device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
                 if responder is None:
                     yes, p = answer(person, draw, result)
+                    answered = Response(answer=yes)
                 else:
                     reply = responder(person, draw, result, len(done), 0)
                     if reply == "undo":
@@ -413,8 +420,10 @@ class _Run:
                         gen = adaptive_trials(study.adaptive, study, person, done)
                         trial, _ = next(gen)
                         continue
-                    yes, p = bool(reply), None
-                self.record(person, draw, result, yes, p, level=trial.level, procedure=trial.procedure)
+                    answered = as_response(reply)
+                    yes, p = answered.answer, None
+                self.record(person, draw, result, yes, p, level=trial.level, procedure=trial.procedure,
+                            response_key=answered.key, rt_s=answered.rt_s)
                 done.append({"procedure": trial.procedure, "stimulus_level": trial.level,
                              "response": "yes" if yes else "no",
                              "trial_index": draw.planned.trial_index})

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import pytest
 
+from psychoclick.session.responders import Response
 from psychoclick.session.runner import run_session
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -43,6 +44,23 @@ def session_dir(tmp_path_factory) -> Path:
     protocol = tmp / "exp_small.yaml"
     protocol.write_text(SMALL)
     return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False).path
+
+
+def scripted_person(person, draw, result, i, n) -> Response:
+    """A person's answers, scripted: keys as typed (either case) and response times."""
+    yes = i % 3 != 2
+    return Response(answer=yes, key=("Y" if i % 2 else "y") if yes else "n", rt_s=0.25 + 0.125 * i)
+
+
+@pytest.fixture(scope="session")
+def human_session_dir(tmp_path_factory) -> Path:
+    """The same protocol answered by a (scripted) person: response_key and rt_s recorded."""
+    tmp = tmp_path_factory.mktemp("export_human")
+    protocol = tmp / "exp_small.yaml"
+    protocol.write_text(SMALL)
+    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False,
+                       participant_ids=["P01"], responder=scripted_person,
+                       responder_name="human").path
 
 
 @pytest.fixture(scope="session")

@@ -93,3 +93,26 @@ def test_two_sessions_of_the_same_participants_get_a_ses_level(session_dir, tmp_
     for s in sessions:
         assert (out / "sub-P01" / s["session_id"] / "beh").is_dir()
     _validate(bids_validator, out)
+
+
+def test_a_persons_keys_and_response_times_are_described_and_validate(human_session_dir,
+                                                                      session_dir, tmp_path,
+                                                                      bids_validator):
+    out = tmp_path / "ds"
+    assert cli.main(["export", str(human_session_dir), "--out", str(out)]) == 0
+    beh = out / "sub-P01" / "beh" / "sub-P01_task-expsmall_beh"
+    rows = _tsv(beh.with_suffix(".tsv"))
+    with open(human_session_dir / TRIALS_FILE, newline="") as fh:
+        source = list(csv.DictReader(fh))
+    assert [(r["response_key"], r["rt_s"]) for r in rows] == \
+        [(s["response_key"], s["rt_s"]) for s in source]
+    assert float(rows[1]["rt_s"]) == 0.375
+    side = json.loads(beh.with_suffix(".json").read_text())
+    assert side["rt_s"]["Units"] == "s" and side["rt_s"]["Format"] == "number"
+    assert side["response_key"]["Format"] == "string" and "Units" not in side["response_key"]
+    _validate(bids_validator, out)
+    # the participant model presses no key: n/a in the model session's export
+    model = tmp_path / "model"
+    assert cli.main(["export", str(session_dir), "--out", str(model)]) == 0
+    rows = _tsv(model / "sub-P01" / "beh" / "sub-P01_task-expsmall_beh.tsv")
+    assert {(r["response_key"], r["rt_s"]) for r in rows} == {("n/a", "n/a")}

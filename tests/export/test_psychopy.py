@@ -63,3 +63,18 @@ def test_refusals(session_dir, tmp_path, capsys):
     err = capsys.readouterr().err
     assert len(err.strip().splitlines()) == 1 and "does not verify" in err
     assert not (tmp_path / "y").exists() and not (tmp_path / "z").exists()
+
+
+def test_a_persons_keys_and_response_times(human_session_dir, tmp_path):
+    """key_resp.keys is the key as typed, key_resp.rt the response time in seconds; the
+    64-bit seeds keep every digit (the same text as trials.csv)."""
+    out = tmp_path / "pp"
+    assert cli.main(["export", str(human_session_dir), "--format", "psychopy", "--out", str(out)]) == 0
+    source = _rows(human_session_dir / TRIALS_FILE)
+    (f,) = out.iterdir()
+    rows = _rows(f)
+    assert [r["key_resp.keys"] for r in rows] == [s["response_key"] for s in source]
+    assert {r["key_resp.keys"] for r in rows} == {"y", "Y", "n"}
+    assert [float(r["key_resp.rt"]) for r in rows] == [0.25 + 0.125 * i for i in range(len(rows))]
+    assert [r["seed"] for r in rows] == [s["seed"] for s in source]
+    assert max(int(r["seed"]) for r in rows) > 2**53  # a seed a double would round
