@@ -1,0 +1,259 @@
+"""A person answers a session (issue 18): the prompt stays on the screen, the key as typed and
+the response time are recorded, an invalid key is asked again, Ctrl-C keeps the session
+resumable. On a real terminal (tmux renders the screen the person sees) and with stdin and
+stdout piped."""
+
+from __future__ import annotations
+
+import io
+import json
+import os
+import re
+import shutil
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from types import SimpleNamespace
+
+import pandas as pd
+import pytest
+
+from psychoclick.session.responders import Response, TerminalResponder, as_response
+from psychoclick.session.runner import run_session
+
+ROOT = Path(__file__).resolve().parents[2]
+
+TINY = """name: tiny
+seed: 5
+participants: {count: 1}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+design: {repetitions: 2, practice: [C1]}
+"""
+N_TRIALS = 5  # 1 practice + 2 conditions x 2 repetitions
+
+PERSON = SimpleNamespace(id="P01")
+TRIAL = SimpleNamespace(planned=SimpleNamespace(is_practice=False))
+
+
+def _clock(*times):
+    it = iter(times)
+    return lambda: next(it)
+
+
+def _ask(lines: str, clock, n=4):
+    out = io.StringIO()
+    reply = TerminalResponder(io.StringIO(lines), out, clock=clock)(PERSON, TRIAL, None, 1, n)
+    return reply, out.getvalue()
+
+
+# ------------------------------------------------------------------ the responder alone
+
+def test_the_answer_key_as_typed_and_the_response_time():
+    reply, shown = _ask("Y\n", _clock(10.0, 10.8125))
+    assert reply == Response(answer=True, key="Y", rt_s=0.8125)
+    assert "trial 2/4  participant P01 - press the plate\n" in shown
+    assert shown.endswith(TerminalResponder.PROMPT + "Y\n")  # the answer is echoed
+    reply, _ = _ask("no\n", _clock(0.0, 2.5))
+    assert reply == Response(answer=False, key="no", rt_s=2.5)
+
+
+def test_an_invalid_key_is_asked_again_in_one_line_and_blank_lines_are_ignored():
+    reply, shown = _ask("x\n\n \nn\n", _clock(0.0, 1.0))
+    assert reply == Response(answer=False, key="n", rt_s=1.0)
+    lines = shown.splitlines()
+    assert lines.count("not an answer: x - please answer y, n, u, p or q") == 1
+    assert sum(TerminalResponder.PROMPT in line for line in lines) == 2
+
+
+def test_the_time_paused_is_not_response_time():
+    # asked at 0; p at 1 (pause starts at 1.5), Enter at 61.5; y at 62
+    reply, shown = _ask("p\n\ny\n", _clock(0.0, 1.5, 61.5, 62.0))
+    assert reply.rt_s == pytest.approx(2.0) and reply.key == "y"
+    assert "paused - press Enter to continue" in shown
+
+
+def test_undo_quit_and_end_of_input():
+    assert _ask("u\n", _clock(0.0))[0] == "undo"
+    for lines in ("q\n", ""):
+        with pytest.raises(KeyboardInterrupt):
+            _ask(lines, _clock(0.0))
+
+
+def test_responses_and_what_a_responder_may_return():
+    assert as_response(True) == Response(answer=True, key="", rt_s=None)
+    r = Response(answer=False, key="n", rt_s=0.5)
+    assert as_response(r) is r
+    with pytest.raises(TypeError, match="a responder returns"):
+        as_response("maybe")
+    with pytest.raises(ValueError, match="'rt_s' must be >= 0"):
+        Response(answer=True, rt_s=float("nan"))
+
+
+def test_the_participant_model_records_no_key_and_no_response_time(tmp_path):
+    f = tmp_path / "tiny.yaml"
+    f.write_text(TINY)
+    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False)
+    df = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
+    assert len(df) == N_TRIALS
+    assert set(df.response_key) == {""} and set(df.rt_s) == {""}
+
+
+# ------------------------------------------------------------------------- piped
+
+def _env() -> dict:
+    return {**os.environ, "PYTHONPATH": f"{ROOT}{os.pathsep}{os.environ.get('PYTHONPATH', '')}"}
+
+
+def _run_args(protocol: Path, out: Path) -> list[str]:
+    return [sys.executable, "-m", "psychoclick", "run", str(protocol), "--out", str(out),
+            "--participant", "human", "--no-rerun"]
+
+
+def _rows(out: Path) -> pd.DataFrame:
+    (session,) = out.glob("tiny-*")
+    return pd.read_csv(session / "trials.csv", keep_default_na=False, dtype=str)
+
+
+def test_answers_piped_in_and_the_output_piped_out(tmp_path):
+    """No terminal at all: one line per answer, plain lines out (no escape codes)."""
+    protocol = tmp_path / "tiny.yaml"
+    protocol.write_text(TINY)
+    out = tmp_path / "out"
+    done = subprocess.run(_run_args(protocol, out), input="y\nwhat\nN\nyes\nn\ny\n",
+                          capture_output=True, text=True, timeout=300, cwd=tmp_path, env=_env())
+    assert done.returncode == 0, done.stderr
+    assert "\x1b" not in done.stdout and "\x1b" not in done.stderr
+    assert done.stdout.count(TerminalResponder.PROMPT) == N_TRIALS + 1
+    assert "not an answer: what - please answer y, n, u, p or q" in done.stdout
+    for k in range(1, N_TRIALS + 1):
+        assert f"trial {k}/{N_TRIALS}  participant P01" in done.stdout
+    df = _rows(out)
+    assert list(df.response_key) == ["y", "N", "yes", "n", "y"]
+    assert list(df.response) == ["yes", "no", "yes", "no", "yes"]
+    assert all(0 <= float(t) < 300 for t in df.rt_s)
+
+
+# ---------------------------------------------------------------- a real terminal
+
+class Screen:
+    """A program on a real terminal, 100 x 30: tmux runs it and renders what a person
+    sees. Its own server (socket in a private directory), ended when done."""
+
+    def __init__(self, argv: list[str], cwd: Path):
+        self.dir = tempfile.mkdtemp(prefix="pc-tmux-")
+        self.socket = os.path.join(self.dir, "s")
+        self.status = Path(self.dir) / "exit"
+        command = " ".join(map(_quote, argv)) + f"; echo $? > {_quote(str(self.status))}; sleep 600"
+        self._tmux("new-session", "-d", "-x", "100", "-y", "30", "-c", str(cwd), command)
+
+    def _tmux(self, *args: str) -> str:
+        return subprocess.run(["tmux", "-S", self.socket, *args], check=True, capture_output=True,
+                              text=True, env=_env(), timeout=30).stdout
+
+    def text(self) -> str:
+        return self._tmux("capture-pane", "-p")
+
+    def keys(self, *keys: str) -> None:
+        self._tmux("send-keys", *keys)
+
+    def wait(self, predicate, what: str, timeout_s: float = 240.0) -> str:
+        """The screen once ``predicate(screen)`` holds (the program needs time to start
+        and to simulate each press; on a loaded machine, many seconds)."""
+        end = time.monotonic() + timeout_s
+        while time.monotonic() < end:
+            screen = self.text()
+            if predicate(screen):
+                return screen
+            time.sleep(0.1)
+        raise AssertionError(f"timed out waiting for {what}; the screen:\n{self.text()}")
+
+    def exit_code(self, timeout_s: float = 240.0) -> int:
+        self.wait(lambda _: self.status.exists() and self.status.read_text().strip() != "",
+                  "the program to end", timeout_s)
+        return int(self.status.read_text())
+
+    def close(self) -> None:
+        subprocess.run(["tmux", "-S", self.socket, "kill-server"], capture_output=True, timeout=30)
+        shutil.rmtree(self.dir, ignore_errors=True)
+
+
+def _quote(s: str) -> str:
+    return "'" + s.replace("'", "'\\''") + "'"
+
+
+def _last_line(screen: str) -> str:
+    lines = [line for line in screen.splitlines() if line.strip()]
+    return lines[-1] if lines else ""
+
+
+def _asked(k: int):
+    """The screen asks trial k: its line is there and the prompt is the last line, waiting."""
+    def ready(screen: str) -> bool:
+        return f"trial {k}/" in screen and _last_line(screen).rstrip() == \
+            TerminalResponder.PROMPT.rstrip()
+    return ready
+
+
+@pytest.fixture
+def screen_factory():
+    if shutil.which("tmux") is None:
+        pytest.skip("tmux not found: the terminal test needs a terminal emulator")
+    screens = []
+
+    def make(argv, cwd):
+        screens.append(Screen(argv, cwd))
+        return screens[-1]
+
+    yield make
+    for s in screens:
+        s.close()
+
+
+def test_on_a_terminal_the_prompt_stays_visible_and_ctrl_c_keeps_the_session(tmp_path,
+                                                                              screen_factory):
+    protocol = tmp_path / "tiny.yaml"
+    protocol.write_text(TINY)
+    out = tmp_path / "out"
+    screen = screen_factory(_run_args(protocol, out), tmp_path)
+
+    shown = screen.wait(_asked(1), "trial 1's prompt")
+    assert "trial 1/5  participant P01 (practice) - press the plate" in shown
+    screen.keys("x")  # not an answer: one line, and the prompt again
+    shown = screen.wait(lambda s: "not an answer: x" in s and _last_line(s).startswith(
+        "felt a click?"), "the invalid key's message")
+    assert shown.count("not an answer: x - please answer y, n, u, p or q") == 1
+    screen.keys("Y")  # one key, no Enter
+    screen.wait(_asked(2), "trial 2's prompt")
+    screen.keys("n")
+    shown = screen.wait(_asked(3), "trial 3's prompt")
+    # what was answered stays on the screen, nothing drawn over it
+    assert re.search(r"felt a click\? \[y\]es \[n\]o \[u\]ndo \[p\]ause \[q\]uit: Y\n", shown)
+    assert "━" not in shown  # no progress bar on the person's terminal
+    screen.keys("C-c")
+    assert screen.exit_code() == 130
+    shown = screen.text()
+    assert "session aborted; its data are kept" in shown
+    (session,) = out.glob("tiny-*")
+    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
+    before = _rows(out)
+    assert list(before.response_key) == ["Y", "n"]
+    assert all(0 < float(t) < 240 for t in before.rt_s)
+
+    # resumed: the same person answers the rest; the recorded answers are kept as they were
+    screen.close()
+    again = screen_factory([sys.executable, "-m", "psychoclick", "run", "--resume", str(session),
+                            "--participant", "human", "--no-rerun"], tmp_path)
+    again.wait(_asked(1), "the resumed session's first prompt")
+    for k, key in enumerate("yny", start=1):
+        if k > 1:
+            again.wait(_asked(k), f"resumed trial {k}")
+        again.keys(key)
+    assert again.exit_code() == 0
+    after = _rows(out)
+    assert after.iloc[:2].equals(before)
+    assert list(after.response_key) == ["Y", "n", "y", "n", "y"]
+    assert json.loads((session / "session.json").read_text())["status"] == "complete"
