@@ -42,6 +42,9 @@ class Command:
 COMMANDS: tuple[Command, ...] = (
     Command(name="run", module="psychoclick.cli.run",
             help="run a session of a protocol (or resume an interrupted one)"),
+    Command(name="init", module="psychoclick.cli.init",
+            help="write a commented protocol to start a new study (paper, constant-stimuli or "
+                 "staircase design)"),
     Command(name="validate", module="psychoclick.cli.validate",
             help="check a protocol file (every error, with file:line)"),
     Command(name="verify", module="psychoclick.cli.verify",
@@ -74,6 +77,14 @@ COMMANDS: tuple[Command, ...] = (
 )
 
 _BY_NAME = {c.name: c for c in COMMANDS}
+
+#: the end of ``psychoclick --help``: a study from start to report, as a command module's
+#: EXAMPLES (tests/cli/test_main.py parses and runs them the same way)
+EXAMPLES = """examples:
+  psychoclick init my_study --out my_study.yaml
+  psychoclick run my_study.yaml --participant human --report
+"""
+EPILOG = "psychoclick COMMAND --help: the options and examples of one command\n\n" + EXAMPLES
 
 
 class HelpFormatter(argparse.RawDescriptionHelpFormatter):
@@ -112,8 +123,7 @@ def build_parser(chosen: str | None = None) -> argparse.ArgumentParser:
     import psychoclick
 
     parser = argparse.ArgumentParser(prog="psychoclick", description=__doc__.splitlines()[0],
-                                     epilog="psychoclick COMMAND --help: the options and "
-                                            "examples of one command")
+                                     epilog=EPILOG, formatter_class=HelpFormatter)
     parser.add_argument("--version", action="version",
                         version=f"psychoclick {psychoclick.__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")

@@ -61,6 +61,40 @@ def test_bare_help_lists_every_command_and_imports_no_command():
     assert [m for m in modules if m.startswith("psychoclick.cli.")] == ["psychoclick.cli.main"]
 
 
+def test_bare_help_ends_with_examples_of_commands_that_exist():
+    code, text, _ = _probe(["--help"])
+    assert code == 0
+    assert " ".join(text.split()).endswith(" ".join(cli.EXAMPLES.split()))
+    lines = cli.EXAMPLES.splitlines()
+    assert lines[0] == "examples:" and 1 <= len(lines) - 1 <= 2
+    for line in lines[1:]:
+        words = line.split()
+        assert words[0] == "psychoclick" and words[1] in NAMES, line
+        cli.command_parser(words[1]).parse_args(words[2:])
+
+
+#: commands whose examples take a second or two and need nothing but the repository
+CHEAP = ("validate", "init")
+
+
+def test_the_cheap_examples_run(tmp_path, monkeypatch, capsys):
+    """Every example of a cheap command, in --help (the top level's too), runs and
+    succeeds: from the repository (its protocols/) or an empty directory (init's files)."""
+    lines = cli.EXAMPLES.splitlines()[1:] + [line for name in CHEAP
+                                             for line in cli.load(name).EXAMPLES.splitlines()[1:]]
+    ran = []
+    for k, line in enumerate(lines):
+        argv = line.split()[1:]
+        if argv[0] not in CHEAP:
+            continue
+        here = ROOT if argv[0] == "validate" else tmp_path / str(k)
+        here.mkdir(exist_ok=True)
+        monkeypatch.chdir(here)
+        assert cli.main(argv) == 0, (line, capsys.readouterr().err)
+        ran.append(argv[0])
+    assert set(ran) == set(CHEAP)
+
+
 @pytest.mark.parametrize("name", NAMES)
 def test_command_help_imports_only_its_module(name):
     code, text, modules = _probe([name, "--help"])

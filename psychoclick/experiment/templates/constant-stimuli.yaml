@@ -1,0 +1,36 @@
+# A threshold by the method of constant stimuli: the click (C1) presented at fixed levels of
+# one trial parameter (here the bending set-point U_B), each level as often, in random
+# order; catch trials (C0) give the false-alarm rate. The report fits a psychometric
+# function per participant and pooled. Written by `psychoclick init`.
+# Edit what your study changes, then: psychoclick validate THIS_FILE; psychoclick run THIS_FILE
+# (add --participant human for a person at the terminal). Fields left out take their
+# defaults (the paper's); every value here is checked by `psychoclick validate`.
+
+name: NAME                   # the study's name: 1 to 32 letters, digits, '_' or '-', starting with a letter or digit (names the session directories)
+description: Method of constant stimuli over U_B (0.05 to 0.4 m/s, 6 levels) for the C1 click.   # free text: what the study is
+seed: 7                      # integer in [0, 2^63 - 1]: the same seed gives the same trial order, presses and model answers
+
+participants:
+  count: 10                  # how many, in [1, 1000], named P01, P02, ...; or give `ids: [S1, S2, ...]` instead
+  population: paper          # the simulated participants: 'paper' (calibrated on the paper's Table 1), a population file, or an inline mapping
+
+stimulus:                    # shared by every condition; the varied parameter's value comes from the levels
+  f1_n: 0.4                  # switch-on threshold f1, in (0, 100] N: the ultrasound starts when the press force reaches it
+  f2_n: 0.7                  # inversion threshold f2, in (0, 100] N, above f1 (default f1 + 0.3 N): the click's moment
+  release_n: 0.2             # release threshold, in [0, 100] N, below f1: the drive stops when the force falls below it
+  u_l_m_s: 0.3               # longitudinal-mode set-point amplitude U_L, in [0, 10] m/s, the same at every level
+  ellipse_phase_deg: 90      # phase of U_B ahead of U_L, in [-360, 360] deg: 90 puts the modes in quadrature (the elliptical motion)
+
+conditions:                  # name -> when each mode switches on (f1, f2 or never); catch: true means the correct answer is no
+  C0: {catch: true}                                                     # nothing: a catch trial
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}      # the click: U_B reverses at f2
+
+design:
+  repetitions: 10            # presentations of each level (and of C0), in [1, 1000]
+  order: fullRandom          # fullRandom (all trials shuffled), random (shuffled within each repetition block) or sequential
+  max_run: 4                 # at most this many trials of one condition in a row, in [1, 10000] (leave out: no limit)
+  practice: [C1, C0]         # the training trials before the first block: recorded, not analysed (at most 100)
+  parametric:
+    condition: C1            # the condition presented at each level
+    parameter: u_b_m_s       # the trial parameter the levels set: one of u_b_m_s, u_l_m_s, u_m_s (both set-points), f2_minus_f1_n, ellipse_phase_deg, drive_frequency_hz, f1_n, inversion_delay_s
+    levels: [0.05, 0.1, 0.15, 0.2, 0.3, 0.4]   # 2 to 100 values in the parameter's unit and range (u_b_m_s: [0, 10] m/s); each becomes condition C1@LEVEL

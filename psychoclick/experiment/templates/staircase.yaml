@@ -1,0 +1,47 @@
+# A threshold by an adaptive staircase: each trial's level of one trial parameter (here the
+# bending set-point U_B of the click C1) follows the participant's previous answers. A
+# 1-up/2-down staircase converges on the level felt 70.7 % of the time; a catch trial (C0)
+# every 5th trial gives the false-alarm rate. Written by `psychoclick init`.
+# Edit what your study changes, then: psychoclick validate THIS_FILE; psychoclick run THIS_FILE
+# (add --participant human for a person at the terminal). Fields left out take their
+# defaults (the paper's); every value here is checked by `psychoclick validate`.
+
+name: NAME                   # the study's name: 1 to 32 letters, digits, '_' or '-', starting with a letter or digit (names the session directories)
+description: Adaptive U_B threshold of the C1 click (1-up/2-down staircase).   # free text: what the study is
+seed: 3                      # integer in [0, 2^63 - 1]: the same seed gives the same presses, catch trials and model answers
+
+participants:
+  count: 10                  # how many, in [1, 1000], named P01, P02, ...; or give `ids: [S1, S2, ...]` instead
+  population: paper          # the simulated participants: 'paper' (calibrated on the paper's Table 1), a population file, or an inline mapping
+
+stimulus:                    # shared by every condition; the adapted parameter's value comes from the staircase
+  f1_n: 0.4                  # switch-on threshold f1, in (0, 100] N: the ultrasound starts when the press force reaches it
+  f2_n: 0.7                  # inversion threshold f2, in (0, 100] N, above f1 (default f1 + 0.3 N): the click's moment
+  release_n: 0.2             # release threshold, in [0, 100] N, below f1: the drive stops when the force falls below it
+  u_l_m_s: 0.3               # longitudinal-mode set-point amplitude U_L, in [0, 10] m/s, the same on every trial
+  ellipse_phase_deg: 90      # phase of U_B ahead of U_L, in [-360, 360] deg: 90 puts the modes in quadrature (the elliptical motion)
+
+conditions:                  # name -> when each mode switches on (f1, f2 or never); catch: true means the correct answer is no
+  C0: {catch: true}                                                     # nothing: a catch trial
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}      # the click: U_B reverses at f2
+
+design:
+  practice: [C1, C0]         # the training trials before the staircase: recorded, not analysed (at most 100)
+  adaptive:
+    condition: C1            # the condition whose level adapts
+    parameter: u_b_m_s       # the trial parameter adapted: one of u_b_m_s, u_l_m_s, u_m_s (both set-points), f2_minus_f1_n, ellipse_phase_deg, drive_frequency_hz, f1_n, inversion_delay_s
+    interleave: random       # with several procedures: random or sequential choice of the next one
+    catch_condition: C0      # a catch trial ...
+    catch_every: 5           # ... every this many trials, in [2, 10000] (leave both out: no catch trials)
+    procedures:              # name -> settings; add a `method: quest` procedure to run one interleaved
+      staircase:
+        method: staircase
+        start: 0.3           # first level, in the parameter's unit (u_b_m_s: m/s, in [0, 10])
+        step_sizes: [0.08, 0.04, 0.02, 0.01]   # the step, then the next one after each reversal (the last is kept)
+        step_type: lin       # lin (add/subtract the step), log or db (multiply/divide; every level > 0)
+        n_up: 1              # consecutive "no" answers before the level goes up (a stronger stimulus)
+        n_down: 2            # consecutive "yes" answers before it goes down: 1-up/2-down converges on 70.7 %
+        min_value: 0.005     # the level is kept in [min_value, max_value], the parameter's unit
+        max_value: 0.5
+        n_reversals: 10      # stop after this many reversals ...
+        max_trials: 80       # ... or this many trials at most
