@@ -257,3 +257,68 @@ def test_on_a_terminal_the_prompt_stays_visible_and_ctrl_c_keeps_the_session(tmp
     assert after.iloc[:2].equals(before)
     assert list(after.response_key) == ["Y", "n", "y", "n", "y"]
     assert json.loads((session / "session.json").read_text())["status"] == "complete"
+
+
+# ------------------------------------------------- through the runner, in this process
+
+class Scripted:
+    """A person's keys, scripted: each call answers with the next key (u: undo), rt_s from
+    its position; after ``stop_after`` answers, Ctrl-C."""
+
+    def __init__(self, keys: str, stop_after: int | None = None):
+        self.keys, self.stop_after, self.calls = list(keys), stop_after, 0
+
+    def __call__(self, person, draw, result, i, n):
+        if self.stop_after is not None and self.calls == self.stop_after:
+            raise KeyboardInterrupt
+        key = self.keys.pop(0)
+        self.calls += 1
+        if key == "u":
+            return "undo"
+        return Response(answer=key.lower() == "y", key=key, rt_s=0.5 + self.calls / 8)
+
+
+def test_an_interrupted_session_keeps_the_answers_and_the_resume_adds_to_them(tmp_path):
+    f = tmp_path / "tiny.yaml"
+    f.write_text(TINY)
+    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
+                    responder=Scripted("YnuN", stop_after=4), responder_name="human")
+    assert s.status == "aborted"
+    first = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
+    # n at trial 1 was taken back (u) and answered N: rt_s is that of the new answer
+    assert list(first.response_key) == ["Y", "N"] and list(first.rt_s) == ["0.625", "1.0"]
+    done = run_session(None, resume=s.path, rerun=False, progress=False,
+                       responder=Scripted("nyY"), responder_name="human")
+    assert done.status == "complete"
+    rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
+    assert rows.iloc[:2].drop(columns="wall_time_utc").equals(first.drop(columns="wall_time_utc"))
+    assert list(rows.response_key) == ["Y", "N", "n", "y", "Y"]
+    assert list(rows.response) == ["yes", "no", "no", "yes", "yes"]
+
+
+ADAPTIVE = """name: tinystair
+seed: 4
+participants: {count: 1}
+conditions:
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+design:
+  adaptive:
+    condition: C1
+    parameter: u_b_m_s
+    procedures:
+      s: {method: staircase, start: 0.3, step_sizes: [0.1], step_type: lin, n_up: 1,
+          n_down: 1, min_value: 0.0, max_value: 0.5, n_reversals: 10, max_trials: 4}
+"""
+
+
+def test_an_adaptive_session_records_the_keys_and_follows_them(tmp_path):
+    f = tmp_path / "a.yaml"
+    f.write_text(ADAPTIVE)
+    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
+                    responder=Scripted("yyun" + "n" * 10), responder_name="human")
+    assert s.status == "complete"
+    rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
+    assert list(rows.response_key) == ["y", "n", "n", "n"]
+    levels = [float(v) for v in rows.stimulus_level]
+    assert levels == pytest.approx([0.3, 0.2, 0.3, 0.4])  # 1-up/1-down on the answers kept
+    assert all(float(t) > 0 for t in rows.rt_s)
