@@ -72,22 +72,25 @@ def write_new(path: Path, text: str, *, force: bool) -> None:
     atomically: a reader sees the old file or the new one)."""
     if path.is_dir():
         raise ParameterError(f"--out {path}: is a directory; give a file name")
-    path.parent.mkdir(parents=True, exist_ok=True)
-    if not force:
-        try:
-            with open(path, "x", encoding="utf-8") as fh:  # "x": fails if it exists
-                fh.write(text)
-        except FileExistsError:
-            raise ParameterError(f"--out {path}: exists; give --force to overwrite it") from None
-        return
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
     try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
+        path.parent.mkdir(parents=True, exist_ok=True)
+        if not force:
+            try:
+                with open(path, "x", encoding="utf-8") as fh:  # "x": fails if it exists
+                    fh.write(text)
+            except FileExistsError:
+                raise ParameterError(f"--out {path}: exists; give --force to overwrite it") from None
+            return
+        fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=f".{path.name}.", suffix=".tmp")
+        try:
+            with os.fdopen(fd, "w", encoding="utf-8") as fh:
+                fh.write(text)
+            os.replace(tmp, path)
+        except BaseException:
+            Path(tmp).unlink(missing_ok=True)
+            raise
+    except OSError as exc:  # a parent that is a file, no permission, a full disk
+        raise ParameterError(f"--out {path}: cannot write it ({exc.strerror or exc})") from None
 
 
 def run(args: argparse.Namespace) -> int:

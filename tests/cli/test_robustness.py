@@ -194,6 +194,18 @@ CASES = [
          INVALID, "is not a directory", _write("f", "a file\n")),
     Case("replicate-out-empty", lambda tmp: ["replicate", PROTOCOL, "--replicates", "2",
                                              "--out", ""], INVALID, "empty path"),
+    # init: the name's rule, never over a file, a file name to write
+    Case("init-name-with-a-space", lambda tmp: ["init", "my study", "--out", str(tmp / "s.yaml")],
+         INVALID, "NAME (the protocol name) must be 1 to 32 letters"),
+    Case("init-name-with-a-slash", lambda tmp: ["init", "../up"], INVALID, "(got '../up')"),
+    Case("init-design-unknown", lambda tmp: ["init", "s", "--design", "quest"], USAGE,
+         "argument --design: invalid choice: 'quest'"),
+    Case("init-over-a-file", lambda tmp: ["init", "s", "--out", str(tmp / "s.yaml")], INVALID,
+         "exists; give --force to overwrite it", _write("s.yaml", "mine\n")),
+    Case("init-out-is-a-directory", lambda tmp: ["init", "s", "--out", str(tmp), "--force"],
+         INVALID, "is a directory"),
+    Case("init-out-under-a-file", lambda tmp: ["init", "s", "--out", str(tmp / "f" / "s.yaml")],
+         INVALID, "cannot write it", _write("f", "a file\n")),
     # files in --out that lead out of it, or are directories
     Case("press-trace-links-outside", command("press"), INVALID,
          "trace.csv: resolves to", _out_with_link("trace.csv")),
@@ -262,7 +274,7 @@ def test_bad_input_is_one_line_and_writes_nothing(case: Case, tmp_path: Path):
 
 def test_the_cases_cover_every_command_that_writes():
     assert {_command_name(c.argv(Path("x"))) for c in CASES} == {
-        "replicate", "press", "calibrate", "control", "identify"}
+        "replicate", "press", "calibrate", "control", "identify", "init"}
     assert len(CASES) >= 30
 
 
