@@ -17,6 +17,7 @@ import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from analysis.labels import parameter_label
 from analysis.psychometric import PsychometricFit
 
 _RC = {
@@ -110,16 +111,22 @@ class PsychometricPanel:
 
 
 def psychometric_figure(panels: Sequence[PsychometricPanel], out_dir: Path) -> FigureFiles:
-    """One panel per condition: pooled data (area ~ trials), participant fits, pooled fit."""
+    """One panel per condition: pooled data (area ~ trials), participant fits, pooled fit.
+
+    The x axis is labelled from :mod:`analysis.labels` ("U_B (m/s)"), in level units whatever
+    the fit's scale; a log-scale fit is drawn over positive levels only.
+    """
     with mpl.rc_context(_RC):
         figure = Figure(figsize=(4.8 * len(panels), 3.6), layout="constrained")
         for index, panel in enumerate(panels):
             axes = figure.add_subplot(1, len(panels), index + 1)
+            label = parameter_label(panel.parameter)
             span = panel.levels.max() - panel.levels.min()
             grid = np.linspace(
                 panel.levels.min() - 0.05 * span, panel.levels.max() + 0.05 * span, 200
             )
-            if panel.pooled is not None and panel.pooled.sigmoid == "weibull":
+            fits = [*panel.participants, *([panel.pooled] if panel.pooled is not None else [])]
+            if any(fit.scale_axis == "log" for fit in fits):
                 grid = grid[grid > 0]
             for fit in panel.participants:
                 axes.plot(grid, fit.predict(grid), color="#999999", linewidth=0.8, alpha=0.6)
@@ -127,7 +134,10 @@ def psychometric_figure(panels: Sequence[PsychometricPanel], out_dir: Path) -> F
             axes.scatter(panel.levels, panel.proportion_yes, s=sizes, color=_BOX_COLOUR, zorder=3)
             if panel.pooled is not None:
                 fit = panel.pooled
-                axes.plot(grid, fit.predict(grid), color="#c44e52", linewidth=2, label="pooled fit")
+                name = "pooled fit"
+                if fit.not_identified:
+                    name += f" ({' and '.join(fit.not_identified)} not identified)"
+                axes.plot(grid, fit.predict(grid), color="#c44e52", linewidth=2, label=name)
                 midpoint = float(fit.predict(fit.threshold)[0])
                 low, high = fit.threshold_ci
                 if np.isfinite(low) and np.isfinite(high):
@@ -143,7 +153,7 @@ def psychometric_figure(panels: Sequence[PsychometricPanel], out_dir: Path) -> F
                     )
                 axes.legend(loc="lower right", frameon=False)
             axes.set_ylim(-0.03, 1.03)
-            axes.set_xlabel(panel.parameter)
+            axes.set_xlabel(label.axis_label)
             axes.set_ylabel("P(yes)")
-            axes.set_title(f"{panel.condition}: P(yes) vs {panel.parameter}")
+            axes.set_title(f"{panel.condition}: P(yes) vs {label.symbol}")
         return _save(figure, out_dir, "psychometric")

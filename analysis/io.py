@@ -163,9 +163,17 @@ class _Protocol:
     reference: Reference | None
 
 
+# A number in a name: digits with an optional decimal part, and a sign right after the "@"
+# of a parametric level ("C1@-90"), where a minus cannot be part of the name.
+_NUMBER = re.compile(r"((?<=@)-?\d+(?:\.\d+)?|\d+(?:\.\d+)?)")
+
+
 def natural_key(text: str) -> tuple[Any, ...]:
-    """Sort key putting ``P2`` before ``P10`` and ``C2`` before ``C10``."""
-    return tuple(int(part) if part.isdigit() else part for part in re.split(r"(\d+)", text))
+    """Sort key putting ``P2`` before ``P10``, ``C2`` before ``C10`` and ``C1@0.05`` before
+    ``C1@0.1`` (numbers compare by value; split() alternates text and number)."""
+    return tuple(
+        float(part) if index % 2 else part for index, part in enumerate(_NUMBER.split(text))
+    )
 
 
 def load_sessions(paths: Sequence[Path | str]) -> Dataset:
@@ -429,13 +437,21 @@ def _check_catch_consistency(trials: pd.DataFrame, sources: Sequence[SessionSour
 
 
 def _condition_order(present: Sequence[str], protocols: Sequence[_Protocol]) -> tuple[str, ...]:
-    """Protocol order first (as the experimenter listed them), then the rest naturally sorted."""
+    """Protocol order first (as the experimenter listed them), then the rest naturally sorted.
+
+    A parametric level ``C1@0.05`` takes the place of its condition ``C1`` in the protocol's
+    order, the levels in numeric order."""
     present_set = set(present)
-    ordered: list[str] = []
+    listed: list[str] = []
     for protocol in protocols:
-        ordered += [c for c in protocol.condition_order if c in present_set and c not in ordered]
-    ordered += sorted(present_set.difference(ordered), key=natural_key)
-    return tuple(ordered)
+        listed += [c for c in protocol.condition_order if c not in listed]
+    rank = {name: index for index, name in enumerate(listed)}
+
+    def key(name: str) -> tuple[Any, ...]:
+        base = name.split("@")[0]
+        return (rank.get(name, rank.get(base, len(rank))), natural_key(name))
+
+    return tuple(sorted(present_set, key=key))
 
 
 def _first_reference(protocols: Sequence[_Protocol]) -> Reference | None:

@@ -4,6 +4,8 @@ A protocol is parametric when its trials name a ``stimulus_parameter`` and give 
 ``stimulus_level``. Each stimulus condition with such trials gets its own fits (catch trials
 have no stimulus to vary). The pooled fit treats all participants' trials as one observer: it
 describes the group, and it is flatter than the typical participant when thresholds differ.
+A parameter with a positive domain (:mod:`analysis.labels`) is fitted on a log scale, so that
+no threshold or interval leaves its domain; the Weibull is on a log scale anyway.
 """
 
 from __future__ import annotations
@@ -16,6 +18,7 @@ import pandas as pd
 
 from analysis.figures import PsychometricPanel
 from analysis.io import natural_key
+from analysis.labels import parameter_label
 from analysis.psychometric import PsychometricFit, Sigmoid, fit_psychometric
 
 POOLED = "pooled"
@@ -102,13 +105,16 @@ def fit_parametric(
 def _fit_rows(
     group: pd.DataFrame, sigmoid: Sigmoid, bootstrap: int, seed: np.random.SeedSequence
 ) -> PsychometricFit | str:
-    """The fit of per-trial rows, or the reason it cannot be fitted."""
+    """The fit of per-trial rows (all of one parameter), or the reason it cannot be fitted."""
+    parameter = str(group["stimulus_parameter"].iloc[0])
+    scale = "log" if sigmoid == "weibull" else parameter_label(parameter).scale
     try:
         return fit_psychometric(
             group["stimulus_level"].to_numpy(float),
             group["response_yes"].to_numpy(float),
             1,
             sigmoid=sigmoid,
+            scale=scale,
             bootstrap=bootstrap,
             seed=np.random.default_rng(seed),
         )
@@ -123,7 +129,9 @@ def _row(
         "participant": participant,
         "condition": condition,
         "stimulus_parameter": parameter,
+        "parameter_label": parameter_label(parameter).axis_label,
         "sigmoid": fit.sigmoid,
+        "scale": fit.scale_axis,
         "n_trials": fit.n_trials,
         "n_levels": fit.n_levels,
         "threshold": fit.threshold,
@@ -136,7 +144,11 @@ def _row(
         "guess": fit.guess,
         "lapse": fit.lapse,
         "log_likelihood": fit.log_likelihood,
+        "ci_level": fit.ci_level,
+        "interval_method": fit.interval_method,
         "n_bootstrap": fit.n_bootstrap,
         "bootstrap_converged": fit.bootstrap_converged,
         "at_bound": ";".join(fit.at_bound),
+        # A list (stats.json); analysis.psychometric.identification_note says it in words.
+        "not_identified": list(fit.not_identified),
     }

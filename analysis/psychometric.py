@@ -1,10 +1,14 @@
 """Psychometric function fits by maximum likelihood, with parametric-bootstrap intervals.
 
 Model (Wichmann & Hill 2001a): psi(x) = guess + (1 - guess - lapse) F((t(x) - a) / b), with
-F a normal, logistic or Gumbel ("weibull") cdf, t(x) = x for the first two and t(x) = ln x for
-the Weibull, so that F = 1 - exp(-(x / lambda)^k) with a = ln lambda and b = 1 / k. In a yes/no
-task ``guess`` is the false-alarm rate and is fitted by default; in n-AFC it is fixed at 1/n.
-``lapse`` is fitted within [0, 0.1] (Wichmann & Hill 2001a, section 2.2).
+F a normal, logistic or Gumbel ("weibull") cdf and t(x) the fitting scale: t(x) = x ("linear")
+or t(x) = ln x ("log"). The Weibull is always on the log scale, so that F = 1 - exp(-(x /
+lambda)^k) with a = ln lambda and b = 1 / k; a normal F on the log scale is the log-normal
+psychometric function. A parameter with a positive domain (an amplitude, a force, a duration)
+is fitted on the log scale, so that its threshold and every interval of it stay above 0; a
+level x <= 0 sits at t = -inf, where psi = guess. In a yes/no task ``guess`` is the false-alarm
+rate and is fitted by default; in n-AFC it is fixed at 1/n. ``lapse`` is fitted within [0, 0.1]
+(Wichmann & Hill 2001a, section 2.2).
 
 Reported, in stimulus-level units:
 - threshold: the level where F = 0.5, the midpoint between guess and 1 - lapse;
@@ -21,29 +25,52 @@ sets at once with that same iteration, started at the estimate: one scipy fit co
 too slow for 1000 replicates per participant within the report's time budget.
 
 Search ranges: the location a within the tested range extended by its span on both sides, the
-scale b within [1e-3, 10] x the span (a fit on a range bound is listed in ``at_bound``: for a
-step-like participant the width is then an upper bound, not an estimate). Intervals are
-percentile intervals of the parametric bootstrap; in a 200-experiment simulation (7 levels x
-40 trials, guess and lapse fitted) the 95 % intervals covered the generating threshold 93.5 %
-and width 92.5 % of the time (tests/test_analysis_psychometric.py runs a smaller version).
+scale b within [1e-3, 10] x the span (on the t axis). Intervals are percentile intervals of the
+parametric bootstrap; in a 200-experiment simulation (7 levels x 40 trials, guess and lapse
+fitted) the 95 % intervals covered the generating threshold 93.5 % and width 92.5 % of the
+time (tests/analysis/test_psychometric.py runs a smaller version).
+
+Identification. The data need not determine a and b: step-like data (every level at 0 or 100 %
+but one) fit as well with any steeper function, and data that never leave the guess rate fit
+with any threshold above the levels. The log-likelihood is then flat along that parameter and
+the optimiser stops wherever its gradient test passes, so the "estimate" (and a bootstrap of
+it) says nothing. Rule (practical identifiability, Raue et al. 2009, Bioinformatics 25:1923):
+the profile log-likelihood of a and of ln b is computed on a grid over the whole search range;
+a parameter is *not identified* when its profile-likelihood interval reaches an end of the
+range, i.e. when the profile at that end is less than chi2_1(confidence) / 2 (1.92 for 95 %)
+below the maximum. The range spans 4 decades of b and three times the tested range of a, so
+an interval that reaches its end is unbounded for any practical purpose. Not-identified a
+flags the threshold, not-identified b the width and the slope (``not_identified``). The
+interval of a not-identified summary is its profile-likelihood interval instead of the
+bootstrap's: open at the end the data do not bound (0 for a width or a log-scale threshold,
+inf otherwise), its other end interpolated between grid points. A profile point that fits
+better than the optimiser's estimate (the supremum of a step-like fit lies on the bound of b)
+becomes the estimate, so that ``at_bound`` lists the parameters whose estimate is a bound.
 """
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
-from typing import Literal
+from typing import Any, Literal
 
 import numpy as np
-from scipy import optimize, special
+from scipy import optimize, special, stats
+
+from analysis.labels import parameter_label
 
 Sigmoid = Literal["normal", "logistic", "weibull"]
 SIGMOIDS: tuple[str, ...] = ("normal", "logistic", "weibull")
+Scale = Literal["linear", "log"]
+SCALES: tuple[str, ...] = ("linear", "log")
 GUESS_BOUNDS = (0.0, 0.5)
 LAPSE_BOUNDS = (0.0, 0.1)
 WIDTH_ALPHA = 0.05  # width spans F = WIDTH_ALPHA .. 1 - WIDTH_ALPHA
 _PSI_EPS = 1e-12  # keeps log(psi) finite when psi reaches 0 or 1 at a bound
 _PARAMETERS = ("location", "log_scale", "guess", "lapse")
+# The reported summaries each profiled parameter determines (module docstring).
+_SUMMARIES_OF = {0: ("threshold",), 1: ("width", "slope")}
+PROFILE_POINTS = 31  # grid points per profiled parameter, both ends of its range included
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -51,6 +78,7 @@ class PsychometricFit:
     """A fitted psychometric function; levels in the units of the data."""
 
     sigmoid: str
+    scale_axis: str  # "linear" or "log": the axis t(x) the sigmoid is fitted on
     threshold: float
     width: float
     slope: float
@@ -66,14 +94,17 @@ class PsychometricFit:
     threshold_ci: tuple[float, float]
     width_ci: tuple[float, float]
     ci_level: float
-    n_bootstrap: int
+    # "parametric bootstrap", "profile likelihood" (when a summary is not identified) or "none"
+    interval_method: str
+    n_bootstrap: int  # bootstrap refits drawn (0 for profile-likelihood intervals)
     bootstrap_converged: float  # fraction of bootstrap refits that converged
     at_bound: tuple[str, ...]  # parameters of the estimate on a bound of their range
+    not_identified: tuple[str, ...]  # summaries the data do not determine (module docstring)
 
     def predict(self, levels: np.ndarray | Sequence[float] | float) -> np.ndarray:
         """P(yes) at ``levels``."""
         theta = np.array([[self.location, np.log(self.scale), self.guess, self.lapse]])
-        t = _axis(self.sigmoid, np.atleast_1d(np.asarray(levels, dtype=float)))
+        t = _axis(self.scale_axis, np.atleast_1d(np.asarray(levels, dtype=float)))
         return _psi_jacobian(self.sigmoid, theta, t)[0][0]
 
 
@@ -83,6 +114,7 @@ def fit_psychometric(
     n_trials: np.ndarray | Sequence[float] | float,
     *,
     sigmoid: Sigmoid = "normal",
+    scale: Scale | None = None,
     guess: float | None = None,
     lapse: float | None = None,
     bootstrap: int = 1000,
@@ -91,18 +123,29 @@ def fit_psychometric(
 ) -> PsychometricFit:
     """Fit psi to ``n_yes`` of ``n_trials`` at each of ``levels`` (arrays broadcast together).
 
+    ``scale``: the axis the sigmoid is fitted on, "linear" or "log" (None: "log" for the
+    Weibull, "linear" otherwise; use "log" for a parameter with a positive domain).
     ``guess``/``lapse``: a fixed value, or None to fit within :data:`GUESS_BOUNDS` /
     :data:`LAPSE_BOUNDS`. ``bootstrap``: number of parametric-bootstrap refits for the
-    percentile intervals of threshold and width (0: no intervals). Raises ValueError for
+    percentile intervals of threshold and width (0: no bootstrap; the profile-likelihood
+    intervals of not-identified summaries are computed all the same). Raises ValueError for
     invalid data or fewer than two distinct usable levels.
     """
     if sigmoid not in SIGMOIDS:
         raise ValueError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} (got {sigmoid!r})")
+    if scale is None:
+        scale = "log" if sigmoid == "weibull" else "linear"
+    if scale not in SCALES:
+        raise ValueError(f"'scale' must be one of {', '.join(SCALES)} (got {scale!r})")
+    if sigmoid == "weibull" and scale != "log":
+        raise ValueError(
+            f"the Weibull is defined on a log axis: 'scale' must be 'log' (got {scale!r})"
+        )
     if not 0 < confidence < 1:
         raise ValueError(f"'confidence' must be in (0, 1) (got {confidence})")
     if bootstrap < 0:
         raise ValueError(f"'bootstrap' must be >= 0 (got {bootstrap})")
-    t, y, n = _aggregate(sigmoid, levels, n_yes, n_trials)
+    t, y, n = _aggregate(scale, levels, n_yes, n_trials)
 
     finite_t = t[np.isfinite(t)]
     t_lo, t_hi = float(finite_t.min()), float(finite_t.max())
@@ -119,28 +162,72 @@ def fit_psychometric(
     free = lo < hi
 
     theta_hat = _maximum_likelihood(sigmoid, t, y, n, lo, hi, free)
+    profiles = {index: _profile(sigmoid, t, y, n, lo, hi, theta_hat, index) for index in (0, 1)}
+    theta_hat = _best_of_profiles(sigmoid, t, y, n, lo, hi, free, theta_hat, profiles)
     psi_hat = _psi_jacobian(sigmoid, theta_hat[None, :], t)[0][0]
     log_likelihood = -float(_nll(psi_hat[None, :], y[None, :], n)[0])
-    threshold, width, slope = _summaries(sigmoid, theta_hat[None, :])
+    threshold, width, slope = _summaries(sigmoid, scale, theta_hat[None, :])
+
+    # Identification (module docstring): is the profile still within `cut` at a range end?
+    cut = float(stats.chi2.ppf(confidence, 1)) / 2
+    open_ends = {
+        index: tuple(bool(v) for v in log_likelihood - profile_ll[[0, -1]] < cut)
+        for index, (_, _, profile_ll) in profiles.items()
+    }
+    not_identified = tuple(
+        name for index in (0, 1) if any(open_ends[index]) for name in _SUMMARIES_OF[index]
+    )
 
     threshold_ci = width_ci = (np.nan, np.nan)
     converged_fraction = np.nan
-    if bootstrap:
+    interval_method = "none"
+    if not_identified:
+        # The bootstrap simulates from the estimate: from a step function every simulated data
+        # set is step-like too, and its intervals only repeat where the optimiser stops. Both
+        # intervals are then the profile-likelihood ones, open where the data set no bound.
+        intervals = []
+        for index in (0, 1):
+            ends = _profile_interval(
+                sigmoid,
+                scale,
+                (t, y, n, lo, hi),
+                profiles[index],
+                log_likelihood,
+                cut,
+                theta_hat,
+                index,
+            )
+            open_low, open_high = open_ends[index]
+            # The domain's ends: a threshold's is -inf, or 0 on the log scale; a width's is 0.
+            low_end = float(_from_axis(scale, np.array(-np.inf))) if index == 0 else 0.0
+            # A smaller b is a narrower function: the low end of b is the low end of the width.
+            summary = 0 if index == 0 else 1
+            intervals.append(
+                (
+                    low_end if open_low else ends[0][summary],
+                    np.inf if open_high else ends[1][summary],
+                )
+            )
+        threshold_ci, width_ci = intervals
+        interval_method, bootstrap = "profile likelihood", 0
+    elif bootstrap:
         rng = seed if isinstance(seed, np.random.Generator) else np.random.default_rng(seed)
         y_star = rng.binomial(n.astype(np.int64), psi_hat, size=(bootstrap, n.size)).astype(float)
         start = np.repeat(theta_hat[None, :], bootstrap, axis=0)
         theta_star, converged = _fit_batch(sigmoid, start, y_star, n, t, lo, hi, free)
-        b_threshold, b_width, _ = _summaries(sigmoid, theta_star)
+        b_threshold, b_width, _ = _summaries(sigmoid, scale, theta_star)
         tail = 50 * (1 - confidence)
         threshold_ci = tuple(float(v) for v in np.percentile(b_threshold, [tail, 100 - tail]))
         width_ci = tuple(float(v) for v in np.percentile(b_width, [tail, 100 - tail]))
         converged_fraction = float(converged.mean())
+        interval_method = "parametric bootstrap"
 
     tolerance = 1e-6 * np.maximum(1.0, np.abs(hi - lo))
     on_bound = free & ((theta_hat - lo < tolerance) | (hi - theta_hat < tolerance))
     at_bound = tuple(name for name, flag in zip(_PARAMETERS, on_bound, strict=True) if flag)
     return PsychometricFit(
         sigmoid=sigmoid,
+        scale_axis=scale,
         threshold=float(threshold[0]),
         width=float(width[0]),
         slope=float(slope[0]),
@@ -156,14 +243,16 @@ def fit_psychometric(
         threshold_ci=threshold_ci,
         width_ci=width_ci,
         ci_level=confidence,
+        interval_method=interval_method,
         n_bootstrap=bootstrap,
         bootstrap_converged=converged_fraction,
         at_bound=at_bound,
+        not_identified=not_identified,
     )
 
 
 def _aggregate(
-    sigmoid: str, levels: object, n_yes: object, n_trials: object
+    scale: str, levels: object, n_yes: object, n_trials: object
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Validate and pool rows by level: (t(level), n_yes, n_trials) per distinct level."""
     x, y, n = (np.asarray(v, dtype=float) for v in np.broadcast_arrays(levels, n_yes, n_trials))
@@ -180,28 +269,24 @@ def _aggregate(
     unique, inverse = np.unique(x[keep], return_inverse=True)
     y_levels = np.bincount(inverse, weights=y[keep], minlength=unique.size)
     n_levels = np.bincount(inverse, weights=n[keep], minlength=unique.size)
-    t = _axis(sigmoid, unique)
+    t = _axis(scale, unique)
     usable = np.unique(t[np.isfinite(t)])
     if usable.size < 2:
-        what = (
-            "positive levels (the Weibull is defined on x > 0)"
-            if sigmoid == "weibull"
-            else "levels"
-        )
+        what = "positive levels (a log scale is defined on x > 0)" if scale == "log" else "levels"
         raise ValueError(f"need at least 2 distinct {what} with trials (got {usable.size})")
     return t, y_levels, n_levels
 
 
-def _axis(sigmoid: str, levels: np.ndarray) -> np.ndarray:
-    """t(x): the axis the sigmoid is linear on; -inf for x <= 0 on the Weibull's log axis."""
-    if sigmoid != "weibull":
+def _axis(scale: str, levels: np.ndarray) -> np.ndarray:
+    """t(x): the axis the sigmoid is fitted on; -inf for x <= 0 on the log axis."""
+    if scale != "log":
         return levels
     with np.errstate(divide="ignore", invalid="ignore"):
         return np.where(levels > 0, np.log(np.where(levels > 0, levels, 1.0)), -np.inf)
 
 
-def _from_axis(sigmoid: str, t: np.ndarray) -> np.ndarray:
-    return np.exp(t) if sigmoid == "weibull" else t
+def _from_axis(scale: str, t: np.ndarray) -> np.ndarray:
+    return np.exp(t) if scale == "log" else t
 
 
 def _cdf(sigmoid: str, z: np.ndarray) -> np.ndarray:
@@ -392,8 +477,11 @@ def _fit_batch(
     it lowers the negative log-likelihood; otherwise lambda grows tenfold (Levenberg-Marquardt).
     Returns the parameters and which rows converged.
     """
+    count = theta0.shape[0]
+    # Bounds are one row for all, or one row per fit (a profile fixes a different value in each).
+    lo, hi = np.broadcast_to(lo, theta0.shape), np.broadcast_to(hi, theta0.shape)
+    free = np.broadcast_to(free, theta0.shape)
     theta = np.clip(theta0.astype(float), lo, hi)
-    count = theta.shape[0]
     y = np.broadcast_to(y, (count, n.size))
     converged = np.zeros(count, dtype=bool)
     damping = np.full(count, 1e-3)
@@ -405,10 +493,11 @@ def _fit_batch(
     rows = np.arange(count)
     for _ in range(max_iterations):
         th, g = theta[rows], gradient[rows]
+        lo_r, hi_r, tolerance_r = lo[rows], hi[rows], bound_tolerance[rows]
         inactive = (
-            ~free[None, :]
-            | ((th - lo <= bound_tolerance) & (g > 0))
-            | ((hi - th <= bound_tolerance) & (g < 0))
+            ~free[rows]
+            | ((th - lo_r <= tolerance_r) & (g > 0))
+            | ((hi_r - th <= tolerance_r) & (g < 0))
         )
         projected = np.where(inactive, 0.0, g)
         diagonal = np.maximum(np.einsum("bpp->bp", information[rows]), 1e-300)
@@ -420,7 +509,7 @@ def _fit_batch(
         done = negligible.all(axis=1)
         converged[rows[done]] = True
         rows, th, projected, inactive = rows[~done], th[~done], projected[~done], inactive[~done]
-        diagonal = diagonal[~done]
+        diagonal, lo_r, hi_r = diagonal[~done], lo_r[~done], hi_r[~done]
         if rows.size == 0:
             break
         keep = ~inactive
@@ -442,7 +531,7 @@ def _fit_batch(
         ridge = np.where(keep, damping[rows, None] * np.maximum(diagonal, floor) + floor, 0.0)
         system = curvature + ridge[:, :, None] * eye
         step = -np.linalg.solve(system, projected[:, :, None])[:, :, 0]
-        candidate = np.clip(th + step, lo, hi)
+        candidate = np.clip(th + step, lo_r, hi_r)
         c_nll, c_gradient, c_information, c_hessian = _nll_gradient_hessian(
             sigmoid, candidate, y[rows], n, t
         )
@@ -468,16 +557,222 @@ def _fit_batch(
     return theta, converged
 
 
-def _summaries(sigmoid: str, theta: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _summaries(
+    sigmoid: str, scale: str, theta: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Threshold, width and slope (level units) for parameter rows theta = (a, ln b, g, l)."""
     a, b = theta[:, 0], np.exp(theta[:, 1])
     span = 1 - theta[:, 2] - theta[:, 3]
     z_mid = _ppf(sigmoid, 0.5)
-    threshold = _from_axis(sigmoid, a + b * z_mid)
-    width = _from_axis(sigmoid, a + b * _ppf(sigmoid, 1 - WIDTH_ALPHA)) - _from_axis(
-        sigmoid, a + b * _ppf(sigmoid, WIDTH_ALPHA)
+    threshold = _from_axis(scale, a + b * z_mid)
+    width = _from_axis(scale, a + b * _ppf(sigmoid, 1 - WIDTH_ALPHA)) - _from_axis(
+        scale, a + b * _ppf(sigmoid, WIDTH_ALPHA)
     )
     slope = span * _pdf(sigmoid, np.array(z_mid)) / b
-    if sigmoid == "weibull":
+    if scale == "log":
         slope = slope / threshold  # chain rule: dt/dx = 1/x on the log axis
     return threshold, width, slope
+
+
+def _profile(
+    sigmoid: str,
+    t: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    theta_hat: np.ndarray,
+    index: int,
+    values: np.ndarray | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Profile log-likelihood of parameter ``index`` (0: a, 1: ln b) at ``values`` (default:
+    :data:`PROFILE_POINTS` over its search range, both ends included).
+
+    Returns the values, the maximising parameters
+    at each value (K, 4) and the profile log-likelihood (K,). Each value is fitted from a few
+    starts at once (the other parameter of (a, ln b) from the estimate and from the tested
+    range), so that a start far from the data does not leave the profile at a poor local
+    maximum, which would make a flat direction look identified.
+    """
+    if values is None:
+        values = np.linspace(lo[index], hi[index], PROFILE_POINTS)
+    points = values.size
+    finite_t = t[np.isfinite(t)]
+    t_lo, t_hi = float(finite_t.min()), float(finite_t.max())
+    other = 1 - index
+    if index == 0:
+        # b from the estimate and at 3 % and 30 % of the tested range: where F' is 0 at every
+        # level (b far below the level spacing) the gradient in b is 0 too, and a start there
+        # would stay.
+        alternatives = [theta_hat[1], *np.log((t_hi - t_lo) * np.array([0.03, 0.3]))]
+    else:
+        alternatives = [theta_hat[0], 0.5 * (t_lo + t_hi)]
+    starts = np.tile(theta_hat, (len(alternatives), points, 1))
+    starts[:, :, index] = values
+    for k, value in enumerate(alternatives):
+        starts[k, :, other] = value
+    starts = starts.reshape(-1, theta_hat.size)
+    row_lo = np.tile(lo, (starts.shape[0], 1))
+    row_hi = np.tile(hi, (starts.shape[0], 1))
+    row_lo[:, index] = row_hi[:, index] = starts[:, index]
+    theta, _ = _fit_batch(sigmoid, starts, y[None, :], n, t, row_lo, row_hi, row_lo < row_hi)
+    psi, _ = _psi_jacobian(sigmoid, theta, t)
+    log_likelihood = -_nll(psi, y[None, :], n).reshape(len(alternatives), points)
+    best = np.argmax(log_likelihood, axis=0)
+    columns = np.arange(points)
+    path = theta.reshape(len(alternatives), points, -1)[best, columns]
+    return values, path, log_likelihood[best, columns]
+
+
+def _best_of_profiles(
+    sigmoid: str,
+    t: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    free: np.ndarray,
+    theta_hat: np.ndarray,
+    profiles: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
+) -> np.ndarray:
+    """The estimate, or a profile point that fits better or ties at an end of the range.
+
+    On a flat likelihood the optimiser stops where its gradient test passes, anywhere on the
+    flat ray. When the profile at an end of the range fits as well (within 1e-9, the
+    optimiser's own resolution), the likelihood never decreases towards that end: its
+    supremum is there (the smallest b of step-like data), and that end is the estimate. Any
+    other profile point replaces the estimate only if it is better by more than 1e-9.
+    """
+    psi, _ = _psi_jacobian(sigmoid, theta_hat[None, :], t)
+    best_ll = -float(_nll(psi, y[None, :], n)[0])
+    paths = [path for _, path, _ in profiles.values()]
+    lls = [ll for _, _, ll in profiles.values()]
+    ends = np.vstack([path[[0, -1]] for path in paths])
+    ends_ll = np.concatenate([ll[[0, -1]] for ll in lls])
+    inner = np.vstack([path[1:-1] for path in paths])
+    inner_ll = np.concatenate([ll[1:-1] for ll in lls])
+    best = theta_hat
+    if inner_ll.max() > best_ll + 1e-9:
+        best, best_ll = inner[int(np.argmax(inner_ll))], float(inner_ll.max())
+        polished, _ = _fit_batch(sigmoid, best[None, :], y[None, :], n, t, lo, hi, free)
+        psi, _ = _psi_jacobian(sigmoid, polished, t)
+        polished_ll = -float(_nll(psi, y[None, :], n)[0])
+        if polished_ll >= best_ll:
+            best, best_ll = polished[0], polished_ll
+    if ends_ll.max() >= best_ll - 1e-9:
+        best = ends[int(np.argmax(ends_ll))]
+    return best
+
+
+def _profile_interval(
+    sigmoid: str,
+    scale: str,
+    data: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+    profile: tuple[np.ndarray, np.ndarray, np.ndarray],
+    log_likelihood: float,
+    cut: float,
+    theta_hat: np.ndarray,
+    index: int,
+) -> tuple[tuple[float, float], tuple[float, float]]:
+    """(threshold, width) where the profile first drops ``cut`` below the maximum, below and
+    above the estimate (NaN on a side where it never does).
+
+    The coarse grid brackets each crossing; the bracket is profiled again on a grid of
+    :data:`PROFILE_POINTS`, and the crossing interpolated linearly between the two points of
+    that finer grid around it (within 1/900 of the search range).
+    """
+    t, y, n, lo, hi = data
+    ends: list[tuple[float, float]] = []
+    for side in (-1, 1):
+        values, path, profile_ll = profile
+        crossing = None
+        for refine in (False, True):
+            drop = log_likelihood - profile_ll
+            beyond = np.flatnonzero((np.sign(values - theta_hat[index]) == side) & (drop >= cut))
+            if beyond.size == 0:
+                break
+            outer = int(beyond.max() if side < 0 else beyond.min())
+            inner = outer - side
+            if 0 <= inner < values.size and np.sign(values[inner] - theta_hat[index]) == side:
+                inner_value = float(values[inner])
+                inner_theta, inner_drop = path[inner], max(float(drop[inner]), 0.0)
+            else:
+                inner_value, inner_theta, inner_drop = float(theta_hat[index]), theta_hat, 0.0
+            weight = (cut - inner_drop) / (float(drop[outer]) - inner_drop)
+            crossing = inner_theta + min(max(weight, 0.0), 1.0) * (path[outer] - inner_theta)
+            if not refine:
+                fine = np.sort(np.linspace(inner_value, float(values[outer]), PROFILE_POINTS))
+                values, path, profile_ll = _profile(
+                    sigmoid, t, y, n, lo, hi, theta_hat, index, fine
+                )
+        if crossing is None:
+            ends.append((np.nan, np.nan))
+            continue
+        threshold, width, _ = _summaries(sigmoid, scale, crossing[None, :])
+        ends.append((float(threshold[0]), float(width[0])))
+    return ends[0], ends[1]
+
+
+def identification_note(entry: Mapping[str, Any]) -> str | None:
+    """A plain sentence on what a fit's data leave undetermined, or None if nothing.
+
+    ``entry`` is one fit of ``stats.json``'s ``psychometric.fits`` (as
+    :func:`analysis.parametric.fit_parametric` writes it): it reads ``not_identified``, the
+    interval columns (an open end is 0 for a width or a log-scale threshold, and None or
+    +-inf otherwise), ``at_bound``, ``participant``, ``condition``, ``stimulus_parameter``
+    and ``ci_level``.
+    """
+    names = list(entry.get("not_identified") or [])
+    if not names:
+        return None
+    label = parameter_label(str(entry.get("stimulus_parameter", "")))
+    unit = f" {label.unit}" if label.unit else ""
+    who = "pooled data" if entry.get("participant") == "pooled" else entry.get("participant")
+    level = 100 * float(entry.get("ci_level") or 0.95)
+    at_bound = entry.get("at_bound") or ""
+    at_bound = set(at_bound.split(";") if isinstance(at_bound, str) else at_bound)
+
+    def end(key: str) -> float | None:
+        """A finite interval end, or None for an open one."""
+        value = entry.get(key)
+        if value is None or not np.isfinite(float(value)) or float(value) == 0.0:
+            return None
+        return float(value)
+
+    limit = f"within the {level:.0f} % profile-likelihood limit"
+    parts, bounds = [], []
+    if "width" in names or "slope" in names:
+        low, high = end("width_ci_low"), end("width_ci_high")
+        if low is None and high is not None:
+            how = f"a step fits {limit}, so the data only say the width is below {high:.3g}{unit}"
+        elif high is None and low is not None:
+            how = (
+                f"a function as flat as the fit allows fits {limit}, so the data only say the "
+                f"width is above {low:.3g}{unit}"
+            )
+        else:
+            how = f"both a step and a flat function fit {limit}"
+        parts.append(f"the slope and width are not identified: {how}")
+        if "log_scale" in at_bound:
+            bounds.append("slope and width")
+    if "threshold" in names:
+        low, high = end("threshold_ci_low"), end("threshold_ci_high")
+        if low is None and high is not None:
+            how = (
+                f"any threshold below {high:.3g}{unit} fits {limit} (the responses are near "
+                "their top rate already at the lowest levels)"
+            )
+        elif high is None and low is not None:
+            how = (
+                f"any threshold above {low:.3g}{unit} fits {limit} (the responses hardly rise "
+                "above the guess rate)"
+            )
+        else:
+            how = f"thresholds anywhere in the fit's search range fit {limit}"
+        parts.append(f"the threshold is not identified: {how}")
+        if "location" in at_bound:
+            bounds.append("threshold")
+    sentence = f"{who}, {entry.get('condition')} / {label.symbol}: {'; '.join(parts)}"
+    if bounds:
+        sentence += f"; the {' and '.join(bounds)} shown are the fit's search limits, not estimates"
+    return sentence + "."

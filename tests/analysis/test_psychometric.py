@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import optimize, special, stats
 
-from analysis.psychometric import fit_psychometric
+from analysis.psychometric import fit_psychometric, identification_note
 
 LEVELS = np.linspace(0.4, 1.6, 7)
 
@@ -189,3 +189,134 @@ def test_bootstrap_intervals_cover_the_generating_parameters(sigmoid: str) -> No
     assert stats.binom.cdf(39, replications, 0.92) < 0.01
     assert covered_threshold >= 42
     assert covered_width >= 40
+
+
+# The example of issue 17: a step between 0.1375 and 0.3125 with one level in between.
+STEP_LEVELS = np.array([0.05, 0.1375, 0.225, 0.3125, 0.4])
+STEP_YES = np.array([0, 0, 23, 40, 40])
+
+
+def _brute_profile_limits(levels, n_yes, n) -> tuple[float, float, float]:
+    """Independent 95 % profile-likelihood limits of the step example (normal, no guess or
+    lapse): threshold low, threshold high and width high, by a dense grid over b and brentq."""
+    b_grid = np.exp(np.linspace(np.log(3.5e-4), np.log(3.5), 4000))
+
+    def log_likelihood(a, b):
+        p = np.clip(special.ndtr((levels[:, None] - a) / b), 1e-300, 1 - 1e-16)
+        return (n_yes[:, None] * np.log(p) + (n - n_yes)[:, None] * np.log1p(-p)).sum(axis=0)
+
+    # The supremum, approached as b -> 0: 0 and 1 at the outer levels, 23/40 at 0.225.
+    best = 23 * np.log(23 / 40) + 17 * np.log(17 / 40)
+    cut = stats.chi2.ppf(0.95, 1) / 2
+    drop_a = lambda a: best - log_likelihood(a, b_grid).max() - cut  # noqa: E731
+    low = optimize.brentq(drop_a, 0.19, 0.222)
+    high = optimize.brentq(drop_a, 0.226, 0.25)
+
+    def drop_b(b):
+        fit = optimize.minimize_scalar(
+            lambda a: -log_likelihood(a, np.array([b]))[0],
+            bounds=(0.1, 0.35),
+            method="bounded",
+            options={"xatol": 1e-12},
+        )
+        return best + fit.fun - cut
+
+    width_high = optimize.brentq(drop_b, 0.01, 0.2) * 2 * stats.norm.ppf(0.95)
+    return low, high, width_high
+
+
+def test_step_like_example_is_flagged_with_profile_likelihood_limits() -> None:
+    fit = fit_psychometric(STEP_LEVELS, STEP_YES, 40, guess=0.0, lapse=0.0, scale="linear")
+    # The log-likelihood is flat along the slope: it says so, and the estimate is the bound.
+    assert fit.not_identified == ("width", "slope")
+    assert fit.at_bound == ("log_scale",)
+    assert fit.log_likelihood == pytest.approx(23 * np.log(23 / 40) + 17 * np.log(17 / 40))
+    assert fit.interval_method == "profile likelihood" and fit.n_bootstrap == 0
+    low, high, width_high = _brute_profile_limits(STEP_LEVELS, STEP_YES, 40)
+    assert fit.threshold_ci == pytest.approx((low, high), abs=2e-4)
+    assert fit.width_ci[0] == 0.0  # open: any steeper function fits as well
+    assert fit.width_ci[1] == pytest.approx(width_high, rel=2e-3)
+
+
+def test_step_like_example_is_flagged_on_the_log_scale_too() -> None:
+    fit = fit_psychometric(STEP_LEVELS, STEP_YES, 40, guess=0.0, lapse=0.0, scale="log")
+    assert fit.not_identified == ("width", "slope")
+    assert 0 < fit.threshold_ci[0] < 0.225 < fit.threshold_ci[1] < 0.3125
+    assert fit.width_ci[0] == 0.0 and 0 < fit.width_ci[1] < 0.3
+
+
+def test_data_at_the_guess_rate_leave_the_threshold_open_above() -> None:
+    # Never a "yes": any threshold above the levels fits; only a lower limit is known.
+    fit = fit_psychometric(LEVELS, np.zeros(LEVELS.size), 20, guess=0.0, lapse=0.0)
+    assert "threshold" in fit.not_identified
+    assert fit.threshold_ci[1] == np.inf and np.isfinite(fit.threshold_ci[0])
+    note = identification_note(
+        {
+            "participant": "P3",
+            "condition": "C1",
+            "stimulus_parameter": "u_b_m_s",
+            "not_identified": list(fit.not_identified),
+            "threshold_ci_low": fit.threshold_ci[0],
+            "threshold_ci_high": None,  # as stats.json writes inf
+            "width_ci_low": fit.width_ci[0],
+            "width_ci_high": fit.width_ci[1],
+            "at_bound": ";".join(fit.at_bound),
+            "ci_level": 0.95,
+        }
+    )
+    assert note is not None and note.startswith("P3, C1 / U_B: ")
+    assert f"any threshold above {fit.threshold_ci[0]:.3g} m/s" in note
+
+
+def _glm_probit(levels: np.ndarray, n_yes: np.ndarray, n: np.ndarray) -> np.ndarray:
+    import statsmodels.api as sm
+
+    design = sm.add_constant(levels)
+    response = np.column_stack([n_yes, n - n_yes])
+    glm = sm.GLM(response, design, family=sm.families.Binomial(sm.families.links.Probit()))
+    return glm.fit(tol=1e-12).params
+
+
+@pytest.mark.parametrize("scale", ["linear", "log"])
+def test_well_sampled_fit_is_identified_and_agrees_with_a_probit_glm(scale: str) -> None:
+    rng = np.random.default_rng(12)
+    n = np.full(LEVELS.size, 60)
+    y = rng.binomial(n, _normal_psi(LEVELS, 1.0, 0.3, 0.0, 0.0))
+    fit = fit_psychometric(LEVELS, y, n, guess=0.0, lapse=0.0, scale=scale, bootstrap=200)
+    assert fit.not_identified == () and fit.at_bound == ()
+    assert fit.interval_method == "parametric bootstrap"
+    intercept, coefficient = _glm_probit(np.log(LEVELS) if scale == "log" else LEVELS, y, n)
+    # Probit P = Phi(b0 + b1 t): threshold t = -b0 / b1, slope dP/dx = phi(0) b1 dt/dx there.
+    threshold = -intercept / coefficient
+    slope = stats.norm.pdf(0) * coefficient
+    if scale == "log":
+        threshold = np.exp(threshold)
+        slope /= threshold
+    assert fit.threshold == pytest.approx(threshold, rel=1e-5)
+    assert fit.slope == pytest.approx(slope, rel=1e-4)
+    assert identification_note({"not_identified": list(fit.not_identified)}) is None
+
+
+# P02-like: 10 trials at each of the ub_threshold protocol's levels, threshold close to the
+# lowest level, false alarms fitted. On a linear axis the intervals cross 0 m/s.
+P02_LEVELS = np.array([0.05, 0.1, 0.15, 0.2, 0.3, 0.4])
+P02_LIKE = [np.array([7, 8, 8, 10, 10, 10]), np.array([4, 8, 9, 10, 8, 10])]
+
+
+@pytest.mark.parametrize("n_yes", P02_LIKE)
+def test_no_interval_of_an_amplitude_goes_below_zero_on_the_log_scale(n_yes) -> None:
+    linear = fit_psychometric(P02_LEVELS, n_yes, 10, scale="linear", bootstrap=500, seed=0)
+    assert linear.threshold_ci[0] < 0  # the defect of issue 17: an amplitude below 0 m/s
+    fit = fit_psychometric(P02_LEVELS, n_yes, 10, scale="log", bootstrap=500, seed=0)
+    assert fit.threshold > 0 and fit.width > 0
+    assert fit.threshold_ci[0] >= 0 and fit.width_ci[0] >= 0
+    assert fit.threshold_ci[0] <= fit.threshold <= fit.threshold_ci[1]
+
+
+def test_scale_is_validated() -> None:
+    with pytest.raises(ValueError, match="'scale' must be one of linear, log"):
+        fit_psychometric(LEVELS, [1] * 7, 2, scale="logit", bootstrap=0)
+    with pytest.raises(ValueError, match="the Weibull is defined on a log axis"):
+        fit_psychometric(LEVELS, [1] * 7, 2, sigmoid="weibull", scale="linear", bootstrap=0)
+    with pytest.raises(ValueError, match="positive levels"):
+        fit_psychometric([-1.0, 0.0, 1.0], [0, 0, 1], 1, scale="log", bootstrap=0)
