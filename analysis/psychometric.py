@@ -43,9 +43,11 @@ an interval that reaches its end is unbounded for any practical purpose. Not-ide
 flags the threshold, not-identified b the width and the slope (``not_identified``). The
 interval of a not-identified summary is its profile-likelihood interval instead of the
 bootstrap's: open at the end the data do not bound (0 for a width or a log-scale threshold,
-inf otherwise), its other end interpolated between grid points. A profile point that fits
-better than the optimiser's estimate (the supremum of a step-like fit lies on the bound of b)
+inf otherwise), its other end interpolated between grid points. A range end that fits as
+well as the optimiser's estimate (the supremum of a step-like fit lies on the bound of b)
 becomes the estimate, so that ``at_bound`` lists the parameters whose estimate is a bound.
+The check costs the profile at the four range ends (benchmarks/psychometric.py); only a fit
+that is not identified pays for the whole profile.
 """
 
 from __future__ import annotations
@@ -162,8 +164,15 @@ def fit_psychometric(
     free = lo < hi
 
     theta_hat = _maximum_likelihood(sigmoid, t, y, n, lo, hi, free)
-    profiles = {index: _profile(sigmoid, t, y, n, lo, hi, theta_hat, index) for index in (0, 1)}
-    theta_hat = _best_of_profiles(sigmoid, t, y, n, lo, hi, free, theta_hat, profiles)
+    # Identification needs the profile at the range ends only; the whole profile is computed
+    # (below) only for the intervals of a fit that is not identified.
+    range_ends = {
+        index: _profile(
+            sigmoid, t, y, n, lo, hi, theta_hat, index, np.array([lo[index], hi[index]])
+        )
+        for index in (0, 1)
+    }
+    theta_hat = _best_of_range_ends(sigmoid, t, y, n, theta_hat, range_ends)
     psi_hat = _psi_jacobian(sigmoid, theta_hat[None, :], t)[0][0]
     log_likelihood = -float(_nll(psi_hat[None, :], y[None, :], n)[0])
     threshold, width, slope = _summaries(sigmoid, scale, theta_hat[None, :])
@@ -172,7 +181,7 @@ def fit_psychometric(
     cut = float(stats.chi2.ppf(confidence, 1)) / 2
     open_ends = {
         index: tuple(bool(v) for v in log_likelihood - profile_ll[[0, -1]] < cut)
-        for index, (_, _, profile_ll) in profiles.items()
+        for index, (_, _, profile_ll) in range_ends.items()
     }
     not_identified = tuple(
         name for index in (0, 1) if any(open_ends[index]) for name in _SUMMARIES_OF[index]
@@ -191,7 +200,7 @@ def fit_psychometric(
                 sigmoid,
                 scale,
                 (t, y, n, lo, hi),
-                profiles[index],
+                _profile(sigmoid, t, y, n, lo, hi, theta_hat, index),
                 log_likelihood,
                 cut,
                 theta_hat,
@@ -624,44 +633,28 @@ def _profile(
     return values, path, log_likelihood[best, columns]
 
 
-def _best_of_profiles(
+def _best_of_range_ends(
     sigmoid: str,
     t: np.ndarray,
     y: np.ndarray,
     n: np.ndarray,
-    lo: np.ndarray,
-    hi: np.ndarray,
-    free: np.ndarray,
     theta_hat: np.ndarray,
-    profiles: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
+    range_ends: dict[int, tuple[np.ndarray, np.ndarray, np.ndarray]],
 ) -> np.ndarray:
-    """The estimate, or a profile point that fits better or ties at an end of the range.
+    """The estimate, or the profile's fit at a range end if that fits as well.
 
     On a flat likelihood the optimiser stops where its gradient test passes, anywhere on the
     flat ray. When the profile at an end of the range fits as well (within 1e-9, the
     optimiser's own resolution), the likelihood never decreases towards that end: its
-    supremum is there (the smallest b of step-like data), and that end is the estimate. Any
-    other profile point replaces the estimate only if it is better by more than 1e-9.
+    supremum is there (the smallest b of step-like data), and that end is the estimate.
     """
     psi, _ = _psi_jacobian(sigmoid, theta_hat[None, :], t)
     best_ll = -float(_nll(psi, y[None, :], n)[0])
-    paths = [path for _, path, _ in profiles.values()]
-    lls = [ll for _, _, ll in profiles.values()]
-    ends = np.vstack([path[[0, -1]] for path in paths])
-    ends_ll = np.concatenate([ll[[0, -1]] for ll in lls])
-    inner = np.vstack([path[1:-1] for path in paths])
-    inner_ll = np.concatenate([ll[1:-1] for ll in lls])
-    best = theta_hat
-    if inner_ll.max() > best_ll + 1e-9:
-        best, best_ll = inner[int(np.argmax(inner_ll))], float(inner_ll.max())
-        polished, _ = _fit_batch(sigmoid, best[None, :], y[None, :], n, t, lo, hi, free)
-        psi, _ = _psi_jacobian(sigmoid, polished, t)
-        polished_ll = -float(_nll(psi, y[None, :], n)[0])
-        if polished_ll >= best_ll:
-            best, best_ll = polished[0], polished_ll
+    ends = np.vstack([path for _, path, _ in range_ends.values()])
+    ends_ll = np.concatenate([ll for _, _, ll in range_ends.values()])
     if ends_ll.max() >= best_ll - 1e-9:
-        best = ends[int(np.argmax(ends_ll))]
-    return best
+        return ends[int(np.argmax(ends_ll))]
+    return theta_hat
 
 
 def _profile_interval(
