@@ -128,8 +128,21 @@ def psychometric_figure(panels: Sequence[PsychometricPanel], out_dir: Path) -> F
             fits = [*panel.participants, *([panel.pooled] if panel.pooled is not None else [])]
             if any(fit.scale_axis == "log" for fit in fits):
                 grid = grid[grid > 0]
+            # Dashed: a participant whose data do not determine the slope or threshold, so the
+            # drawn curve is one of many that fit as well (PsychometricFit.not_identified).
+            labelled = False
             for fit in panel.participants:
-                axes.plot(grid, fit.predict(grid), color="#999999", linewidth=0.8, alpha=0.6)
+                dashed = bool(fit.not_identified)
+                axes.plot(
+                    grid,
+                    fit.predict(grid),
+                    color="#999999",
+                    linewidth=0.8,
+                    alpha=0.6,
+                    linestyle="--" if dashed else "-",
+                    label="participant fit, not identified" if dashed and not labelled else None,
+                )
+                labelled |= dashed
             sizes = 120 * panel.n_trials / panel.n_trials.max()
             axes.scatter(panel.levels, panel.proportion_yes, s=sizes, color=_BOX_COLOUR, zorder=3)
             if panel.pooled is not None:
