@@ -27,8 +27,10 @@ too slow for 1000 replicates per participant within the report's time budget.
 Search ranges: the location a within the tested range extended by its span on both sides, the
 scale b within [1e-3, 10] x the span (on the t axis). Intervals are percentile intervals of the
 parametric bootstrap; in a 200-experiment simulation (7 levels x 40 trials, guess and lapse
-fitted) the 95 % intervals covered the generating threshold 93.5 % and width 92.5 % of the
-time (tests/analysis/test_psychometric.py runs a smaller version).
+fitted, 1000 refits) the 95 % intervals covered the generating threshold 95.5 % and width
+90.0 % of the time for the normal (6 of the 200 fits were not identified and got
+profile-likelihood intervals; without that check: 95.5 % and 88.5 %), 95.0 % and 85.5 % for
+the Weibull (tests/analysis/test_psychometric.py runs a smaller version).
 
 Identification. The data need not determine a and b: step-like data (every level at 0 or 100 %
 but one) fit as well with any steeper function, and data that never leave the guess rate fit

@@ -164,9 +164,10 @@ def test_bootstrap_intervals_cover_the_generating_parameters(sigmoid: str) -> No
     guess and lapse fitted) must contain the generating threshold and width about 95 % of the
     time. If the threshold intervals are right, the count covered is Binomial(50, 0.95); we
     require at least 42 (P = 0.0008 for correct intervals), so a failure means under-coverage,
-    not bad luck. The percentile width interval under-covers a little (0.925 for the normal
-    in a 200-replication run: the lapse bound biases the width); its bar is 40 of 50, which a
-    true coverage of 0.92 misses with P = 0.002.
+    not bad luck. The width interval under-covers (200 replications, 1000 refits: 0.90 for the
+    normal, 0.855 for the Weibull; the lapse bound biases the width). Its bar, 40 of 50, only
+    guards against gross under-coverage: a true 0.70 passes it with P = 0.08, a true 0.855
+    with P = 0.90 (the seed is fixed, so the test is deterministic).
     """
     if sigmoid == "normal":
         psi = _normal_psi(LEVELS, 1.0, 0.3, 0.05, 0.02)
