@@ -321,3 +321,29 @@ def test_scale_is_validated() -> None:
         fit_psychometric(LEVELS, [1] * 7, 2, sigmoid="weibull", scale="linear", bootstrap=0)
     with pytest.raises(ValueError, match="positive levels"):
         fit_psychometric([-1.0, 0.0, 1.0], [0, 0, 1], 1, scale="log", bootstrap=0)
+
+
+def test_identification_note_of_the_step_example_names_the_bound() -> None:
+    fit = fit_psychometric(STEP_LEVELS, STEP_YES, 40, guess=0.0, lapse=0.0, scale="log")
+    entry = {
+        "participant": "P02",
+        "condition": "C1",
+        "stimulus_parameter": "u_b_m_s",
+        "not_identified": list(fit.not_identified),
+        "threshold_ci_low": fit.threshold_ci[0],
+        "threshold_ci_high": fit.threshold_ci[1],
+        "width_ci_low": fit.width_ci[0],
+        "width_ci_high": fit.width_ci[1],
+        "at_bound": ";".join(fit.at_bound),
+        "ci_level": 0.95,
+    }
+    assert identification_note(entry) == (
+        "P02, C1 / U_B: the slope and width are not identified: a step fits within the 95 % "
+        f"profile-likelihood limit, so the data only say the width is below "
+        f"{fit.width_ci[1]:.3g} m/s; the slope and width shown are the fit's search limits, "
+        "not estimates."
+    )
+    # A flat function fitting as well: the width is bounded below only.
+    flat = entry | {"width_ci_low": 0.02, "width_ci_high": None, "at_bound": ""}
+    assert "the data only say the width is above 0.02 m/s" in identification_note(flat)
+    assert identification_note(entry | {"not_identified": []}) is None
