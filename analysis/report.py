@@ -19,7 +19,7 @@ from typing import Any
 import numpy as np
 import pandas as pd
 
-from analysis import render
+from analysis import render, sections
 from analysis.errors import ReportError
 from analysis.figures import figure13, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
@@ -142,15 +142,13 @@ def report(
     files["stats.json"] = out / "stats.json"
     files["stats.json"].write_text(dumps(safe), encoding="utf-8")
 
-    blocks = render.outline(safe)
+    document = sections.outline(safe)
     if "md" in formats:
         files["report.md"] = out / "report.md"
-        files["report.md"].write_text(render.to_markdown(blocks, assets), encoding="utf-8")
+        files["report.md"].write_text(render.to_markdown(document, assets), encoding="utf-8")
     if "html" in formats:
         files["report.html"] = out / "report.html"
-        files["report.html"].write_text(
-            render.to_html(blocks, assets, safe["title"]), encoding="utf-8"
-        )
+        files["report.html"].write_text(render.to_html(document, assets), encoding="utf-8")
     return ReportResult(
         out_dir=out,
         files=dict(sorted(files.items())),

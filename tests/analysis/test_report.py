@@ -102,7 +102,10 @@ def test_documents_name_protocol_seed_versions_and_provenance(session: Path) -> 
         assert "paper-table1" in text and "seed 0" in text
         assert digest in text
         assert "statsmodels" in text and "Paper Table 1" in text
-        assert "started_utc" in text.replace("\\_", "_")
+        # session.json read into words, not echoed key by key
+        assert "2026-01-01T00:00:00Z to 2026-01-01T00:30:00Z" in text
+        assert "started_utc" not in text.replace("\\_", "_")
+        assert text.count("statsmodels") == 1  # one row per package: versions shown once
     markdown = (session / "report" / "report.md").read_text(encoding="utf-8")
     assert "](figure13.png)" in markdown
 
@@ -112,8 +115,10 @@ def test_html_is_self_contained_and_printable(session: Path) -> None:
     page = (session / "report" / "report.html").read_text(encoding="utf-8")
     assert "@media print" in page
     assert "<script" not in page
-    sources = re.findall(r'(?:src|href)="([^"]*)"', page)
+    sources = re.findall(r'src="([^"]*)"', page)
     assert sources and all(s.startswith("data:image/svg+xml;base64,") for s in sources)
+    links = re.findall(r'href="([^"]*)"', page)
+    assert links and all(link.startswith("#") for link in links)  # the table of contents
     assert not re.search(r"https?://", page.replace("http://www.w3.org/", ""))
 
 

@@ -1,0 +1,73 @@
+"""Headless Chromium for the report page tests (test_browser.py), driven by playwright.
+
+Playwright's own browser download does not work everywhere (no network, no glibc it knows),
+so the tests use the system's Chromium: Debian's ``chromium`` package, installed here with
+apt-get when it is missing and we are root (as in CI), saying so on the terminal. Without
+root and without Chromium the browser tests are skipped, saying why.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+
+import pytest
+
+CHROMIUM_PACKAGE = "chromium"
+
+
+def pytest_report_header(config):
+    found = shutil.which("chromium")
+    if found:
+        return f"analysis: report page tests in headless Chromium ({found})"
+    if hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get"):
+        return f"analysis: the report page tests install {CHROMIUM_PACKAGE} with apt-get (once)"
+    return "analysis: chromium not found and not root, the report page tests will be skipped"
+
+
+@pytest.fixture(scope="session")
+def chromium() -> str:
+    """The system Chromium's executable; installs it with apt-get (saying so) if absent."""
+    found = shutil.which("chromium")
+    if found is None:
+        apt = shutil.which("apt-get")
+        if not (hasattr(os, "geteuid") and os.geteuid() == 0) or apt is None:
+            pytest.skip("chromium not found and cannot install it (needs root and apt-get)")
+        print(f"\nanalysis tests: apt-get install -y {CHROMIUM_PACKAGE} ...", flush=True)
+        env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+        done = subprocess.run(
+            [apt, "install", "-y", CHROMIUM_PACKAGE],
+            capture_output=True,
+            text=True,
+            timeout=1800,
+            env=env,
+        )
+        if done.returncode != 0:
+            # A fresh CI image has no package lists yet.
+            subprocess.run([apt, "update"], capture_output=True, timeout=900, env=env)
+            done = subprocess.run(
+                [apt, "install", "-y", CHROMIUM_PACKAGE],
+                capture_output=True,
+                text=True,
+                timeout=1800,
+                env=env,
+            )
+        found = shutil.which("chromium")
+        if done.returncode != 0 or found is None:
+            pytest.fail(f"apt-get install {CHROMIUM_PACKAGE} failed:\n{done.stderr[-2000:]}")
+    return found
+
+
+@pytest.fixture(scope="session")
+def browser(chromium):
+    """One headless Chromium for the session (playwright, from the test extra)."""
+    sync_api = pytest.importorskip(
+        "playwright.sync_api", reason="playwright is not installed (pip install -e '.[test]')"
+    )
+    with sync_api.sync_playwright() as p:
+        launched = p.chromium.launch(
+            executable_path=chromium, args=["--headless=new", "--no-sandbox"]
+        )
+        yield launched
+        launched.close()

@@ -1,0 +1,72 @@
+"""The report page as a reader sees it: report.html opened in headless Chromium.
+
+The page must load without console errors, show every figure, fit a 700 px and a 1280 px
+window without horizontal scrolling (wide tables scroll inside their own box) and have a
+table of contents whose links all lead somewhere. Full-page screenshots are saved next to the
+report (report-700.png, report-1280.png) and their paths printed, for people to look at.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+
+from analysis.report import report
+from analysis.synthetic import session_rows, write_session
+
+WIDTHS_PX = (700, 1280)
+# Long ids and conditions are what overflow a page: a participant id as a lab might write it.
+PARTICIPANTS = [f"P{i:02d}" for i in range(1, 10)] + ["participant-with-a-long-id-2026-001"]
+
+
+@pytest.fixture(scope="module")
+def paper_report(tmp_path_factory) -> Path:
+    root = tmp_path_factory.mktemp("browser")
+    session = write_session(
+        root / "paper-20260101T000000Z", session_rows(participants=PARTICIPANTS, seed=3)
+    )
+    return report([session], bootstrap=100).files["report.html"]
+
+
+def _inspect(browser, page_path: Path, width_px: int) -> dict:
+    page = browser.new_page(viewport={"width": width_px, "height": 900})
+    errors: list[str] = []
+    page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
+    page.on("pageerror", lambda e: errors.append(str(e)))
+    page.goto(page_path.resolve().as_uri(), wait_until="load")
+    facts = page.evaluate(
+        """() => ({
+            scrollWidth: document.documentElement.scrollWidth,
+            innerWidth: window.innerWidth,
+            images: [...document.images].map(i => ({alt: i.alt.slice(0, 40),
+                complete: i.complete, naturalWidth: i.naturalWidth})),
+            links: [...document.querySelectorAll('a[href^="#"]')].map(a => a.getAttribute("href")),
+            ids: [...document.querySelectorAll("[id]")].map(e => e.id),
+            wideTables: [...document.querySelectorAll("table")].filter(
+                t => t.getBoundingClientRect().right > window.innerWidth + 0.5
+                     && getComputedStyle(t.parentElement).overflowX !== "auto").length,
+        })"""
+    )
+    shot = page_path.parent / f"report-{width_px}.png"
+    page.screenshot(path=str(shot), full_page=True)
+    print(f"\nscreenshot of the report at {width_px} px: {shot}")
+    page.close()
+    facts["errors"] = errors
+    return facts
+
+
+@pytest.mark.parametrize("width_px", WIDTHS_PX)
+def test_report_page_in_chromium(browser, paper_report: Path, width_px: int) -> None:
+    facts = _inspect(browser, paper_report, width_px)
+    assert facts["errors"] == []
+    assert facts["images"], "the report shows no figure"
+    assert all(i["complete"] and i["naturalWidth"] > 0 for i in facts["images"]), facts["images"]
+    assert facts["scrollWidth"] <= facts["innerWidth"], (
+        f"the page scrolls sideways at {width_px} px: {facts['scrollWidth']} px wide"
+    )
+    assert facts["wideTables"] == 0  # every table wider than the window scrolls in its box
+    assert len(facts["links"]) >= 5  # the table of contents
+    missing = [h for h in facts["links"] if h[1:] not in set(facts["ids"])]
+    assert missing == [], f"table-of-contents links without a target: {missing}"
+    assert (paper_report.parent / f"report-{width_px}.png").stat().st_size > 10_000
