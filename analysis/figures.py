@@ -7,7 +7,7 @@ data (fixed SVG hash salt, no dates in the metadata), so a rerun does not show a
 
 from __future__ import annotations
 
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -16,6 +16,7 @@ import numpy as np
 import pandas as pd
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.lines import Line2D
 
 from analysis.psychometric import PsychometricFit
 
@@ -47,17 +48,35 @@ def _save(figure: Figure, out_dir: Path, name: str) -> FigureFiles:
     return FigureFiles(name=name, png=png, svg=svg)
 
 
-def figure13(
+def figure13_order(
+    conditions: Sequence[str], reference_order: Sequence[str] | None
+) -> tuple[str, ...]:
+    """The conditions left to right: the reference table's order when the protocol gives one.
+
+    A protocol that reproduces a study carries its ``reference`` table in the study's own
+    order (the paper's Table 1 runs C2, C1, C0), so the figure reads against the published
+    one; the data's other conditions follow in protocol order. Without a reference: protocol
+    order.
+    """
+    present = list(conditions)
+    first = [c for c in (reference_order or ()) if c in present]
+    return tuple(first + [c for c in present if c not in first])
+
+
+def draw_figure13(
     rates: pd.DataFrame,
     conditions: Sequence[str],
-    out_dir: Path,
     *,
     rng: np.random.Generator,
-) -> FigureFiles:
+    reference_medians_pct: Mapping[str, float] | None = None,
+    reference_label: str = "reference median",
+) -> Figure:
     """Box plot of participants' success rates per condition, each participant a point.
 
     As the paper's Figure 13: whiskers at the minimum and maximum, box over the interquartile
-    range, bar at the median. Points are jittered sideways only, so their heights stay exact.
+    range, bar at the median. Points are jittered sideways only, so their heights stay exact,
+    and drawn above the box, unclipped, so that a participant at 100 % shows on the box's edge
+    rather than under it. ``reference_medians_pct`` (condition -> %) are drawn as diamonds.
     """
     with mpl.rc_context(_RC):
         figure = Figure(figsize=(4.8, 3.6), layout="constrained")
@@ -73,27 +92,96 @@ def figure13(
             showfliers=False,
             widths=0.5,
             patch_artist=True,
-            boxprops={"facecolor": "#dbe4f0", "edgecolor": _BOX_COLOUR},
-            whiskerprops={"color": _BOX_COLOUR},
-            capprops={"color": _BOX_COLOUR},
-            medianprops={"color": "#c44e52", "linewidth": 2},
+            boxprops={"facecolor": "#dbe4f0", "edgecolor": _BOX_COLOUR, "zorder": 1},
+            whiskerprops={"color": _BOX_COLOUR, "zorder": 1},
+            capprops={"color": _BOX_COLOUR, "zorder": 1},
+            medianprops={"color": "#c44e52", "linewidth": 2, "zorder": 2},
         )
         for position, values in enumerate(data, start=1):
-            jitter = rng.uniform(-0.15, 0.15, size=values.size)
+            jitter = rng.uniform(-0.18, 0.18, size=values.size)
             axes.scatter(
                 position + jitter,
                 values,
-                s=14,
+                s=16,
                 color=_POINT_COLOUR,
-                alpha=0.7,
-                zorder=3,
-                linewidths=0,
+                edgecolors="white",
+                linewidths=0.5,
+                alpha=0.85,
+                zorder=5,
+                clip_on=False,
             )
+        handles = [
+            Line2D(
+                [],
+                [],
+                color=_POINT_COLOUR,
+                marker="o",
+                markersize=4,
+                linewidth=0,
+                label="participant",
+            ),
+            Line2D([], [], color="#c44e52", linewidth=2, label="median"),
+        ]
+        medians = reference_medians_pct or {}
+        positions = [i for i, c in enumerate(conditions, start=1) if c in medians]
+        if positions:
+            axes.scatter(
+                positions,
+                [medians[conditions[i - 1]] for i in positions],
+                marker="D",
+                s=42,
+                facecolors="none",
+                edgecolors="#dd8452",
+                linewidths=1.6,
+                zorder=6,
+                clip_on=False,
+            )
+            handles.append(
+                Line2D(
+                    [],
+                    [],
+                    marker="D",
+                    markersize=6,
+                    markerfacecolor="none",
+                    markeredgecolor="#dd8452",
+                    markeredgewidth=1.6,
+                    linewidth=0,
+                    label=reference_label,
+                )
+            )
+        # Below the axes: inside, it would cover the points of a low-scoring condition.
+        figure.legend(
+            handles=handles,
+            loc="outside lower center",
+            ncols=len(handles),
+            frameon=False,
+            fontsize=7,
+        )
         axes.set_ylim(-5, 105)
         axes.set_xlabel("Condition")
         axes.set_ylabel("Success rate (%)")
         axes.set_title("Success rate per condition (one point per participant)")
-        return _save(figure, out_dir, "figure13")
+    return figure
+
+
+def figure13(
+    rates: pd.DataFrame,
+    conditions: Sequence[str],
+    out_dir: Path,
+    *,
+    rng: np.random.Generator,
+    reference_medians_pct: Mapping[str, float] | None = None,
+    reference_label: str = "reference median",
+) -> FigureFiles:
+    """:func:`draw_figure13`, written as figure13.png and figure13.svg into ``out_dir``."""
+    figure = draw_figure13(
+        rates,
+        conditions,
+        rng=rng,
+        reference_medians_pct=reference_medians_pct,
+        reference_label=reference_label,
+    )
+    return _save(figure, out_dir, "figure13")
 
 
 @dataclass(frozen=True, kw_only=True)

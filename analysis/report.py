@@ -20,10 +20,12 @@ import numpy as np
 import pandas as pd
 
 from analysis import render, sections
+from analysis.adaptive import analyse_adaptive, read_design
+from analysis.adaptive_figures import track_figure
 from analysis.errors import ReportError
-from analysis.figures import figure13, psychometric_figure
+from analysis.figures import figure13, figure13_order, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
-from analysis.io import Dataset, SessionSource, load_sessions
+from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
@@ -78,8 +80,10 @@ def report(
         )
     if sigmoid not in SIGMOIDS:
         raise ReportError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} (got {shown(sigmoid)})")
-    if isinstance(bootstrap, bool) or not isinstance(bootstrap, int | np.integer) or not (
-        1 <= bootstrap <= MAX_BOOTSTRAP
+    if (
+        isinstance(bootstrap, bool)
+        or not isinstance(bootstrap, int | np.integer)
+        or not (1 <= bootstrap <= MAX_BOOTSTRAP)
     ):
         raise ReportError(
             f"'bootstrap' must be an integer from 1 to {MAX_BOOTSTRAP} (got {shown(bootstrap)})"
@@ -98,6 +102,17 @@ def report(
     with _forwarded_warnings() as caught:
         dataset = load_sessions(list(session_dirs))
     data_warnings = tuple(caught)
+    designs = [read_design(source.directory / PROTOCOL_FILE) for source in dataset.sources]
+    adaptive_sources = [
+        (source.trials_csv, design)
+        for source, design in zip(dataset.sources, designs, strict=True)
+        if design is not None
+    ]
+    adaptive = analyse_adaptive(adaptive_sources) if adaptive_sources else None
+    if not adaptive_sources:
+        design = "constant"
+    else:
+        design = "adaptive" if len(adaptive_sources) == len(dataset.sources) else "mixed"
 
     try:
         out.mkdir(parents=True, exist_ok=True)
@@ -112,7 +127,15 @@ def report(
         sigmoid=sigmoid,
         effect_rng=np.random.default_rng(effect_seed),
         psychometric_seed=psychometric_seed,
+        between_conditions=design != "adaptive",
     )
+    stats["design"] = design
+    stats["adaptive"] = adaptive
+    if design == "mixed":
+        stats["notes"].append(
+            "some sources are adaptive and some are not: the between-condition tests pool "
+            "the adaptive sources' trials, whose levels the procedures chose"
+        )
     stats["notes"] = list(data_warnings) + stats["notes"]
 
     files: dict[str, Path] = {}
@@ -120,14 +143,31 @@ def report(
         files[name] = out / name
         frame.to_csv(files[name], index=False)
 
-    figures = [
-        figure13(
-            tables["per_participant.csv"],
-            dataset.conditions,
-            out,
-            rng=np.random.default_rng(jitter_seed),
+    figures = []
+    if design != "adaptive":
+        reference = dataset.reference
+        order = figure13_order(dataset.conditions, list(reference.table) if reference else None)
+        medians = {
+            c: row["median_pct"]
+            for c, row in (reference.table.items() if reference else ())
+            if "median_pct" in row
+        }
+        stats["figure13"] = {"order": list(order), "reference_medians_pct": medians}
+        figures.append(
+            figure13(
+                tables["per_participant.csv"],
+                order,
+                out,
+                rng=np.random.default_rng(jitter_seed),
+                reference_medians_pct=medians,
+                reference_label=f"median, {reference.source or 'reference'}"
+                if reference
+                else "reference median",
+            )
         )
-    ]
+    for procedure in (adaptive or {}).get("procedures", []):
+        if procedure["tracks"]:
+            figures.append(track_figure(procedure, out))
     if parametric is not None and parametric.panels:
         figures.append(psychometric_figure(parametric.panels, out))
     assets = {}
@@ -183,20 +223,27 @@ def _analyse(
     sigmoid: Sigmoid,
     effect_rng: np.random.Generator,
     psychometric_seed: np.random.SeedSequence,
+    between_conditions: bool = True,
 ) -> tuple[dict[str, Any], dict[str, pd.DataFrame], ParametricResult | None]:
-    """Every number of the report, as a mapping, plus the tables written as CSV."""
+    """Every number of the report, as a mapping, plus the tables written as CSV.
+
+    ``between_conditions=False`` (adaptive-only data: the procedures chose the levels) leaves
+    out the tests between conditions (omnibus, pairwise, d', GEE): ``None`` in the mapping.
+    """
     trials, conditions = dataset.trials, dataset.conditions
     notes: list[str] = []
 
     rates = participant_rates(trials, conditions)
     summary = table1(rates, conditions)
     balanced = is_balanced(rates, dataset.participants, conditions)
-    omnibus = omnibus_test(trials, rates, dataset.participants, conditions)
-    pairwise = pairwise_tests(
-        trials, rates, conditions, balanced=balanced, rng=effect_rng, n_bootstrap=bootstrap
-    )
-    sdt = sdt_table(rates, conditions, dataset.catch_conditions)
-    gee = gee_logistic(trials, conditions, dataset.catch_conditions)
+    omnibus = pairwise = sdt = gee = None
+    if between_conditions:
+        omnibus = omnibus_test(trials, rates, dataset.participants, conditions)
+        pairwise = pairwise_tests(
+            trials, rates, conditions, balanced=balanced, rng=effect_rng, n_bootstrap=bootstrap
+        )
+        sdt = sdt_table(rates, conditions, dataset.catch_conditions)
+        gee = gee_logistic(trials, conditions, dataset.catch_conditions)
 
     parametric = None
     if not parametric_trials(trials).empty:
@@ -209,8 +256,7 @@ def _analyse(
         missing = [c for c in conditions if c not in seen[participant]]
         if missing:
             notes.append(
-                f"participant {cut(participant)} has no trials in "
-                f"{cut(', '.join(missing), 200)}"
+                f"participant {cut(participant)} has no trials in {cut(', '.join(missing), 200)}"
             )
     if len(dataset.participants) == 1:
         notes.append(
@@ -224,9 +270,7 @@ def _analyse(
             )
     names = list(dict.fromkeys(s.protocol_name for s in dataset.sources if s.protocol_name))
     if len(names) > 1:
-        notes.append(
-            f"sources come from different protocols: {', '.join(cut(n) for n in names)}"
-        )
+        notes.append(f"sources come from different protocols: {', '.join(cut(n) for n in names)}")
 
     reference = None
     if dataset.reference is not None:
@@ -285,7 +329,9 @@ def _analyse(
         "reference": reference,
         "omnibus": omnibus,
         "pairwise": pairwise,
-        "sdt": {
+        "sdt": None
+        if sdt is None
+        else {
             "reason": sdt_description(sdt, conditions, dataset.catch_conditions),
             "per_participant": sdt,
             "summary": sdt_summary(sdt, conditions),
@@ -296,12 +342,9 @@ def _analyse(
         else {"sigmoid": sigmoid, "fits": list(parametric.rows), "notes": list(parametric.notes)},
         "notes": notes,
     }
-    tables = {
-        "table1.csv": summary,
-        "per_participant.csv": rates,
-        "pairwise.csv": pairwise,
-        "sdt.csv": sdt,
-    }
+    tables = {"table1.csv": summary, "per_participant.csv": rates}
+    if between_conditions:
+        tables |= {"pairwise.csv": pairwise, "sdt.csv": sdt}
     if parametric is not None:
         tables["psychometric.csv"] = pd.DataFrame(list(parametric.rows))
     return stats, tables, parametric

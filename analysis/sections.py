@@ -157,32 +157,35 @@ def _summary(stats: Mapping[str, Any]) -> list[Block]:
 def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
     adaptive = stats["adaptive"]
     blocks: list[Block] = [Paragraph(adaptive["description"])]
+    sessions = {t["session"] for p in adaptive["procedures"] for t in p["tracks"]}
+    sessions |= {r["session"] for r in adaptive["catch"]}
+    several = len(sessions) > 1  # the session column only tells pooled sessions apart
+
+    def who(row: Mapping[str, Any]) -> tuple[str, ...]:
+        return (row["participant"], row["session"]) if several else (row["participant"],)
+
+    lead = ("Participant", "Session") if several else ("Participant",)
     for procedure in adaptive["procedures"]:
-        blocks.append(Subheading(f"{procedure['name']} ({procedure['method']})"))
+        name, method = procedure["name"], procedure["method"]
+        blocks.append(Subheading(name if name == method else f"{name} ({method})"))
         blocks.append(Paragraph(procedure["description"]))
         blocks.append(
             Figure(
                 procedure["figure"],
                 f"{procedure['name']}: the level of each trial against the procedure's trial "
-                f"number, one line per participant"
-                + (", reversals marked" if procedure["method"] == "staircase" else "")
-                + (
-                    "; the estimate used marked on the right."
-                    if procedure["method"] == "staircase"
-                    else "; the final posterior mean marked on the right."
-                ),
+                f"number, one panel per participant (filled: 'yes', open: 'no'"
+                + ("; rings: reversals" if procedure["method"] == "staircase" else "")
+                + "); dashed line and band: the threshold estimate and its 95 % interval.",
             )
         )
-        headers = ("Participant", "Session", "Trials", "Finished")
+        headers = lead + ("Trials", "Finished")
         if procedure["method"] == "staircase":
             headers += ("Reversals", "Used", "Threshold", "95 % CI", "sd")
         else:
             headers += ("Posterior mean", "95 % interval", "Posterior sd")
         rows = []
         for track in procedure["tracks"]:
-            row = (
-                track["participant"],
-                track["session"],
+            row = who(track) + (
                 number(track["n_trials"]),
                 number(track["finished"]),
             )
@@ -223,18 +226,16 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
         blocks.append(
             Table(
                 "False alarms ('yes' on a catch trial) per participant",
-                (
-                    "Participant",
-                    "Session",
+                lead
+                + (
                     "Catch trials",
                     "False alarms",
                     "Rate (%)",
                     "Wilson 95 % CI (%)",
                 ),
                 tuple(
-                    (
-                        r["participant"],
-                        r["session"],
+                    who(r)
+                    + (
                         number(r["n_catch"]),
                         number(r["n_false_alarms"]),
                         percent(r["rate"]),
@@ -277,7 +278,11 @@ def _table1(stats: Mapping[str, Any]) -> tuple[Block, ...]:
         "Figure 13 (as in the paper): success rate per condition. Whiskers: minimum and "
         "maximum; box: interquartile range; bar: median; points: participants (jittered "
         "sideways)"
-        + ("; diamonds: the reference medians." if stats["reference"] is not None else "."),
+        + (
+            "; diamonds: the reference medians."
+            if (stats.get("figure13") or {}).get("reference_medians_pct")
+            else "."
+        ),
     )
     reference = stats["reference"]
     if reference is None:

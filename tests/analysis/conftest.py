@@ -12,6 +12,8 @@ import os
 import shutil
 import subprocess
 
+from pathlib import Path
+
 import pytest
 
 CHROMIUM_PACKAGE = "chromium"
@@ -71,3 +73,56 @@ def browser(chromium):
         )
         yield launched
         launched.close()
+
+
+SMALL_ADAPTIVE = """name: small_adaptive
+seed: 5
+participants: {count: 2, population: paper}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+design:
+  practice: [C1]
+  adaptive:
+    condition: C1
+    parameter: u_b_m_s
+    interleave: random
+    catch_condition: C0
+    catch_every: 4
+    procedures:
+      stairs:
+        method: staircase
+        start: 0.3
+        step_sizes: [0.08, 0.04]
+        step_type: lin
+        n_up: 1
+        n_down: 2
+        min_value: 0.005
+        max_value: 0.5
+        n_reversals: 4
+        max_trials: 16
+      quest:
+        method: quest
+        start_guess: 0.15
+        start_sd: 0.1
+        gamma: 0.03
+        p_threshold: 0.75
+        beta: 3.5
+        delta: 0.01
+        grain: 0.002
+        range: 0.5
+        psychometric: normal
+        n_trials: 8
+        min_value: 0.005
+        max_value: 0.5
+"""
+
+
+@pytest.fixture(scope="session")
+def adaptive_session(tmp_path_factory) -> Path:
+    tmp = tmp_path_factory.mktemp("adaptive")
+    protocol = tmp / "small_adaptive.yaml"
+    protocol.write_text(SMALL_ADAPTIVE)
+    from psychoclick.session.runner import run_session
+
+    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False).path

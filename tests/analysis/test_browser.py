@@ -29,6 +29,13 @@ def paper_report(tmp_path_factory) -> Path:
     return report([session], bootstrap=100).files["report.html"]
 
 
+@pytest.fixture(scope="module")
+def adaptive_report(adaptive_session: Path, tmp_path_factory) -> Path:
+    # adaptive_session: tests/analysis/conftest.py (a real staircase + QUEST session)
+    out = tmp_path_factory.mktemp("browser-adaptive") / "report"
+    return report([adaptive_session], out=out, bootstrap=50).files["report.html"]
+
+
 def _inspect(browser, page_path: Path, width_px: int) -> dict:
     page = browser.new_page(viewport={"width": width_px, "height": 900})
     errors: list[str] = []
@@ -57,8 +64,10 @@ def _inspect(browser, page_path: Path, width_px: int) -> dict:
 
 
 @pytest.mark.parametrize("width_px", WIDTHS_PX)
-def test_report_page_in_chromium(browser, paper_report: Path, width_px: int) -> None:
-    facts = _inspect(browser, paper_report, width_px)
+@pytest.mark.parametrize("which", ["paper_report", "adaptive_report"])
+def test_report_page_in_chromium(browser, request, which: str, width_px: int) -> None:
+    page_path = request.getfixturevalue(which)
+    facts = _inspect(browser, page_path, width_px)
     assert facts["errors"] == []
     assert facts["images"], "the report shows no figure"
     assert all(i["complete"] and i["naturalWidth"] > 0 for i in facts["images"]), facts["images"]
@@ -69,4 +78,4 @@ def test_report_page_in_chromium(browser, paper_report: Path, width_px: int) -> 
     assert len(facts["links"]) >= 5  # the table of contents
     missing = [h for h in facts["links"] if h[1:] not in set(facts["ids"])]
     assert missing == [], f"table-of-contents links without a target: {missing}"
-    assert (paper_report.parent / f"report-{width_px}.png").stat().st_size > 10_000
+    assert (page_path.parent / f"report-{width_px}.png").stat().st_size > 10_000
