@@ -498,8 +498,17 @@ def _track(
     if isinstance(spec, StaircaseSpec):
         replay = replay_staircase(spec, levels, responses)
         estimate = staircase_estimate(spec, replay.reversal_levels)
+        if not replay.finished:
+            stopped = "not finished"
+        elif len(replay.reversal_indices) >= spec.min_reversals and levels.size >= (
+            spec.n_trials or 0
+        ):
+            stopped = f"{spec.min_reversals} reversals"
+        else:
+            stopped = f"trial cap ({spec.max_trials})"
         track |= {
             "finished": replay.finished,
+            "stopped_by": stopped,
             "n_reversals": len(replay.reversal_indices),
             "reversal_indices": list(replay.reversal_indices),
             "n_used": estimate.n_used,
@@ -507,6 +516,12 @@ def _track(
     else:
         estimate = quest_estimate(spec, levels, responses)
         track["finished"] = quest_finished(spec, levels, responses)
+        if not track["finished"]:
+            track["stopped_by"] = "not finished"
+        elif spec.n_trials is not None and levels.size >= spec.n_trials:
+            track["stopped_by"] = f"{spec.n_trials} trials"
+        else:
+            track["stopped_by"] = f"interval < {spec.stop_interval}"
     track |= {
         "threshold": estimate.threshold,
         "ci_low": estimate.ci_low,

@@ -116,7 +116,7 @@ def draw_tracks(procedure: Mapping[str, Any]) -> Figure:
         )
         figure.legend(
             handles=handles,
-            loc="outside upper right",
+            loc="outside lower center",
             ncols=len(handles),
             frameon=False,
             fontsize=8,

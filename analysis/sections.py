@@ -178,7 +178,7 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
                 + "); dashed line and band: the threshold estimate and its 95 % interval.",
             )
         )
-        headers = lead + ("Trials", "Finished")
+        headers = lead + ("Trials", "Stopped by")
         if procedure["method"] == "staircase":
             headers += ("Reversals", "Used", "Threshold", "95 % CI", "sd")
         else:
@@ -187,7 +187,7 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
         for track in procedure["tracks"]:
             row = who(track) + (
                 number(track["n_trials"]),
-                number(track["finished"]),
+                track["stopped_by"],
             )
             if procedure["method"] == "staircase":
                 row += (

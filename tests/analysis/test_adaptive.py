@@ -225,6 +225,8 @@ def test_adaptive_report_replays_trials_csv_with_psychoclick(
                 replay = Staircase.from_history(settings[name], history)
                 assert track["reversal_indices"] == list(replay.reversal_indices)
                 assert track["finished"] == replay.finished
+                cap = len(replay.reversals) < 4
+                assert track["stopped_by"] == ("trial cap (16)" if cap else "4 reversals")
                 if replay.reversals:
                     assert track["threshold"] == pytest.approx(replay.estimate().threshold)
             else:
