@@ -491,19 +491,19 @@ def _gee(stats: Mapping[str, Any]) -> tuple[Block, ...]:
 
 
 def _identification_note(entry: Mapping[str, Any]) -> str | None:
-    """Why a fit's parameter is not identified, when the fit says so.
+    """Why a fit's parameter is not identified by the data, when the fit says so.
 
-    ``analysis.psychometric.identification_note`` words it when that function exists; a
-    stats.json entry without ``not_identified`` (fits made before it was recorded) has none.
+    Worded by ``analysis.psychometric.identification_note`` where it exists; otherwise from
+    the entry's ``not_identified`` names (absent in stats.json written before they were
+    recorded: then there is no note).
     """
-    if not entry.get("not_identified"):
-        return None
     from analysis import psychometric
 
     note = getattr(psychometric, "identification_note", None)
     if note is not None:
         return note(entry)
-    return f"not identified by the data: {', '.join(map(str, entry['not_identified']))}"
+    names = entry.get("not_identified")
+    return f"not identified by the data: {', '.join(map(str, names))}" if names else None
 
 
 def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
