@@ -121,7 +121,7 @@ def draw_tracks(procedure: Mapping[str, Any]) -> Figure:
             frameon=False,
             fontsize=8,
         )
-        figure.suptitle(f"{procedure['name']} ({procedure['method']}): level per trial", fontsize=9)
+        figure.suptitle(f"{_title(procedure)}: level per trial", fontsize=9)
     return figure
 
 

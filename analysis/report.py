@@ -160,9 +160,6 @@ def report(
                 out,
                 rng=np.random.default_rng(jitter_seed),
                 reference_medians_pct=medians,
-                reference_label=f"median, {reference.source or 'reference'}"
-                if reference
-                else "reference median",
             )
         )
     for procedure in (adaptive or {}).get("procedures", []):

@@ -279,7 +279,7 @@ def _table1(stats: Mapping[str, Any]) -> tuple[Block, ...]:
         "maximum; box: interquartile range; bar: median; points: participants (jittered "
         "sideways)"
         + (
-            "; diamonds: the reference medians."
+            f"; diamonds: the reference medians ({stats['reference']['source'] or 'reference'})."
             if (stats.get("figure13") or {}).get("reference_medians_pct")
             else "."
         ),

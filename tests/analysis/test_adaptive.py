@@ -257,6 +257,9 @@ def test_track_figure_structure(adaptive_report) -> None:
             assert drawn == track["n_trials"]
             if procedure["method"] == "staircase":
                 assert len(collections[2].get_offsets()) == track["n_reversals"]
+        name, method = procedure["name"], procedure["method"]
+        title = name if name == method else f"{name} ({method})"
+        assert figure.get_suptitle() == f"{title}: level per trial"
         (legend,) = figure.legends
         labels = [t.get_text() for t in legend.get_texts()]
         expected = ["yes", "no"] + (["reversal"] if procedure["method"] == "staircase" else [])
