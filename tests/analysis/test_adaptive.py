@@ -265,3 +265,12 @@ def test_track_figure_structure(adaptive_report) -> None:
         expected = ["yes", "no"] + (["reversal"] if procedure["method"] == "staircase" else [])
         assert labels == expected + ["estimate, 95 % CI"]
         assert (adaptive_report.out_dir / f"{procedure['figure']}.svg").is_file()
+
+
+def test_adaptive_reports_are_deterministic(adaptive_session: Path, tmp_path: Path) -> None:
+    first = report([adaptive_session], out=tmp_path / "a", bootstrap=20)
+    report([adaptive_session], out=tmp_path / "b", bootstrap=20)
+    names = ["stats.json", "report.html", "report.md"]
+    names += [f"{p['figure']}.svg" for p in first.stats["adaptive"]["procedures"]]
+    for name in names:
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes(), name
