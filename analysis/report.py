@@ -343,7 +343,11 @@ def _analyse(
     if between_conditions:
         tables |= {"pairwise.csv": pairwise, "sdt.csv": sdt}
     if parametric is not None:
-        tables["psychometric.csv"] = pd.DataFrame(list(parametric.rows))
+        # A CSV cell holds text: the list of non-identified parameters is written as
+        # at_bound is, ';'-separated (stats.json keeps the list).
+        tables["psychometric.csv"] = pd.DataFrame(
+            [row | {"not_identified": ";".join(row["not_identified"])} for row in parametric.rows]
+        )
     return stats, tables, parametric
 
 

@@ -22,6 +22,7 @@ from analysis.formats import (
     percent,
     rank_biserial_interval,
 )
+from analysis.psychometric import identification_note
 
 
 @dataclass(frozen=True)
@@ -490,22 +491,6 @@ def _gee(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     return tuple(blocks)
 
 
-def _identification_note(entry: Mapping[str, Any]) -> str | None:
-    """Why a fit's parameter is not identified by the data, when the fit says so.
-
-    Worded by ``analysis.psychometric.identification_note`` where it exists; otherwise from
-    the entry's ``not_identified`` names (absent in stats.json written before they were
-    recorded: then there is no note).
-    """
-    from analysis import psychometric
-
-    note = getattr(psychometric, "identification_note", None)
-    if note is not None:
-        return note(entry)
-    names = entry.get("not_identified")
-    return f"not identified by the data: {', '.join(map(str, names))}" if names else None
-
-
 def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     psychometric = stats["psychometric"]
     settings = stats["analysis"]
@@ -514,9 +499,12 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
         Paragraph(
             f"Maximum-likelihood fit of psi(x) = guess + (1 - guess - lapse) F(x), F "
             f"{psychometric['sigmoid']}, guess fitted in [0, 0.5], lapse in [0, 0.1]. Threshold: "
-            f"level at the midpoint of psi; width: distance between F = 0.05 and 0.95. Intervals: "
-            f"parametric bootstrap, {settings['bootstrap']} refits, percentile "
-            f"{100 * settings['confidence']:.0f} %."
+            f"level at the midpoint of psi; width: distance between F = 0.05 and 0.95. Intervals "
+            f"({100 * settings['confidence']:.0f} %): parametric bootstrap, "
+            f"{settings['bootstrap']} refits, percentile; for a fit whose width the data do not "
+            f"identify, the profile-likelihood interval instead (see the notes below the table). "
+            f"Positive parameters (amplitudes, forces, durations) are fitted on a log scale, so "
+            f"their intervals stay above zero."
         ),
         Table(
             "Fits per participant and pooled",
@@ -538,7 +526,7 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                 (
                     r["participant"],
                     r["condition"],
-                    r["stimulus_parameter"],
+                    str(r.get("parameter_label") or r["stimulus_parameter"]),
                     str(r.get("scale") or MISSING),
                     number(r["n_trials"]),
                     number(r["threshold"], 4),
@@ -561,7 +549,7 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     notes = [
         f"{r['participant']}, {r['condition']}: {note}"
         for r in fits
-        if (note := _identification_note(r))
+        if (note := identification_note(r))
     ]
     notes += list(psychometric["notes"])
     if notes:
