@@ -105,8 +105,9 @@ def python_control_single():
             ff = 1j * mode.tau_s * (w - mode.omega0_rad_s) / mode.gain_m_s_per_v * meas
             ff += b1[m] * max(u[6], 0) ** finger.force_exponent / mode.force_factor_n_per_v * meas
             i_old = complex(integ[2 * m], integ[2 * m + 1])
+            # C(z) = K_P + K_I T/(z - 1): the output uses the integrator before this error
+            vv = g.kp_v_s_per_m * err + i_old + ff
             i_new = i_old + g.ki_t_v_s_per_m * err
-            vv = g.kp_v_s_per_m * err + i_new + ff
             if abs(vv) > SETTINGS.voltage_limit_v:
                 vv *= SETTINGS.voltage_limit_v / abs(vv)
                 i_new = i_old

@@ -14,9 +14,14 @@ K_P (1 - a) G / (z - 1) and the closed loop a single pole p = 1 - K_P (1 - a) G;
 p = 0.05^(T / t_r) makes the error 5 % after exactly t_r. As T -> 0 these reduce to the
 continuous formulas above; :func:`continuous_gains` gives those for comparison.
 
+In the time domain (what the kernel runs): V[k] = K_P e[k] + I[k], I[k+1] = I[k] + K_I T e[k];
+the output uses the integrator before this period's error is added (adding it first would be
+K_P + K_I T z/(z - 1), whose zero misses the pole and leaves a slow closed-loop pole).
+
 The voltage limit applies to the magnitude of the mode's (d,q) voltage vector (the drive's
-amplitude), and the integrator tracks the saturated output (back-calculation with unit gain),
-so a saturated transient leaves no wind-up to overshoot with on recovery.
+amplitude). Anti-windup is conditional integration: while the output saturates the
+integrator is frozen (and kept within the limit), so a saturated transient leaves no wind-up
+to overshoot with on recovery.
 
 Decoupling (ours, off in the paper): the cross-coupling terms of eq. 8, +-2 M dw U, are
 cancelled by a feed-forward V_ff = j (2 M dw / N) U_measured, as in dq current control of a
@@ -76,7 +81,7 @@ class ControllerSettings:
 
 @dataclass(frozen=True, kw_only=True)
 class PIGains:
-    """Discrete PI of one mode (both axes): V = K_P e + I, I += K_I T e."""
+    """Discrete PI of one mode (both axes): V[k] = K_P e[k] + I[k], I[k+1] = I[k] + K_I T e[k]."""
 
     kp_v_s_per_m: float
     ki_v_per_m: float  # K_I in V/(m/s)/s, i.e. V/m

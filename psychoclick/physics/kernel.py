@@ -215,10 +215,14 @@ def _run_mode(
                 cb = bhat * inv_ffac_nom
                 ff_d += cb * um_d
                 ff_q += cb * um_q
+            # the documented PI, C(z) = K_P + K_I T/(z - 1): V[k] = K_P e[k] + I[k], then
+            # I[k+1] = I[k] + K_I T e[k]. The output uses the integrator *before* this
+            # period's error; that puts the PI zero at 1 - K_I T/K_P = a, on the plant pole
+            # (controller docstring), so the loop is first order and settles in exactly t_r.
+            v_d = kp * e_d + i_d + ff_d
+            v_q = kp * e_q + i_q + ff_q
             n_d = i_d + kit * e_d
             n_q = i_q + kit * e_q
-            v_d = kp * e_d + n_d + ff_d
-            v_q = kp * e_q + n_q + ff_q
             mag2 = v_d * v_d + v_q * v_q
             if mag2 > vmax2:
                 sc = vmax / math.sqrt(mag2)

@@ -2,18 +2,101 @@
 
 import numpy as np
 import pytest
+from scipy import signal
 
-from psychoclick.physics.control_experiments import run_all
+from psychoclick.physics.control_experiments import (
+    FINGER_FORCE_N,
+    closed_loop_resonance,
+    off_resonance,
+    reversal,
+    run_all,
+)
 from psychoclick.physics.controller import ControllerSettings, continuous_gains, tune_mode
+from psychoclick.physics.finger import NO_FINGER, FingerLoad
 from psychoclick.physics.loop import simulate
 from psychoclick.physics.plate import PlateParameters
+from psychoclick.physics.step_metrics import step_metrics
 
 PLATE = PlateParameters()
+T = 100e-6
+T_R = 2e-3
 
 
 @pytest.fixture(scope="module")
 def metrics():
     return run_all(PLATE)[0]
+
+
+def _closed_loop_ss(mode, drive_hz, settings, b_n_s_m=0.0, bhat_n_s_m=0.0):
+    """The linear closed loop of one mode as a real discrete state-space system, built here
+    from the plate's eq. 8 and the documented PI, independently of the kernel.
+
+    State [U_d, U_q, I_d, I_q], input the set-point [r_d, r_q], output [U_d, U_q, V_d, V_q].
+    Plant (exact ZOH of eq. 8 with the finger's damping b): U+ = e U + g V,
+    e = exp(l T), g = (e - 1)/l N/(2M), l = -(D + b)/(2M) - j dw.
+    PI C(z) = K_P + K_I T/(z - 1): V = K_P (r - U) + I + F U, I+ = I + K_I T (r - U), with the
+    feed-forward F = j 2M dw/N (decoupling) + b_hat/N (load compensation).
+    """
+    g_pi = tune_mode(mode, settings)
+    kp, kit = g_pi.kp_v_s_per_m, g_pi.ki_t_v_s_per_m
+    m, d, n = mode.modal_mass_kg, mode.damping_n_s_m, mode.force_factor_n_per_v
+    dw = 2 * np.pi * drive_hz - mode.omega0_rad_s
+    lam = -(d + b_n_s_m) / (2 * m) - 1j * dw
+    e = np.exp(lam * T)
+    g = (e - 1) / lam * n / (2 * m)
+    f = (1j * 2 * m * dw / n if settings.decoupling else 0) + (
+        bhat_n_s_m / n if settings.load_compensation else 0)
+
+    def real(c):  # the real 2x2 matrix of multiplication by the complex c
+        return np.array([[c.real, -c.imag], [c.imag, c.real]])
+
+    eye = np.eye(2)
+    a_uu = real(e + g * (f - kp))
+    a = np.block([[a_uu, real(g)], [-kit * eye, eye]])
+    b = np.vstack([kp * real(g), kit * eye])
+    c = np.block([[eye, np.zeros((2, 2))], [real(f - kp), eye]])
+    dd = np.vstack([np.zeros((2, 2)), kp * eye])
+    return signal.StateSpace(a, b, c, dd, dt=T)
+
+
+def _linear_response(exp, settings, finger, force_n, drive_hz):
+    """(u, v), each (T, 4): the closed forms of both modes for the experiment's set-points."""
+    cmd = exp.target
+    u = np.empty_like(cmd)
+    v = np.empty_like(cmd)
+    b = finger.damping_n_s_m(force_n)
+    for k, mode in enumerate(PLATE.modes):
+        ss = _closed_loop_ss(mode, drive_hz, settings, float(b[k]), float(b[k]))
+        _, y, _ = signal.dlsim(ss, cmd[:, 2 * k: 2 * k + 2])
+        u[:, 2 * k: 2 * k + 2], v[:, 2 * k: 2 * k + 2] = y[:, :2], y[:, 2:]
+    return u, v
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_pi_zero_cancels_the_plant_pole(mode):
+    """The closed loop at resonance has exactly two poles per axis: the plant pole a, which
+    the PI zero cancels (unobservable from the set-point), and p = 0.05^(T/t_r)."""
+    m = PLATE.modes[mode]
+    ss = _closed_loop_ss(m, m.resonance_hz, ControllerSettings())
+    poles = np.sort(np.linalg.eigvals(ss.A).real)
+    a, p = np.exp(-T / m.tau_s), 0.05 ** (T / T_R)
+    np.testing.assert_allclose(poles, np.sort([a, a, p, p]), rtol=0, atol=1e-9)
+    g = tune_mode(m, ControllerSettings())
+    # the zero of K_P + K_I T/(z - 1) = K_P (z - (1 - K_I T/K_P))/(z - 1)
+    assert 1 - g.ki_t_v_s_per_m / g.kp_v_s_per_m == pytest.approx(a, rel=1e-14)
+
+
+@pytest.mark.parametrize("mode", [0, 1])
+def test_closed_loop_at_resonance_is_the_first_order_closed_form(mode):
+    """U[k0 + j] = S (1 - p^j): the error is exactly 5 % after t_r, and zero in steady state."""
+    exp = closed_loop_resonance(PLATE, mode)
+    u = exp.result.u_m_s[0, :, 2 * mode]
+    k0 = int(round(exp.t_step_s / T))
+    j = np.arange(u.size - k0)
+    exact = 0.6 * (1 - (0.05 ** (T / T_R)) ** j)
+    np.testing.assert_allclose(u[k0:], exact, rtol=0, atol=1e-12)
+    np.testing.assert_array_equal(u[:k0], 0.0)
+    np.testing.assert_allclose(exp.result.u_m_s[0, :, 2 * mode + 1], 0.0, atol=1e-12)
 
 
 def test_discrete_gains_tend_to_the_corrected_eq_15():
@@ -31,9 +114,54 @@ def test_discrete_gains_tend_to_the_corrected_eq_15():
 @pytest.mark.parametrize("mode", ["bending", "longitudinal"])
 def test_closed_loop_at_resonance_meets_the_paper(metrics, mode):
     m = metrics["closed_loop_resonance"][mode]
-    assert m["settling_time_s"] == pytest.approx(2e-3, rel=0.10)
-    assert m["overshoot_pct"] <= 1.0
-    assert m["steady_state_error_pct"] <= 0.5
+    assert m["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    assert m["overshoot_pct"] == 0.0
+    assert m["steady_state_error_pct"] <= 1e-4
+
+
+@pytest.mark.parametrize("decoupling", [False, True])
+def test_fig_9_equals_the_linear_closed_loop(decoupling):
+    """Both modes at 34.2 kHz: the kernel's traces and metrics are those of the closed loop
+    built from eq. 8 and the PI (scipy.signal.dlsim), to rounding."""
+    s = ControllerSettings(decoupling=decoupling)
+    exp = off_resonance(PLATE, decoupling=decoupling)
+    u, v = _linear_response(exp, s, NO_FINGER, 0.0, exp.drive_frequency_hz)
+    assert np.abs(v).max() < s.voltage_limit_v  # linear: no saturation
+    np.testing.assert_allclose(exp.result.u_m_s[0], u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(exp.result.v_v[0], v, rtol=0, atol=1e-9)
+    ref = step_metrics(exp.result.t_s, u, exp.target, v, t_step_s=exp.t_step_s)
+    assert exp.metrics.settling_time_s == pytest.approx(ref.settling_time_s, rel=1e-9)
+    assert exp.metrics.overshoot_pct == pytest.approx(ref.overshoot_pct, rel=1e-6, abs=1e-9)
+    assert exp.metrics.steady_state_error_pct == pytest.approx(ref.steady_state_error_pct,
+                                                              rel=1e-6, abs=1e-9)
+    if decoupling:
+        # the feed-forward cancels eq. 8's coupling but for its ZOH residue: t_r within 0.5 %
+        assert exp.metrics.settling_time_s == pytest.approx(T_R, rel=0.005)
+    else:
+        # the paper's PI on the detuned plant keeps a slow complex pole pair (Fig. 9)
+        assert exp.metrics.settling_time_s > 6 * T_R
+
+
+@pytest.mark.parametrize("force_n, load_compensation", [(0.0, True), (FINGER_FORCE_N, True),
+                                                        (FINGER_FORCE_N, False)])
+def test_reversal_equals_the_linear_closed_loop(force_n, load_compensation):
+    """Fig. 11 (decoupled, with or without the finger's load compensation) against the
+    closed loop of the loaded plate, built in the test."""
+    s = ControllerSettings(decoupling=True, load_compensation=load_compensation)
+    finger = FingerLoad()
+    exp = reversal(PLATE, finger_force_n=force_n, settings=s, finger=finger)
+    u, v = _linear_response(exp, s, finger, force_n, exp.drive_frequency_hz)
+    assert np.abs(v).max() < s.voltage_limit_v
+    np.testing.assert_allclose(exp.result.u_m_s[0], u, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(exp.result.v_v[0], v, rtol=0, atol=1e-9)
+    ref = step_metrics(exp.result.t_s, u, exp.target, v, t_step_s=exp.t_step_s)
+    assert exp.metrics.settling_time_s == pytest.approx(ref.settling_time_s, rel=1e-9)
+    assert exp.metrics.steady_voltage_v == pytest.approx(ref.steady_voltage_v, rel=1e-9)
+    if load_compensation:
+        assert exp.metrics.settling_time_s == pytest.approx(T_R, rel=0.005)
+    else:
+        # the uncompensated finger moves the plant pole off the PI zero: a slow tail
+        assert exp.metrics.settling_time_s > 2 * T_R
 
 
 def test_off_resonance_paper_controller_is_clearly_slower(metrics):
@@ -42,9 +170,9 @@ def test_off_resonance_paper_controller_is_clearly_slower(metrics):
 
 
 def test_decoupling_restores_2_ms(metrics):
-    assert metrics["off_resonance"]["decoupled"]["settling_time_s"] <= 2.2e-3
-    assert metrics["reversal"]["no_finger"]["settling_time_s"] <= 2.2e-3
-    assert metrics["reversal"]["finger"]["settling_time_s"] <= 2.2e-3
+    assert metrics["off_resonance"]["decoupled"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    assert metrics["reversal"]["no_finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    assert metrics["reversal"]["finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
 
 
 def test_finger_needs_more_voltage_and_error_stays_small(metrics):
