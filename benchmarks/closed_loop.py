@@ -1,12 +1,16 @@
-"""Benchmark: the closed loop for one study's worth of trials (issue 2).
+"""Benchmark: the closed loop for one study's worth of trials (issues 2 and 15).
 
-    python benchmarks/closed_loop.py [--json FILE]
+    python benchmarks/closed_loop.py [--json FILE] [--quick]
 
-300 trials x 1.5 s at 10 kHz, both modes, four PI loops, saturation, full traces kept,
-decoupling and the finger load on. Prints our batch time (best of 5 after warm-up), the
-per-trial time, the carrier fidelity's batch time, the start-up time (a fresh interpreter
-importing psychoclick and running one tiny simulation: imports plus loading the compiled
-kernel from numba's cache), and the same single trial with python-control 0.10's
+300 trials x 1.5 s at 10 kHz, both modes, four PI loops, saturation, decoupling and the
+finger load on. The batch is timed with every trace kept as float64 (what simulate() returns
+by default), with float32 traces (the precision a session file stores), with the velocities
+only (what the tactile features read), and with no trace stored at all (the loop's own cost,
+the floor of the others); each against one trial and against that no-trace loop, as ratios.
+The variants run round-robin (best of 7 each), so a load on the machine hits them alike.
+Then the carrier fidelity's batch, the start-up time (a fresh interpreter importing
+psychoclick and running one tiny simulation: imports plus loading the compiled kernel from
+numba's cache), and the same single trial with python-control 0.10's
 ``input_output_response`` and with the plain Python loop (the kernel's interpreter twin),
 as ratios against our single-trial time, all from this one process.
 """
@@ -31,7 +35,7 @@ PLATE = PlateParameters()
 SETTINGS = ControllerSettings(decoupling=True, load_compensation=True)
 N_TRIALS, DURATION_S, T = 300, 1.5, 100e-6
 STEPS = int(DURATION_S / T)
-TARGETS = {"batch_300_s": 0.15, "single_trial_s": 2e-3, "startup_s": 1.5}
+TARGETS = {"batch_300_s": 0.07, "single_trial_s": 2e-3, "startup_s": 1.5}
 
 
 def scenario(n: int):
@@ -57,10 +61,50 @@ def best_of(fn, repeat=5):
     return min(times)
 
 
-def run_ours(n, fidelity="averaged"):
+def run_ours(n, fidelity="averaged", **kw):
     cmd, enable, force = scenario(n)
     return lambda: simulate(PLATE, cmd, enable=enable, force_n=force, settings=SETTINGS,
-                            finger=FingerLoad(), fidelity=fidelity)
+                            finger=FingerLoad(), fidelity=fidelity, **kw)
+
+
+def kernel_args(n):
+    """simulate()'s arguments to the kernel for the scenario (captured from one call)."""
+    cmd, enable, force = scenario(n)
+    captured = {}
+    orig = kernel.run_batch
+
+    def spy(*a, **kw):
+        captured["a"], captured["kw"] = a, kw
+        return orig(*a, **kw)
+
+    kernel.run_batch = spy
+    try:
+        simulate(PLATE, cmd[:, :10], enable=enable[:, :10], force_n=force[:, :10],
+                 settings=SETTINGS, finger=FingerLoad())
+    finally:
+        kernel.run_batch = orig
+    a = list(captured["a"])
+    a[:3] = cmd, enable, force
+    return a, captured["kw"]
+
+
+def no_trace_loop(n):
+    """The same loop storing nothing: what the batch costs without its traces."""
+    a, kw = kernel_args(n)
+    return lambda: kernel.run_batch(*a, **{**kw, "keep_u": False, "keep_v": False})
+
+
+def round_robin(fns: dict, repeat=7) -> dict:
+    """Best time of each function, run in turns so that a varying load hits all alike."""
+    for fn in fns.values():
+        fn()  # warm-up (compilation or cache load)
+    times = {k: [] for k in fns}
+    for _ in range(repeat):
+        for k, fn in fns.items():
+            t0 = time.perf_counter()
+            fn()
+            times[k].append(time.perf_counter() - t0)
+    return {k: min(t) for k, t in times.items()}
 
 
 def python_loop_single():
@@ -153,9 +197,12 @@ def main(argv=None) -> int:
     ap.add_argument("--quick", action="store_true", help="skip the slow python-control baseline")
     args = ap.parse_args(argv)
 
-    batch = run_ours(N_TRIALS)
-    batch()  # warm-up (compilation or cache load)
-    res = {"batch_300_s": best_of(batch)}
+    res = round_robin({
+        "batch_300_s": run_ours(N_TRIALS),
+        "batch_300_float32_s": run_ours(N_TRIALS, trace_dtype=np.float32),
+        "batch_300_velocities_only_s": run_ours(N_TRIALS, voltages=False),
+        "no_trace_loop_300_s": no_trace_loop(N_TRIALS),
+    })
     single = run_ours(1)
     single()
     res["single_trial_s"] = best_of(single, 20)
@@ -168,11 +215,17 @@ def main(argv=None) -> int:
                                             else best_of(python_control_single(), 1))
 
     print(f"closed loop, {N_TRIALS} trials x {DURATION_S} s at 10 kHz (both modes, 4 PIs, "
-          f"saturation, finger, full traces)")
-    print(f"  batch of 300 (averaged): {res['batch_300_s'] * 1e3:8.1f} ms  "
-          f"(target {TARGETS['batch_300_s'] * 1e3:.0f} ms, {res['batch_300_s'] / TARGETS['batch_300_s']:.2f}x of it)")
-    print(f"  per trial in the batch:  {res['batch_300_s'] / N_TRIALS * 1e3:8.3f} ms")
-    print(f"  single trial:            {res['single_trial_s'] * 1e3:8.3f} ms  (target 2 ms)")
+          f"saturation, finger)")
+    single_s, floor_s = res["single_trial_s"], res["no_trace_loop_300_s"]
+    print(f"  single trial:            {single_s * 1e3:8.3f} ms  (target 2 ms)")
+    print(f"  no-trace loop of 300:    {floor_s * 1e3:8.1f} ms  ({floor_s / N_TRIALS / single_s:.2f}x "
+          f"the single trial per trial)")
+    for key, what in (("batch_300_s", "float64 u and v"), ("batch_300_float32_s", "float32 u and v"),
+                      ("batch_300_velocities_only_s", "float64 u only")):
+        b = res[key]
+        print(f"  batch of 300, {what:16s} {b * 1e3:7.1f} ms  = {b / floor_s:.2f}x the no-trace "
+              f"loop, per trial {b / N_TRIALS / single_s:.2f}x the single trial "
+              f"(target {TARGETS['batch_300_s'] * 1e3:.0f} ms: {b / TARGETS['batch_300_s']:.2f}x of it)")
     print(f"  carrier batch of 300:    {res['carrier_batch_300_s'] * 1e3:8.1f} ms  "
           f"({res['carrier_batch_300_s'] / res['batch_300_s']:.2f}x the averaged batch; target <= 2x)")
     print(f"  start-up (fresh process, cached kernel): {res['startup_s']:.2f} s  (target 1.5 s)")

@@ -27,7 +27,8 @@ FIDELITIES: tuple[str, ...] = ("averaged", "carrier")
 class LoopResult:
     """Traces of a batch of trials, sampled at the control period.
 
-    u_m_s: measured (d,q) velocities (n, T, 4); v_v: applied voltages (n, T, 4);
+    u_m_s: measured (d,q) velocities (n, T, 4); v_v: applied voltages (n, T, 4), or None
+    when :func:`simulate` was told not to keep them; both of the dtype it was given.
     command: the set-points in m/s (closed loop) or voltages in V (open loop).
     """
 
@@ -36,7 +37,7 @@ class LoopResult:
     enable: np.ndarray
     force_n: np.ndarray
     u_m_s: np.ndarray
-    v_v: np.ndarray
+    v_v: np.ndarray | None
     closed_loop: bool
 
     @property
@@ -68,16 +69,25 @@ def simulate(
     fidelity: Fidelity = "averaged",
     closed_loop: bool = True,
     parallel: bool = True,
+    trace_dtype: type = np.float64,
+    voltages: bool = True,
 ) -> LoopResult:
     """Run the plate under the (d,q) PI controller (or open loop) for a batch of trials.
 
     command: (T, 4) or (n, T, 4) set-points [U_Bd, U_Bq, U_Ld, U_Lq] in m/s (closed loop) or
-    voltages in V (open loop). enable: (.., T, 2) drive on/off per mode (default: on when the
-    mode's command is non-zero... no: always on). force_n: (.., T) normal force (finger load).
+    voltages in V (open loop). enable: (.., T, 2) drive on/off per mode (default: always
+    on). force_n: (.., T) normal force (finger load).
     drive_frequency_hz: scalar or (n,). parallel: the trials on numba's threads (False: one
-    thread, for a caller that runs several batches at once).
+    thread, for a caller that runs several batches at once). trace_dtype: float64 (default)
+    or float32, the precision the traces are stored at (a session file keeps float32; the
+    loop runs in float64 either way, so float32 traces are the float64 ones rounded).
+    voltages: False keeps no voltage traces (``v_v`` is None), for a caller that reads only
+    the velocities (the tactile features); the velocities are the same.
     """
     require(fidelity in FIDELITIES, f"'fidelity' must be one of {FIDELITIES} (got {fidelity!r})")
+    dtype = np.dtype(trace_dtype)
+    require(dtype in (np.dtype(np.float64), np.dtype(np.float32)),
+            f"'trace_dtype' must be float64 or float32 (got trace_dtype={dtype})")
     cmd = _batch(command, 3, np.float64)
     require(cmd.ndim == 3 and cmd.shape[2] == 4,
             f"'command' must have shape (T, 4) or (n, T, 4) (got {np.shape(command)})")
@@ -109,6 +119,7 @@ def simulate(
         load_comp=settings.load_compensation, delay=settings.computation_delay,
         anti_windup=settings.anti_windup, carrier=(fidelity == "carrier"),
         vmax=settings.voltage_limit_v, period=settings.sample_period_s, parallel=parallel,
+        dtype=dtype, keep_v=voltages,
     )
     return LoopResult(sample_period_s=settings.sample_period_s, command=cmd, enable=en,
                       force_n=force, u_m_s=u, v_v=v, closed_loop=closed_loop)

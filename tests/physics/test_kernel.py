@@ -127,3 +127,76 @@ def test_drive_off_means_zero_voltage_and_free_decay():
     u = res.u_m_s[0, 200:, 0]
     # free decay of the envelope with tau = 2M/D
     assert u[100] / u[0] == pytest.approx(np.exp(-100 * T / PLATE.bending.tau_s), rel=1e-9)
+
+
+def _kernel_inputs(fidelity, n=2, steps=2600):
+    """simulate()'s kernel arguments for a click-like run (finger, reversal, drive off)."""
+    rng = np.random.default_rng(4)
+    cmd = np.zeros((n, steps, 4))
+    cmd[:, 20:, 1] = 0.3
+    cmd[:, 20:, 2] = 0.3
+    cmd[:, 1500:, 1] = -0.3
+    force = np.clip(rng.normal(0.7, 0.2, (n, steps)), 0, None)
+    enable = np.ones((n, steps, 2), bool)
+    enable[1, 2200:, :] = False
+    captured = {}
+    orig = kernel.run_batch
+
+    def spy(*a, **kw):
+        captured["a"], captured["kw"] = a, kw
+        return orig(*a, **kw)
+
+    kernel.run_batch = spy
+    try:
+        simulate(PLATE, cmd, enable=enable, force_n=force, finger=FingerLoad(), fidelity=fidelity,
+                 settings=ControllerSettings(decoupling=True, load_compensation=True,
+                                             computation_delay=True))
+    finally:
+        kernel.run_batch = orig
+    return captured["a"], captured["kw"]
+
+
+@pytest.mark.parametrize("fidelity", ["averaged", "carrier"])
+def test_blocks_do_not_change_the_traces(fidelity):
+    """The batch runs both modes block by block, carrying the loop's state between blocks:
+    any block size (one that does not divide the run, one step, the whole run) gives the
+    same bits. 2600 steps cross the carrier phase's re-anchoring at 1024 and 2048."""
+    a, kw = _kernel_inputs(fidelity)
+    whole = kernel.run_batch(*a, **{**kw, "block": 10**9})
+    for block in (kernel.BLOCK_STEPS, 333, 1):
+        got = kernel.run_batch(*a, **{**kw, "block": block})
+        np.testing.assert_array_equal(got[0], whole[0])
+        np.testing.assert_array_equal(got[1], whole[1])
+
+
+@pytest.mark.parametrize("fidelity", ["averaged", "carrier"])
+def test_traces_are_stored_only_where_asked_at_the_asked_precision(fidelity):
+    a, kw = _kernel_inputs(fidelity)
+    u64, v64 = kernel.run_batch(*a, **kw)
+    u32, v32 = kernel.run_batch(*a, **{**kw, "dtype": np.float32})
+    # the loop runs in float64 either way: float32 traces are the float64 ones rounded
+    assert u32.dtype == v32.dtype == np.float32
+    np.testing.assert_array_equal(u32, u64.astype(np.float32))
+    np.testing.assert_array_equal(v32, v64.astype(np.float32))
+    u_only, none = kernel.run_batch(*a, **{**kw, "keep_v": False})
+    assert none is None
+    np.testing.assert_array_equal(u_only, u64)
+    none_u, v_only = kernel.run_batch(*a, **{**kw, "keep_u": False})
+    assert none_u is None
+    np.testing.assert_array_equal(v_only, v64)
+    assert kernel.run_batch(*a, **{**kw, "keep_u": False, "keep_v": False}) == (None, None)
+    # the interpreter twin stores the same way
+    pu, pv = kernel.run_python(*a, **{**kw, "dtype": np.float32, "keep_v": False})
+    assert pv is None
+    np.testing.assert_allclose(pu, u32, rtol=1e-6, atol=1e-9)
+
+
+def test_simulate_keeps_float32_and_velocities_only_on_request():
+    cmd = np.zeros((300, 4))
+    cmd[10:, 1] = 0.3
+    full = simulate(PLATE, cmd)
+    lean = simulate(PLATE, cmd, trace_dtype=np.float32, voltages=False)
+    assert lean.v_v is None and lean.u_m_s.dtype == np.float32
+    np.testing.assert_array_equal(lean.u_m_s, full.u_m_s.astype(np.float32))
+    with pytest.raises(ValueError, match="'trace_dtype' must be float64 or float32"):
+        simulate(PLATE, cmd, trace_dtype=np.int32)
