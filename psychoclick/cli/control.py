@@ -33,7 +33,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     from psychoclick.outputs import make_out_dir, output_files
     from psychoclick.physics.control_experiments import run_all
-    from psychoclick.physics.figures import plot_dq_vectors, plot_experiment
+    from psychoclick.physics.figures import figure_plan, plot_dq_vectors, plot_plan
     from psychoclick.physics.plate import PlateParameters, load_plate
 
     out = Path(args.out)
@@ -45,12 +45,13 @@ def run(args: argparse.Namespace) -> int:
     plate = true_plate or tuned
     metrics, exps = run_all(plate, fidelity=args.fidelity, controller_plate=tuned)
     # every file is checked before the first is written (the figure names are the
-    # experiments', known once they have run)
+    # experiments, known once they have run; Fig. 11's pair is one overlaid figure)
+    plan = figure_plan(exps)
     *figures, dq_figure, metrics_file = output_files(
-        out, *(f"{exp.name}.png" for exp in exps), "dq_vectors.png", "metrics.json")
+        out, *(f"{entry[0]}.png" for entry in plan), "dq_vectors.png", "metrics.json")
     make_out_dir(out)
-    for exp, figure in zip(exps, figures, strict=True):
-        plot_experiment(exp, figure)
+    for entry, figure in zip(plan, figures, strict=True):
+        plot_plan(entry, figure)
     plot_dq_vectors(next(e for e in exps if e.name == "off_resonance_coupled"), dq_figure)
     metrics_file.write_text(json.dumps(metrics, indent=2) + "\n")
     _print_summary(metrics)

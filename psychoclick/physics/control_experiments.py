@@ -31,7 +31,9 @@ FIDELITY_SKIP_S = 0.5e-3
 
 @dataclass(frozen=True, kw_only=True)
 class Experiment:
-    """One run: its traces, the targets the metrics use, the step time and the metrics."""
+    """One run: its traces, the targets the metrics use, the step time and the metrics;
+    ``fidelity`` and ``settings`` say which plate model and which controller made it (the
+    figures print them; ``result.closed_loop`` False means no controller at all)."""
 
     name: str
     title: str
@@ -40,6 +42,8 @@ class Experiment:
     t_step_s: float
     drive_frequency_hz: float
     metrics: StepMetrics
+    fidelity: Fidelity
+    settings: ControllerSettings
 
 
 def _steps(duration_s: float, period_s: float) -> tuple[np.ndarray, int]:
@@ -69,7 +73,8 @@ def open_loop(plate: PlateParameters, mode: int, *, fidelity: Fidelity = "averag
     met = step_metrics(t, res.u_m_s[0], target, res.v_v[0], t_step_s=t[k0], modes=(mode,))
     return Experiment(name=f"open_loop_{name}", title=f"Fig. 6: open loop, {name} at resonance",
                       result=res, target=target, t_step_s=t[k0],
-                      drive_frequency_hz=m.resonance_hz, metrics=met)
+                      drive_frequency_hz=m.resonance_hz, metrics=met,
+                      fidelity=fidelity, settings=settings)
 
 
 def closed_loop_resonance(plate: PlateParameters, mode: int, *, fidelity: Fidelity = "averaged",
@@ -88,7 +93,8 @@ def closed_loop_resonance(plate: PlateParameters, mode: int, *, fidelity: Fideli
     met = step_metrics(t, res.u_m_s[0], cmd, res.v_v[0], t_step_s=t[k0], modes=(mode,))
     return Experiment(name=f"closed_loop_resonance_{name}",
                       title=f"Fig. 8: closed loop, {name} at its resonance", result=res,
-                      target=cmd, t_step_s=t[k0], drive_frequency_hz=m.resonance_hz, metrics=met)
+                      target=cmd, t_step_s=t[k0], drive_frequency_hz=m.resonance_hz, metrics=met,
+                      fidelity=fidelity, settings=settings)
 
 
 def off_resonance(plate: PlateParameters, *, decoupling: bool, fidelity: Fidelity = "averaged",
@@ -108,7 +114,8 @@ def off_resonance(plate: PlateParameters, *, decoupling: bool, fidelity: Fidelit
     return Experiment(name=f"off_resonance_{label}",
                       title=f"Fig. 9: both modes at {drive_frequency_hz / 1e3:.2f} kHz, {label}",
                       result=res, target=cmd, t_step_s=t[k0],
-                      drive_frequency_hz=drive_frequency_hz, metrics=met)
+                      drive_frequency_hz=drive_frequency_hz, metrics=met,
+                      fidelity=fidelity, settings=settings)
 
 
 def reversal(plate: PlateParameters, *, finger_force_n: float, fidelity: Fidelity = "averaged",
@@ -136,7 +143,8 @@ def reversal(plate: PlateParameters, *, finger_force_n: float, fidelity: Fidelit
                       title=f"Fig. 11: ellipse reversal, {label.replace('_', ' ')} "
                             f"({finger_force_n:g} N)",
                       result=res, target=cmd, t_step_s=t[k_rev],
-                      drive_frequency_hz=drive_frequency_hz, metrics=met)
+                      drive_frequency_hz=drive_frequency_hz, metrics=met,
+                      fidelity=fidelity, settings=settings)
 
 
 def fidelity_error(a: Experiment, b: Experiment, *, skip_s: float = FIDELITY_SKIP_S) -> dict:

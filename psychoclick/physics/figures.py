@@ -1,7 +1,20 @@
-"""Matplotlib figures of the device's traces (paper Figs. 6, 8-11). Headless (Agg)."""
+"""Matplotlib figures of the control experiments (paper Figs. 6, 8-11). Headless (Agg).
+
+Every trace is a sampled signal: the DSP holds V[k] over [kT, (k+1)T] (zero-order hold) and
+reads U[k] once a period, so the traces are drawn as steps (``drawstyle="steps-post"``), never
+as straight lines between samples, which would show a step starting one period early.
+
+A figure has one column per mode it drives (bending, longitudinal) and two rows, a) the
+velocities with their set-points and b) the voltages, as the paper's figures. Colours tell
+the (d,q) components apart, line styles the experiments overlaid in one figure (Fig. 11: with
+and without a finger), and in a single experiment the q component is dashed over the solid d,
+so no curve hides another. The title says which plate model (averaged (d,q) envelopes or the
+carrier itself) and which controller made the figure.
+"""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from pathlib import Path
 
 import matplotlib
@@ -10,48 +23,127 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
+from psychoclick.errors import require  # noqa: E402
 from psychoclick.physics.components import COMPONENTS  # noqa: E402
 
 LABELS = {"bd": "$U_{Bd}$", "bq": "$U_{Bq}$", "ld": "$U_{Ld}$", "lq": "$U_{Lq}$"}
 VLABELS = {"bd": "$V_{Bd}$", "bq": "$V_{Bq}$", "ld": "$V_{Ld}$", "lq": "$V_{Lq}$"}
 COLORS = {"bd": "tab:blue", "bq": "tab:cyan", "ld": "tab:red", "lq": "tab:orange"}
+MODE_NAMES = ("bending", "longitudinal")
+FIDELITY_TEXT = {"averaged": "averaged (d,q) model (eq. 8)",
+                 "carrier": "carrier-level model (eqs. 1-2)"}
+#: (line style, width, z-order) of the 1st, 2nd, 3rd experiment of an overlay: later ones
+#: thinner and on top, so an identical trace underneath still shows at its edges
+OVERLAY_STYLES = (("-", 2.6, 3), ("--", 1.6, 4), (":", 1.6, 5))
+#: a single experiment: d solid and wide, q dashed and narrow on top
+SINGLE_STYLES = {"d": ("-", 2.2, 3), "q": ("--", 1.5, 4)}
+DRAWSTYLE = "steps-post"
 
 
-def plot_experiment(exp, path: Path) -> Path:
-    """Velocities (with targets) and voltages against time, like the paper's figures."""
+def controller_text(exp) -> str:
+    """Which controller made the experiment: none, the paper's PI, or ours on top of it."""
+    if not exp.result.closed_loop:
+        return "open loop (no controller)"
+    s = exp.settings
+    extras = [name for name, on in (("decoupling", s.decoupling),
+                                    ("load compensation", s.load_compensation),
+                                    ("computation delay", s.computation_delay)) if on]
+    base = "paper's PI (eqs. 14-15)"
+    return base if not extras else f"{base} + {' + '.join(extras)}"
+
+
+def describe(exp) -> str:
+    """The caption line: plate model, controller and drive frequency."""
+    return (f"{FIDELITY_TEXT[exp.fidelity]}; {controller_text(exp)}; "
+            f"drive {exp.drive_frequency_hz / 1e3:.2f} kHz")
+
+
+def _modes_used(exp) -> list[int]:
     res = exp.result
-    t_ms = (res.t_s - exp.t_step_s) * 1e3
-    fig, (ax_u, ax_v) = plt.subplots(2, 1, figsize=(7, 6), sharex=True, layout="constrained")
-    used = sorted({c for m in (0, 1) for c in (2 * m, 2 * m + 1)
-                   if np.any(res.enable[0, :, m]) and
-                   (np.any(exp.target[:, 2 * m: 2 * m + 2]) or np.any(res.v_v[0, :, 2 * m: 2 * m + 2]))})
-    for j in used:
-        c = COMPONENTS[j]
-        ax_u.plot(t_ms, res.u_m_s[0, :, j], color=COLORS[c], label=LABELS[c])
-        ax_u.plot(t_ms, exp.target[:, j], color=COLORS[c], ls=":", lw=1)
-        ax_v.plot(t_ms, res.v_v[0, :, j], color=COLORS[c], label=VLABELS[c])
+    return [m for m in (0, 1) if np.any(res.enable[0, :, m]) and
+            (np.any(exp.target[:, 2 * m: 2 * m + 2]) or np.any(res.v_v[0, :, 2 * m: 2 * m + 2]))]
+
+
+def _metrics_text(exp) -> str:
     m = exp.metrics
-    ax_u.set_title(f"{exp.title}\nsettling {m.settling_time_s * 1e3:.2f} ms (5 % band, "
-                   f"{m.slowest_component}), overshoot {m.overshoot_pct:.1f} %", fontsize=10)
-    ax_u.set_ylabel("velocity (m/s)")
-    ax_v.set_ylabel("voltage (V)")
-    ax_v.set_xlabel("time from step (ms)")
-    for ax in (ax_u, ax_v):
-        ax.grid(alpha=0.3)
-        ax.legend(loc="best", fontsize=8)
-        ax.axvline(0, color="k", lw=0.5)
+    return (f"settling {m.settling_time_s * 1e3:.2f} ms (5 % band, {m.slowest_component}), "
+            f"overshoot {m.overshoot_pct:.1f} %, V steady {m.steady_voltage_v:.1f} V")
+
+
+def draw_experiments(exps: Sequence, *, title: str, labels: Sequence[str] | None = None,
+                     xlim_ms: tuple[float, float] | None = None):
+    """The figure of one experiment, or of several overlaid on the same axes (their set-points
+    must be the same). labels: one per experiment, for the legend (overlays only); xlim_ms:
+    the time window shown, in ms from the step (default: the whole run).
+    Returns the matplotlib Figure (the caller saves and closes it)."""
+    exps = list(exps)
+    overlay = len(exps) > 1
+    require(not overlay or (labels is not None and len(labels) == len(exps)),
+            f"an overlay of {len(exps)} experiments needs as many labels (got {labels!r})")
+    first = exps[0]
+    modes = sorted({m for e in exps for m in _modes_used(e)})
+    fig, axes = plt.subplots(2, len(modes), figsize=(5.2 * len(modes) + 1, 6.4), sharex=True,
+                             squeeze=False, layout="constrained")
+    captions = {describe(e) for e in exps}
+    if len(captions) == 1:
+        caption = captions.pop()
+    else:
+        # different controllers in one figure: each legend entry says which
+        require(len({e.fidelity for e in exps}) == 1,
+                "an overlay must come from one plate model (got "
+                f"{sorted({e.fidelity for e in exps})})")
+        caption = f"{FIDELITY_TEXT[first.fidelity]}; drive {first.drive_frequency_hz / 1e3:.2f} kHz"
+        labels = [f"{lab} [{controller_text(e)}]" for lab, e in zip(labels, exps, strict=True)]
+    for col, m in enumerate(modes):
+        ax_u, ax_v = axes[0, col], axes[1, col]
+        t_ms = (first.result.t_s - first.t_step_s) * 1e3
+        for j in (2 * m, 2 * m + 1):
+            # the set-point, wide and faint behind the traces
+            ax_u.plot(t_ms, first.target[:, j], drawstyle=DRAWSTYLE, color=COLORS[COMPONENTS[j]],
+                      lw=5, alpha=0.25, zorder=1,
+                      label=f"set-point {LABELS[COMPONENTS[j]]}")
+        for i, exp in enumerate(exps):
+            t_ms = (exp.result.t_s - exp.t_step_s) * 1e3
+            for j in (2 * m, 2 * m + 1):
+                c = COMPONENTS[j]
+                ls, lw, z = OVERLAY_STYLES[i] if overlay else SINGLE_STYLES[c[1]]
+                tag = f", {labels[i]}" if overlay else ""
+                ax_u.plot(t_ms, exp.result.u_m_s[0, :, j], drawstyle=DRAWSTYLE, color=COLORS[c],
+                          ls=ls, lw=lw, zorder=z, label=LABELS[c] + tag)
+                ax_v.plot(t_ms, exp.result.v_v[0, :, j], drawstyle=DRAWSTYLE, color=COLORS[c],
+                          ls=ls, lw=lw, zorder=z, label=VLABELS[c] + tag)
+        ax_u.set_title(f"a) velocity, {MODE_NAMES[m]}", fontsize=10)
+        ax_v.set_title(f"b) voltage, {MODE_NAMES[m]}", fontsize=10)
+        ax_u.set_ylabel("velocity (m/s)")
+        ax_v.set_ylabel("voltage (V)")
+        ax_v.set_xlabel("time from step (ms)")
+        for ax in (ax_u, ax_v):
+            ax.grid(alpha=0.3)
+            ax.legend(loc="best", fontsize=7)
+            ax.axvline(0, color="k", lw=0.5, zorder=0)
+            if xlim_ms is not None:
+                ax.set_xlim(*xlim_ms)
+    if overlay:
+        metrics = "\n".join(f"{lab}: {_metrics_text(e)}" for lab, e in zip(labels, exps, strict=True))
+    else:
+        metrics = _metrics_text(exps[0])
+    fig.suptitle(f"{title}\n{caption}\n{metrics}", fontsize=9)
+    return fig
+
+
+def _save(fig, path: Path) -> Path:
     fig.savefig(path, dpi=110)
     plt.close(fig)
     return path
 
 
-def plot_dq_vectors(exp, path: Path) -> Path:
+def draw_dq_vectors(exp):
     """Fig. 10: steady-state velocity and voltage vectors of both modes in the (d,q) plane."""
     res = exp.result
     tail = slice(int(0.9 * res.u_m_s.shape[1]), None)
     u = res.u_m_s[0, tail].mean(0)
     v = res.v_v[0, tail].mean(0)
-    fig, axes = plt.subplots(1, 2, figsize=(8, 4), layout="constrained")
+    fig, axes = plt.subplots(1, 2, figsize=(8, 4.4), layout="constrained")
     for ax, vec, unit, title in ((axes[0], u, "m/s", "a) velocity"), (axes[1], v, "V", "b) voltage")):
         lim = 1.2 * max(np.abs(vec).max(), 1e-9)
         for m, (name, color) in enumerate((("B", "tab:blue"), ("L", "tab:red"))):
@@ -67,7 +159,42 @@ def plot_dq_vectors(exp, path: Path) -> Path:
         ax.set_xlabel(f"d ({unit})")
         ax.set_ylabel(f"q ({unit})")
         ax.set_title(title)
-    fig.suptitle(f"Fig. 10: (d,q) vectors at {exp.drive_frequency_hz / 1e3:.2f} kHz, steady state")
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
-    return path
+    fig.suptitle(f"Fig. 10: (d,q) vectors at {exp.drive_frequency_hz / 1e3:.2f} kHz, steady "
+                 f"state\n{describe(exp)}", fontsize=9)
+    return fig
+
+
+def plot_dq_vectors(exp, path: Path) -> Path:
+    return _save(draw_dq_vectors(exp), path)
+
+
+#: Fig. 11 overlays the reversal without and with a finger (the paper's figure shows both)
+REVERSAL_OVERLAY = ("reversal_no_finger", "reversal_finger")
+#: the reversal figures show the click, not the start-up 40 ms before it
+REVERSAL_XLIM_MS = (-5.0, 20.0)
+
+
+def figure_plan(exps: Sequence) -> list[tuple[str, list, list[str] | None, str, tuple | None]]:
+    """(file stem, experiments, overlay labels or None, title, x window in ms or None) of
+    every step-response figure: one per experiment, but the Fig. 11 pair in one overlaid
+    figure, ``reversal``."""
+    by = {e.name: e for e in exps}
+    pair = [by[n] for n in REVERSAL_OVERLAY if n in by]
+    plan = []
+    for e in exps:
+        xlim = REVERSAL_XLIM_MS if e.name.startswith("reversal") else None
+        if len(pair) == 2 and e.name in REVERSAL_OVERLAY:
+            if e.name == REVERSAL_OVERLAY[0]:
+                force = float(pair[1].result.force_n[0].max())
+                plan.append(("reversal", pair, ["no finger", f"finger {force:g} N"],
+                             "Fig. 11: ellipse reversal ($U_{Bq}$ -> $-U_{Bq}$), without and "
+                             "with a finger", xlim))
+        else:
+            plan.append((e.name, [e], None, e.title, xlim))
+    return plan
+
+
+def plot_plan(entry, path: Path) -> Path:
+    """Draw one :func:`figure_plan` entry to ``path``."""
+    _, exps, labels, title, xlim = entry
+    return _save(draw_experiments(exps, title=title, labels=labels, xlim_ms=xlim), path)
