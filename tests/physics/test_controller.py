@@ -227,3 +227,23 @@ def test_saturation_limits_the_voltage_vector_and_anti_windup_prevents_overshoot
     over_off = off.u_m_s[0, :, 0].max() / 2.5 - 1
     assert over_on <= 0.01  # no wind-up overshoot on recovery
     assert over_off >= 0.03  # without anti-windup the integrator overshoots
+
+
+def test_anti_windup_freezes_the_integrator_then_the_loop_is_linear_again():
+    """Conditional integration: while the voltage saturates the integrator keeps its value
+    (0 from rest), so from the first unsaturated step on, the trace is the linear closed
+    loop started from the measured velocity and a zero integrator (dlsim, to rounding), and
+    it approaches the set-point from below, monotonically."""
+    run = _saturating_run(True)
+    mode = PLATE.bending
+    vmag = np.hypot(run.v_v[0, :, 0], run.v_v[0, :, 1])
+    saturated = np.flatnonzero(vmag >= 150 - 1e-9)
+    assert saturated[0] == 10 and saturated.size == saturated[-1] - 9  # one stretch from the step
+    k1 = saturated[-1] + 1
+    ss = _closed_loop_ss(mode, mode.resonance_hz, ControllerSettings())
+    x0 = np.r_[run.u_m_s[0, k1, :2], 0.0, 0.0]
+    _, y, _ = signal.dlsim(ss, run.command[0, k1:, :2], x0=x0)
+    np.testing.assert_allclose(run.u_m_s[0, k1:, :2], y[:, :2], rtol=0, atol=1e-12)
+    np.testing.assert_allclose(run.v_v[0, k1:, :2], y[:, 2:], rtol=0, atol=1e-9)
+    u = run.u_m_s[0, 10:, 0]
+    assert np.all(np.diff(u) >= 0) and u.max() <= 2.5
