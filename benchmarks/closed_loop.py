@@ -88,6 +88,18 @@ def kernel_args(n):
     return a, captured["kw"]
 
 
+def singles(n):
+    """n trials one after another, each its own simulate() call (the single-trial cost,
+    timed over as long a stretch as the batch, so that a load on the machine weighs alike)."""
+    cmd, enable, force = scenario(n)
+
+    def run():
+        for i in range(n):
+            simulate(PLATE, cmd[i], enable=enable[i], force_n=force[i], settings=SETTINGS,
+                     finger=FingerLoad())
+    return run
+
+
 def no_trace_loop(n):
     """The same loop storing nothing: what the batch costs without its traces."""
     a, kw = kernel_args(n)
@@ -202,6 +214,7 @@ def main(argv=None) -> int:
         "batch_300_float32_s": run_ours(N_TRIALS, trace_dtype=np.float32),
         "batch_300_velocities_only_s": run_ours(N_TRIALS, voltages=False),
         "no_trace_loop_300_s": no_trace_loop(N_TRIALS),
+        "singles_300_s": singles(N_TRIALS),
     })
     single = run_ours(1)
     single()
@@ -216,8 +229,11 @@ def main(argv=None) -> int:
 
     print(f"closed loop, {N_TRIALS} trials x {DURATION_S} s at 10 kHz (both modes, 4 PIs, "
           f"saturation, finger)")
-    single_s, floor_s = res["single_trial_s"], res["no_trace_loop_300_s"]
-    print(f"  single trial:            {single_s * 1e3:8.3f} ms  (target 2 ms)")
+    floor_s = res["no_trace_loop_300_s"]
+    # the per-trial comparison uses the 300 single trials timed round-robin with the batches
+    single_s = res["singles_300_s"] / N_TRIALS
+    print(f"  single trial:            {res['single_trial_s'] * 1e3:8.3f} ms best of 20, "
+          f"{single_s * 1e3:.3f} ms each in 300 one after another (target 2 ms)")
     print(f"  no-trace loop of 300:    {floor_s * 1e3:8.1f} ms  ({floor_s / N_TRIALS / single_s:.2f}x "
           f"the single trial per trial)")
     for key, what in (("batch_300_s", "float64 u and v"), ("batch_300_float32_s", "float32 u and v"),

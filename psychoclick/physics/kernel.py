@@ -44,6 +44,15 @@ from __future__ import annotations
 
 import cmath
 import math
+import os
+
+# numba's OpenMP threads spin-wait after every parallel region by default (GNU OpenMP:
+# ~0.3 M spins). On a 2-core machine shared with other work, that spinning steals the core
+# from the next serial stage: single trials run after a parallel batch took 10-20 ms instead
+# of 0.8 ms (median of 50, measured on the 2-core development machine under load). Passive
+# waiting sleeps instead; it is read when libgomp loads (numba's first parallel launch), and
+# a value the user set wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba as nb
 import numpy as np
@@ -401,7 +410,9 @@ def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctr
     of ``dtype`` (float64 or float32: the loop itself always runs in float64, only the
     stored values are rounded), or None where not kept."""
     u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
-    (_run_batch if parallel else _run_batch_serial)(
+    # one trial has nothing to share out: waking numba's threads for it costs more than the
+    # trial (tens of ms when the machine is busy)
+    (_run_batch if parallel and cmd.shape[0] > 1 else _run_batch_serial)(
         cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
         decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v,
         keep_u, keep_v, int(block))
