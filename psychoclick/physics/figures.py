@@ -80,7 +80,11 @@ def draw_experiments(exps: Sequence, *, title: str, labels: Sequence[str] | None
     overlay = len(exps) > 1
     require(not overlay or (labels is not None and len(labels) == len(exps)),
             f"an overlay of {len(exps)} experiments needs as many labels (got {labels!r})")
+    require(len(exps) <= len(OVERLAY_STYLES),
+            f"an overlay holds at most {len(OVERLAY_STYLES)} experiments (got {len(exps)})")
     first = exps[0]
+    require(all(np.array_equal(e.target, first.target) for e in exps),
+            f"overlaid experiments must share their set-points (got {[e.name for e in exps]})")
     modes = sorted({m for e in exps for m in _modes_used(e)})
     fig, axes = plt.subplots(2, len(modes), figsize=(5.2 * len(modes) + 1, 6.4), sharex=True,
                              squeeze=False, layout="constrained")

@@ -31,13 +31,14 @@ carrier phase. Four uniform samples over one whole cycle reject the 2w term exac
 steady sinusoid demodulates to its exact phasor; the free (beat) response is what remains,
 and that is the difference to the averaged model the tests bound.
 
-Memory, not arithmetic, bounds a large batch (issue 15): 300 trials x 1.5 s of float64
-velocity and voltage traces are 288 MB of fresh pages, which cost more to fault in and write
-than the loop costs to compute. So the batch runs both modes of a trial block by block (a
-block's inputs and outputs stay in the core's cache between the two modes' passes), the
-traces are stored at the caller's precision (float32 is what a session file keeps; the loop
-itself always runs in float64, so only the stored values are rounded) and only the traces
-the caller reads are stored at all (``keep_u``, ``keep_v``).
+Storing the traces is a large batch's main cost beyond the loop (issue 15): 300 trials x
+1.5 s of float64 velocity and voltage traces are 288 MB of fresh pages to fault in and write
+(1.2-2.4x the loop alone on the 2-core development machine, depending on its load). So they
+are stored at the caller's precision (float32 is what a session file keeps; the loop itself
+always runs in float64, so only the stored values are rounded) and only the traces the
+caller reads are stored at all (``keep_u``, ``keep_v``). (Running both modes of a trial
+block by block, so that the second mode finds the block's arrays in cache, was tried and
+measured no faster: the second pass hits the 36 MB L3.)
 """
 
 from __future__ import annotations
@@ -87,13 +88,9 @@ def _run_mode(
     closed_loop, decouple, load_comp, delay, anti_windup, carrier,
     vmax, period,
     u_d_out, u_q_out, v_d_out, v_q_out, store_u, store_v,
-    state, k_begin, k_end,
 ):  # pragma: no cover - compiled; the .py_func twin is tested
-    """Steps [k_begin, k_end) of one mode of one trial. Arrays are 1-D over the trial's
-    steps; outputs are written in place, u only if store_u, v only if store_v (an output
-    not stored may be any array). state: the loop's state between calls (:data:`STATE_SIZE`
-    floats, :func:`initial_state` before step 0), read at the start and written at the end,
-    so a trial run in blocks gives exactly the values of one call over all its steps.
+    """One mode of one trial. Arrays are 1-D over the steps; outputs are written in place,
+    u only if store_u, v only if store_v (an output not stored may be any array).
 
     w0, mass, damping, ffac: the true plate's mode (rad/s, kg, N s/m, N/V).
     kp, kit, decouple_coef, inv_ffac_nom: the controller's gains, 2 M dw / N and 1/N from
@@ -101,6 +98,7 @@ def _run_mode(
     finger-load model the controller believes in, for the load compensation. cmd is the set-point (closed loop) or the
     voltage (open loop), enable the drive's on/off, force the normal force in N.
     """
+    n = len(cmd_d)
     dw = w_drive - w0
     stiff = mass * w0 * w0
     vmax2 = vmax * vmax
@@ -115,28 +113,27 @@ def _run_mode(
     z0_period = cmath.exp(complex(-alpha0, wd0) * period)
     step_back0 = cmath.exp(-complex(-alpha0, wd0) * (0.25 * TWO_PI / w_drive))
     rot_carrier = cmath.exp(1j * w_drive * period)
-    rot0 = complex(state[10], state[11])
-    k_phase = int(state[12])
+    rot0 = 1.0 + 0j
+    k_phase = 0
     c_alpha = alpha0
     inv_wd = 1.0 / wd0
     z_period = z0_period
     step_back = step_back0
     c_wp = 0j
     # controller state (real and imaginary parts kept apart: no complex abs on the hot path)
-    i_d = state[0]
-    i_q = state[1]
-    vp_d = state[2]
-    vp_q = state[3]
+    i_d = 0.0
+    i_q = 0.0
+    vp_d = 0.0
+    vp_q = 0.0
     # plate state: averaged phasor, or carrier displacement/velocity and carrier phase
-    ua_d = state[4]
-    ua_q = state[5]
-    w_pos = state[6]
-    w_vel = state[7]
-    um_d = state[8]
-    um_q = state[9]
+    ua_d = 0.0
+    ua_q = 0.0
+    w_pos = 0.0
+    w_vel = 0.0
+    um_d = 0.0
+    um_q = 0.0
     quarter = 0.25 * TWO_PI / w_drive
-    # quantities that depend on the force only, recomputed when it changes (and at the
-    # start of each call: the same arithmetic on the same force gives the same values)
+    # quantities that depend on the force only, recomputed when it changes
     f_last = -1.0
     b = 0.0
     bhat = 0.0
@@ -144,7 +141,7 @@ def _run_mode(
     e_i = 0.0
     g_r = 0.0
     g_i = 0.0
-    for k in range(k_begin, k_end):
+    for k in range(n):
         if (not enable[k] and vp_d == 0.0 and vp_q == 0.0 and um_d == 0.0 and um_q == 0.0
                 and ua_d == 0.0 and ua_q == 0.0 and w_pos == 0.0 and w_vel == 0.0):
             # drive off and plate exactly at rest: the period changes nothing (0 stays 0
@@ -318,19 +315,6 @@ def _run_mode(
                 rot0 = cmath.exp(1j * ((w_drive * period * k_phase) % TWO_PI))
             else:
                 rot0 = rot1
-    state[0] = i_d
-    state[1] = i_q
-    state[2] = vp_d
-    state[3] = vp_q
-    state[4] = ua_d
-    state[5] = ua_q
-    state[6] = w_pos
-    state[7] = w_vel
-    state[8] = um_d
-    state[9] = um_q
-    state[10] = rot0.real
-    state[11] = rot0.imag
-    state[12] = k_phase
 
 
 # fastmath limited to fused multiply-add and x/y as x*(1/y) (within an ulp of the exact
@@ -340,57 +324,32 @@ _run_mode_jit = nb.njit(cache=True, nogil=True, error_model="numpy",
                         fastmath={"arcp", "contract"})(_run_mode)
 
 
-#: state of one mode between two calls of :func:`_run_mode`: integrator (2), delayed
-#: voltage (2), averaged phasor (2), carrier displacement and velocity (2), measured phasor
-#: (2), carrier phase rotation e^{j w t} (2) and its period count (1)
-STATE_SIZE = 13
-#: steps per block: the batch kernel runs both modes of a trial block by block, so each
-#: block's set-points, force and outputs (1024 x 106 bytes, 108 kB) are still in the core's
-#: cache when the second mode reads and writes them (run mode by mode over the whole
-#: trial, 1.4 MB, the second pass went back to memory for every line)
-BLOCK_STEPS = 1024
-
-
-def initial_state() -> np.ndarray:
-    """The state before step 0: everything at rest, carrier phase 0 (e^{j0} = 1)."""
-    state = np.zeros(STATE_SIZE)
-    state[10] = 1.0
-    return state
-
-
 # error_model="numpy": no zero-division checks on the hot path (no divisor here is ever 0:
 # masses, damping and alpha^2 + dw^2 > 0), identical results otherwise
 def _run_batch_py(
     cmd, enable, force, w_drive,
     plate_true, finger, gains, finger_ctrl,
     closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-    u_out, v_out, store_u, store_v, block,
+    u_out, v_out, store_u, store_v,
 ):  # pragma: no cover - compiled
-    """All trials x both modes; trials in parallel, each in blocks of ``block`` steps.
-    Shapes: cmd (n, T, 4) with components [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when
-    stored (any (n, ., 4) array otherwise); enable (n, T, 2); force (n, T); w_drive (n,);
+    """All trials x both modes; trials in parallel. Shapes: cmd (n, T, 4) with components
+    [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when stored (any (n, ., 4) array otherwise); enable (n, T, 2); force (n, T); w_drive (n,);
     plate_true (2, 4) [w0, mass, damping, ffac]; finger (3,) [b1_B, b1_L, exponent];
     gains (n, 2, 4) [kp, kit, decouple_coef, 1/N] per trial and mode; finger_ctrl (3,) the
     controller's finger model for the load compensation."""
-    n, steps = cmd.shape[0], cmd.shape[1]
+    n = cmd.shape[0]
     for i in nb.prange(n):
-        state = np.zeros((2, STATE_SIZE))
-        state[:, 10] = 1.0  # initial_state()
-        for k0 in range(0, steps, block):
-            k1 = min(k0 + block, steps)
-            for m in range(2):
-                _run_mode_jit(
-                    cmd[i, :, 2 * m], cmd[i, :, 2 * m + 1], enable[i, :, m], force[i],
-                    w_drive[i],
-                    plate_true[m, 0], plate_true[m, 1], plate_true[m, 2], plate_true[m, 3],
-                    finger[m], finger[2],
-                    gains[i, m, 0], gains[i, m, 1], gains[i, m, 2], gains[i, m, 3],
-                    finger_ctrl[m], finger_ctrl[2],
-                    closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-                    u_out[i, :, 2 * m], u_out[i, :, 2 * m + 1],
-                    v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1], store_u, store_v,
-                    state[m], k0, k1,
-                )
+        for m in range(2):
+            _run_mode_jit(
+                cmd[i, :, 2 * m], cmd[i, :, 2 * m + 1], enable[i, :, m], force[i], w_drive[i],
+                plate_true[m, 0], plate_true[m, 1], plate_true[m, 2], plate_true[m, 3],
+                finger[m], finger[2],
+                gains[i, m, 0], gains[i, m, 1], gains[i, m, 2], gains[i, m, 3],
+                finger_ctrl[m], finger_ctrl[2],
+                closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
+                u_out[i, :, 2 * m], u_out[i, :, 2 * m + 1],
+                v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1], store_u, store_v,
+            )
 
 
 _run_batch = nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")(_run_batch_py)
@@ -405,7 +364,7 @@ def _outputs(shape, dtype, keep_u, keep_v):
 
 def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
               closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-              parallel=True, dtype=np.float64, keep_u=True, keep_v=True, block=BLOCK_STEPS):
+              parallel=True, dtype=np.float64, keep_u=True, keep_v=True):
     """Allocate outputs and run the compiled batch kernel; returns (u, v), each (n, T, 4)
     of ``dtype`` (float64 or float32: the loop itself always runs in float64, only the
     stored values are rounded), or None where not kept."""
@@ -415,16 +374,15 @@ def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctr
     (_run_batch if parallel and cmd.shape[0] > 1 else _run_batch_serial)(
         cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
         decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v,
-        keep_u, keep_v, int(block))
+        keep_u, keep_v)
     return (u if keep_u else None), (v if keep_v else None)
 
 
 def run_python(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
                closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-               parallel=True, dtype=np.float64, keep_u=True, keep_v=True, block=BLOCK_STEPS):
-    """The same computation in the plain Python interpreter (reference and baseline), each
-    mode in one call over all its steps; ``parallel`` and ``block`` are accepted for the
-    same signature and ignored (blocks do not change the values, tested)."""
+               parallel=True, dtype=np.float64, keep_u=True, keep_v=True):
+    """The same computation in the plain Python interpreter (reference and baseline;
+    ``parallel`` is accepted for the same signature and ignored)."""
     steps = cmd.shape[1]
     u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
     for i in range(cmd.shape[0]):
@@ -437,7 +395,6 @@ def run_python(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ct
                 *map(float, gains[i, m]), float(finger_ctrl[m]), float(finger_ctrl[2]),
                 closed_loop, decouple, load_comp, delay, anti_windup, carrier, float(vmax),
                 float(period), u_d, u_q, v_d, v_q, keep_u, keep_v,
-                initial_state().tolist(), 0, steps,
             )
             if keep_u:
                 u[i, :, 2 * m], u[i, :, 2 * m + 1] = u_d, u_q

@@ -141,9 +141,13 @@ def test_the_figure_names_the_carrier_model():
         plt.close(fig)
 
 
-def test_an_overlay_needs_one_label_per_experiment(experiments):
+def test_an_overlay_needs_one_label_per_experiment_and_the_same_set_points(experiments):
     with pytest.raises(PsychoclickError, match="needs as many labels"):
         figures.draw_experiments(experiments[:2], title="x", labels=["one"])
+    by = {e.name: e for e in experiments}
+    with pytest.raises(PsychoclickError, match="must share their set-points"):
+        figures.draw_experiments([by["off_resonance_coupled"], by["reversal_finger"]],
+                                 title="x", labels=["a", "b"])
 
 
 def test_overlay_of_different_controllers_labels_each(experiments):

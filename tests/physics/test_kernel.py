@@ -157,19 +157,6 @@ def _kernel_inputs(fidelity, n=2, steps=2600):
 
 
 @pytest.mark.parametrize("fidelity", ["averaged", "carrier"])
-def test_blocks_do_not_change_the_traces(fidelity):
-    """The batch runs both modes block by block, carrying the loop's state between blocks:
-    any block size (one that does not divide the run, one step, the whole run) gives the
-    same bits. 2600 steps cross the carrier phase's re-anchoring at 1024 and 2048."""
-    a, kw = _kernel_inputs(fidelity)
-    whole = kernel.run_batch(*a, **{**kw, "block": 10**9})
-    for block in (kernel.BLOCK_STEPS, 333, 1):
-        got = kernel.run_batch(*a, **{**kw, "block": block})
-        np.testing.assert_array_equal(got[0], whole[0])
-        np.testing.assert_array_equal(got[1], whole[1])
-
-
-@pytest.mark.parametrize("fidelity", ["averaged", "carrier"])
 def test_traces_are_stored_only_where_asked_at_the_asked_precision(fidelity):
     a, kw = _kernel_inputs(fidelity)
     u64, v64 = kernel.run_batch(*a, **kw)
