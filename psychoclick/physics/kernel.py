@@ -30,12 +30,30 @@ period apart, ending at t_{k+1} (quadrature sampling at 4 f), projected on sin a
 carrier phase. Four uniform samples over one whole cycle reject the 2w term exactly, so a
 steady sinusoid demodulates to its exact phasor; the free (beat) response is what remains,
 and that is the difference to the averaged model the tests bound.
+
+Storing the traces is a large batch's main cost beyond the loop (issue 15): 300 trials x
+1.5 s of float64 velocity and voltage traces are 288 MB of fresh pages to fault in and write
+(1.2-2.4x the loop alone on the 2-core development machine, depending on its load). So they
+are stored at the caller's precision (float32 is what a session file keeps; the loop itself
+always runs in float64, so only the stored values are rounded) and only the traces the
+caller reads are stored at all (``keep_u``, ``keep_v``). (Running both modes of a trial
+block by block, so that the second mode finds the block's arrays in cache, was tried and
+measured no faster: the second pass hits the 36 MB L3.)
 """
 
 from __future__ import annotations
 
 import cmath
 import math
+import os
+
+# numba's OpenMP threads spin-wait after every parallel region by default (GNU OpenMP:
+# ~0.3 M spins). On a 2-core machine shared with other work, that spinning steals the core
+# from the next serial stage: single trials run after a parallel batch took 10-20 ms instead
+# of 0.8 ms (median of 50, measured on the 2-core development machine under load). Passive
+# waiting sleeps instead; it is read when libgomp loads (numba's first parallel launch), and
+# a value the user set wins.
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 import numba as nb
 import numpy as np
@@ -69,9 +87,10 @@ def _run_mode(
     kp, kit, decouple_coef, inv_ffac_nom, comp_b1, comp_exp,
     closed_loop, decouple, load_comp, delay, anti_windup, carrier,
     vmax, period,
-    u_d_out, u_q_out, v_d_out, v_q_out,
+    u_d_out, u_q_out, v_d_out, v_q_out, store_u, store_v,
 ):  # pragma: no cover - compiled; the .py_func twin is tested
-    """One mode of one trial. Arrays are 1-D over the steps; outputs are written in place.
+    """One mode of one trial. Arrays are 1-D over the steps; outputs are written in place,
+    u only if store_u, v only if store_v (an output not stored may be any array).
 
     w0, mass, damping, ffac: the true plate's mode (rad/s, kg, N s/m, N/V).
     kp, kit, decouple_coef, inv_ffac_nom: the controller's gains, 2 M dw / N and 1/N from
@@ -129,10 +148,12 @@ def _run_mode(
             # whatever the finger's load), so skip its arithmetic; the carrier still turns
             i_d = 0.0
             i_q = 0.0
-            u_d_out[k] = 0.0
-            u_q_out[k] = 0.0
-            v_d_out[k] = 0.0
-            v_q_out[k] = 0.0
+            if store_u:
+                u_d_out[k] = 0.0
+                u_q_out[k] = 0.0
+            if store_v:
+                v_d_out[k] = 0.0
+                v_q_out[k] = 0.0
             if carrier:
                 k_phase += 1
                 if k_phase & 1023 == 0:
@@ -215,10 +236,14 @@ def _run_mode(
                 cb = bhat * inv_ffac_nom
                 ff_d += cb * um_d
                 ff_q += cb * um_q
+            # the documented PI, C(z) = K_P + K_I T/(z - 1): V[k] = K_P e[k] + I[k], then
+            # I[k+1] = I[k] + K_I T e[k]. The output uses the integrator *before* this
+            # period's error; that puts the PI zero at 1 - K_I T/K_P = a, on the plant pole
+            # (controller docstring), so the loop is first order and settles in exactly t_r.
+            v_d = kp * e_d + i_d + ff_d
+            v_q = kp * e_q + i_q + ff_q
             n_d = i_d + kit * e_d
             n_q = i_q + kit * e_q
-            v_d = kp * e_d + n_d + ff_d
-            v_q = kp * e_q + n_q + ff_q
             mag2 = v_d * v_d + v_q * v_q
             if mag2 > vmax2:
                 sc = vmax / math.sqrt(mag2)
@@ -244,10 +269,12 @@ def _run_mode(
         else:
             va_d = v_d
             va_q = v_q
-        u_d_out[k] = um_d
-        u_q_out[k] = um_q
-        v_d_out[k] = va_d
-        v_q_out[k] = va_q
+        if store_u:
+            u_d_out[k] = um_d
+            u_q_out[k] = um_q
+        if store_v:
+            v_d_out[k] = va_d
+            v_q_out[k] = va_q
 
         # --- plate over [kT, (k+1)T] ---
         if not carrier:
@@ -303,10 +330,10 @@ def _run_batch_py(
     cmd, enable, force, w_drive,
     plate_true, finger, gains, finger_ctrl,
     closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-    u_out, v_out,
+    u_out, v_out, store_u, store_v,
 ):  # pragma: no cover - compiled
-    """All trials x both modes; trials in parallel. Shapes: cmd/u_out/v_out (n, T, 4) with
-    components [bd, bq, ld, lq]; enable (n, T, 2); force (n, T); w_drive (n,);
+    """All trials x both modes; trials in parallel. Shapes: cmd (n, T, 4) with components
+    [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when stored (any (n, ., 4) array otherwise); enable (n, T, 2); force (n, T); w_drive (n,);
     plate_true (2, 4) [w0, mass, damping, ffac]; finger (3,) [b1_B, b1_L, exponent];
     gains (n, 2, 4) [kp, kit, decouple_coef, 1/N] per trial and mode; finger_ctrl (3,) the
     controller's finger model for the load compensation."""
@@ -321,7 +348,7 @@ def _run_batch_py(
                 finger_ctrl[m], finger_ctrl[2],
                 closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
                 u_out[i, :, 2 * m], u_out[i, :, 2 * m + 1],
-                v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1],
+                v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1], store_u, store_v,
             )
 
 
@@ -330,36 +357,47 @@ _run_batch = nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")
 _run_batch_serial = nb.njit(cache=True, nogil=True, error_model="numpy")(_run_batch_py)
 
 
+def _outputs(shape, dtype, keep_u, keep_v):
+    n = shape[0]
+    return tuple(np.empty(shape if keep else (n, 0, 4), dtype=dtype) for keep in (keep_u, keep_v))
+
+
 def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
               closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-              parallel=True):
-    """Allocate outputs and run the compiled batch kernel; returns (u, v), each (n, T, 4)."""
-    u = np.empty(cmd.shape, dtype=np.float64)
-    v = np.empty(cmd.shape, dtype=np.float64)
-    (_run_batch if parallel else _run_batch_serial)(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
-               decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v)
-    return u, v
+              parallel=True, dtype=np.float64, keep_u=True, keep_v=True):
+    """Allocate outputs and run the compiled batch kernel; returns (u, v), each (n, T, 4)
+    of ``dtype`` (float64 or float32: the loop itself always runs in float64, only the
+    stored values are rounded), or None where not kept."""
+    u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
+    # one trial has nothing to share out: waking numba's threads for it costs more than the
+    # trial (tens of ms when the machine is busy)
+    (_run_batch if parallel and cmd.shape[0] > 1 else _run_batch_serial)(
+        cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
+        decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v,
+        keep_u, keep_v)
+    return (u if keep_u else None), (v if keep_v else None)
 
 
 def run_python(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, *,
                closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-               parallel=True):
+               parallel=True, dtype=np.float64, keep_u=True, keep_v=True):
     """The same computation in the plain Python interpreter (reference and baseline;
     ``parallel`` is accepted for the same signature and ignored)."""
-    u = np.empty(cmd.shape, dtype=np.float64)
-    v = np.empty(cmd.shape, dtype=np.float64)
+    steps = cmd.shape[1]
+    u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
     for i in range(cmd.shape[0]):
         for m in range(2):
+            u_d, u_q, v_d, v_q = ([0.0] * steps for _ in range(4))
             _run_mode(
                 cmd[i, :, 2 * m].tolist(), cmd[i, :, 2 * m + 1].tolist(),
                 enable[i, :, m].tolist(), force[i].tolist(), float(w_drive[i]),
                 *map(float, plate_true[m]), float(finger[m]), float(finger[2]),
                 *map(float, gains[i, m]), float(finger_ctrl[m]), float(finger_ctrl[2]),
                 closed_loop, decouple, load_comp, delay, anti_windup, carrier, float(vmax),
-                float(period),
-                u_d := [0.0] * cmd.shape[1], u_q := [0.0] * cmd.shape[1],
-                v_d := [0.0] * cmd.shape[1], v_q := [0.0] * cmd.shape[1],
+                float(period), u_d, u_q, v_d, v_q, keep_u, keep_v,
             )
-            u[i, :, 2 * m], u[i, :, 2 * m + 1] = u_d, u_q
-            v[i, :, 2 * m], v[i, :, 2 * m + 1] = v_d, v_q
-    return u, v
+            if keep_u:
+                u[i, :, 2 * m], u[i, :, 2 * m + 1] = u_d, u_q
+            if keep_v:
+                v[i, :, 2 * m], v[i, :, 2 * m + 1] = v_d, v_q
+    return (u if keep_u else None), (v if keep_v else None)
