@@ -1,21 +1,29 @@
-# The paper's psychophysical study (EuroHaptics 2020, section 4), as published.
+# The paper's psychophysical study (EuroHaptics 2020, section 4), as published: the paper's
+# PI controller (section 3: no decoupling, no load compensation), the paper's thresholds and
+# design. What the paper does not state is marked "inferred" or "estimate" below.
 name: paper
 description: >
   Ten participants press the plate; each of C0, C1, C2 is presented ten times in random
-  order after a practice run, and they answer whether they felt a click.
+  order after a practice run, and they answer whether they felt a click. The device runs
+  the paper's PI controller, as the study did.
 seed: 2020
 
 participants:
   count: 10
-  population: paper          # the calibration on Table 1 (psychoclick/participant/data/population_paper.yaml)
+  # the calibration on Table 1 under this protocol's controller (psychoclick calibrate;
+  # psychoclick/participant/data/population_paper.yaml): every number there is fitted or an
+  # estimate, none is the paper's (docs/model.md)
+  population: paper
 
 stimulus:                    # shared by every condition unless it overrides a field
-  f1_n: 0.4                  # both modes on at f1 (C1)
-  f2_n: 0.7                  # f2 = f1 + 0.3 N: the ellipse reverses (C1), bending on (C2)
-  release_n: 0.2             # drive off when the force falls below this
-  u_b_m_s: 0.3               # set-points, paper Fig. 11
+  f1_n: 0.4                  # both modes on at f1 (C1); paper section 4
+  f2_n: 0.7                  # f2 = f1 + 0.3 N: the ellipse reverses (C1), bending on (C2); paper section 4
+  release_n: 0.2             # estimate: the paper says only "when the user releases his finger"
+  # inferred from Fig. 11: the study's amplitudes are given only as "specific vibration
+  # speeds" (section 4); Fig. 11 shows the reversal with U_Ld = +-U_Bq = 0.3 m/s
+  u_b_m_s: 0.3
   u_l_m_s: 0.3
-  ellipse_phase_deg: 90
+  ellipse_phase_deg: 90      # paper section 3.1: U_Ld = U_Bq, U_Lq = U_Bd = 0 (quadrature)
 
 conditions:
   C0: {catch: true}                                                     # nothing
@@ -23,18 +31,18 @@ conditions:
   C2: {bending_on: f2}                                                  # bending alone at f2
 
 design:
-  repetitions: 10
-  order: random              # shuffled within each repetition block
-  practice: [C1, C2, C0]     # the training period: recorded, not analysed
+  repetitions: 10            # paper section 4: "all condition are presented 10 times"
+  order: random              # "the condition were randomized"; estimate: shuffled within each repetition block
+  practice: [C1, C2, C0]     # estimate: the paper's "training period" has no stated length; recorded, not analysed
 
 device:
-  drive_frequency_hz: 34200
+  drive_frequency_hz: 34200  # paper section 3.2, between the two resonances
   fidelity: averaged
   controller:
-    response_time_s: 0.002
-    voltage_limit_v: 150
-    decoupling: true
-    load_compensation: true
+    response_time_s: 0.002   # paper section 3.1: t_r = 2 ms
+    voltage_limit_v: 150     # estimate: Fig. 8's voltage peaks near 100 V fit under it
+    decoupling: false        # the paper leaves the d/q cross-coupling to the PI (section 3.2, Fig. 9)
+    load_compensation: false # the paper has no finger feed-forward
 
 reference:
   source: "Paper, Table 1 and section 4 (C1 recognised 95 % of the time)"

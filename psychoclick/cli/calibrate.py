@@ -18,11 +18,18 @@ from psychoclick.cli.arguments import (
 HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
+  psychoclick calibrate --check --protocol protocols/paper_psychoclick_controller.yaml --out out/check_pc
   psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
 """
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
+    parser.add_argument("--protocol", type=Path, metavar="PROTOCOL.yaml",
+                        help="the study to simulate: its conditions (hence its controller), "
+                             "design, participant count, plate and finger; --check uses its "
+                             "population (default: the paper's study as published, "
+                             "protocols/paper.yaml: the paper's PI, 10 participants x 10 x "
+                             "C0/C1/C2)")
     parser.add_argument("--target", metavar="TABLE.yaml",
                         help="YAML target table (default: the paper's Table 1)")
     parser.add_argument("--replicates", type=replicates, default=200, metavar="N",
@@ -36,8 +43,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              f"synonym of --executor local:N (default: 2)")
     parser.add_argument("--executor", type=executor, metavar="SPEC", help=executor_help("local:2, or local:N with --workers N"))
     parser.add_argument("--check", action="store_true",
-                        help="do not fit: simulate the default population and compare "
-                             "(default: fit)")
+                        help="do not fit: simulate the population (the protocol's, default "
+                             "the paper's calibration) and compare (default: fit)")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
                         help="output directory (required; created if missing; must not be a "
                              "file)")
@@ -51,17 +58,40 @@ def _bank(study, n, seed, label, executor):
         return build_bank(study, n, seed, progress=advance, executor=executor)
 
 
+def _study(path):
+    """The study to simulate: the protocol's (its seed unused: replications have their own),
+    else the paper's as published."""
+    from psychoclick.simulate.calibration import paper_study
+
+    if path is None:
+        return paper_study()
+    from psychoclick.experiment.protocol import load_study
+
+    study, _ = load_study(path)
+    return study
+
+
+def _controller(study) -> str:
+    """The controller the study's conditions run, by name (psychoclick.device.trial_spec)."""
+    from psychoclick.device.trial_spec import CONTROLLERS
+
+    used = {s.controller for s in study.conditions.values()}
+    names = [n for n, c in CONTROLLERS.items() if c in used]
+    return (f"controller {names[0]!r}" if len(names) == len(used) == 1
+            else "controllers: " + ", ".join(sorted(map(repr, used))))
+
+
 def run(args: argparse.Namespace) -> int:
     import time
+    from dataclasses import replace
 
     from psychoclick.outputs import check_out_dir, make_out_dir, output_files
-    from psychoclick.participant.population import Population, paper_population, save_population
+    from psychoclick.participant.population import Population, save_population
     from psychoclick.simulate.calibration import (
         PAPER_TABLE,
         fit,
         load_target,
         loss,
-        paper_study,
         quantile_summary,
         replicate_stats,
         success_rates,
@@ -70,19 +100,21 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.simulate.executors import choose
 
     out = check_out_dir(args.out)
-    table = load_target(args.target) if args.target else PAPER_TABLE
+    base = _study(args.protocol)
+    table = (load_target(args.target, tuple(base.conditions)) if args.target
+             else {c: t for c, t in PAPER_TABLE.items() if c in base.conditions})
     # what the run writes is checked before the simulation, so before the first write
     files = output_files(out, "calibration.json", *(() if args.check else ("population.yaml",)))
     calibration_file = files[0]
     # a spec: each bank opens it (and a Dask one connects) for its own simulation
     spec = choose(args.executor, args.workers)
     t0 = time.perf_counter()
+    protocol = {"protocol": str(args.protocol) if args.protocol else None}
     if args.check:
-        pop = paper_population()
-        study = paper_study(population=pop)
-        bank = _bank(study, args.replicates, args.seed, "simulating replications", spec)
+        pop = base.population
+        bank = _bank(base, args.replicates, args.seed, "simulating replications", spec)
         summary = quantile_summary(replicate_stats(success_rates(bank, pop), bank.conditions), table)
-        report = {"replicates": args.replicates, "seed": args.seed, "targets": summary,
+        report = {"replicates": args.replicates, "seed": args.seed, **protocol, "targets": summary,
                   "population": pop.to_dict(), "elapsed_s": time.perf_counter() - t0}
         make_out_dir(out)
         write_json(calibration_file, report)
@@ -92,22 +124,26 @@ def run(args: argparse.Namespace) -> int:
         print(f"every target within [q05, q95]: {'yes' if within else 'NO'}; "
               f"wrote {calibration_file}")
         return 0
-    start = Population()
-    study = paper_study(population=start)
+    # the fit starts from the defaults; the press model is the study's (it is not fitted)
+    start = replace(Population(), press=base.population.press)
+    study = replace(base, population=start)
     fit_bank = _bank(study, args.replicates, args.seed, "simulating the fitting bank", spec)
     before = loss(fit_bank, start, table)
     pop, after = fit(fit_bank, start, table)
     # judge the fit on fresh replications, not the ones it was fitted on
-    check_bank = _bank(paper_study(population=pop), args.replicates, args.seed + 1,
+    check_bank = _bank(replace(base, population=pop), args.replicates, args.seed + 1,
                        "checking on fresh replications", spec)
     summary = quantile_summary(replicate_stats(success_rates(check_bank, pop), check_bank.conditions), table)
     population_file = files[1]
     make_out_dir(out)
     save_population(pop, population_file, header=(
-        f"psychoclick calibrate --replicates {args.replicates} --seed {args.seed}\n"
+        f"psychoclick calibrate --replicates {args.replicates} --seed {args.seed}"
+        f"{f' --protocol {args.protocol}' if args.protocol else ''}\n"
+        f"simulated study: {base.name} ({_controller(base)})\n"
         f"fitted to {'the paper Table 1' if not args.target else args.target}; loss {before:.3g} -> {after:.3g}"))
     write_json(calibration_file, {
-        "replicates": args.replicates, "seed": args.seed, "method": "simulated moments, "
+        "replicates": args.replicates, "seed": args.seed, **protocol,
+        "method": "simulated moments, "
         "common random numbers, Nelder-Mead", "loss_start": before, "loss_fitted": after,
         "population": pop.to_dict(), "targets": summary, "elapsed_s": time.perf_counter() - t0})
     _print_summary(summary)

@@ -300,7 +300,7 @@ class SimulatedDevice:
 @dataclass(frozen=True, kw_only=True, eq=False)
 class FeatureArrays:
     """Events (sample indices, -1 for None; flags as :data:`click.FLAG_BITS`) and tactile
-    features ((N, 6), :data:`~psychoclick.device.tactile.FEATURE_COLUMNS`) of many presses."""
+    features ((N, 7), :data:`~psychoclick.device.tactile.FEATURE_COLUMNS`) of many presses."""
 
     k_f1: np.ndarray
     k_f2: np.ndarray

@@ -24,7 +24,7 @@ The stimulus part of the tangential force is F_t = F_lat + F_rel (the stored she
 follows the press is no stimulus). Per trial, :func:`features` measures its change at f2:
 the size (largest |F_t(t) - F_t(t_f2 - 1 ms)| within 10 ms after f2), the 10-90 % duration of
 that change, its rate, the friction drop at f2 and the largest one up to 10 ms after f2,
-and the change at f1. Nothing later than 10 ms after f2 enters a feature.
+and the change at f1 (the switch-on: size and 10-90 % duration, measured the same way). Nothing later than 10 ms after f2 enters a feature.
 """
 
 from __future__ import annotations
@@ -68,6 +68,7 @@ class TactileFeatures:
     friction_drop: float
     max_friction_drop: float
     onset_step_n: float
+    onset_step_duration_s: float
     t_stimulus_s: float | None
 
     def to_dict(self) -> dict[str, float]:
@@ -180,7 +181,7 @@ def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | Non
     """The per-trial features. They look no further than :func:`feature_end`, so a
     simulation that stops there gives the same features (``SimulatedDevice.run_features``)."""
     size, dur, _ = _change_at(stim, k_f2, period_s)
-    onset, _, _ = _change_at(stim, k_f1, period_s)
+    onset, onset_dur, _ = _change_at(stim, k_f1, period_s)
     if k_f2 is not None:
         k0 = max(k_f2 - int(round(PRE_S / period_s)), 0)
         k1 = min(k_f2 + int(round(WINDOW_S / period_s)), mu.size - 1)
@@ -195,13 +196,15 @@ def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | Non
         friction_drop=max(fdrop, 0.0),
         max_friction_drop=float(1 - mu[: k_end + 1].min() / model.mu0),
         onset_step_n=onset,
+        onset_step_duration_s=onset_dur,
         t_stimulus_s=None if k_f2 is None else k_f2 * period_s,
     )
 
 
 #: columns of :func:`window_features`' output (the float fields of TactileFeatures)
 FEATURE_COLUMNS = ("lateral_step_n", "lateral_step_duration_s", "lateral_step_rate_n_s",
-                   "friction_drop", "max_friction_drop", "onset_step_n")
+                   "friction_drop", "max_friction_drop", "onset_step_n",
+                   "onset_step_duration_s")
 
 
 @nb.njit(cache=True)
@@ -232,8 +235,10 @@ def _window_features_kernel(u, force, w, starts, ns, k_f1, k_f2, period, pre, wi
             size, n_dur, _ = _change_kernel(s, k_f2[j], pre, window)
             dur = n_dur * period
         onset = 0.0
+        onset_dur = 0.0
         if k_f1[j] >= 0 and k_f1[j] < n:
-            onset, _, _ = _change_kernel(s, k_f1[j], pre, window)
+            onset, n_onset, _ = _change_kernel(s, k_f1[j], pre, window)
+            onset_dur = n_onset * period
         fdrop = 0.0
         if k_f2[j] >= 0:
             k0 = max(k_f2[j] - pre, 0)
@@ -247,6 +252,7 @@ def _window_features_kernel(u, force, w, starts, ns, k_f1, k_f2, period, pre, wi
         out[j, 3] = 0.0 if 0.0 > fdrop else fdrop  # Python's max(fdrop, 0.0)
         out[j, 4] = 1 - m[:k_end + 1].min() / mu0
         out[j, 5] = onset
+        out[j, 6] = onset_dur
 
 
 def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: np.ndarray,
@@ -254,7 +260,7 @@ def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: 
                     period_s: float, model: TactileModel) -> np.ndarray:
     """:func:`features` of presses simulated from sample ``starts[j]`` to ``ns[j]``: u_m_s
     (N, W, 4) and force_n (N, W) hold samples start ... n - 1 (the plate is at rest before
-    start), k_f1/k_f2 are -1 for None. Returns (N, 6) in :data:`FEATURE_COLUMNS` order, the
+    start), k_f1/k_f2 are -1 for None. Returns (N, 7) in :data:`FEATURE_COLUMNS` order, the
     numbers :func:`tactile_traces` then :func:`features` give on the whole trace."""
     out = np.empty((len(ns), len(FEATURE_COLUMNS)))
     w = 2 * math.pi * np.asarray(drive_frequency_hz, dtype=np.float64)

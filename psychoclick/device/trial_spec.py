@@ -31,6 +31,18 @@ STIMULUS_PARAMETERS: tuple[str, ...] = ("u_b_m_s", "u_l_m_s", "u_m_s", "f2_minus
                                         "inversion_delay_s")
 THRESHOLDS: tuple[str, ...] = ("f1", "f2", "never")
 
+#: The two controllers psychoclick ships, by name. "paper": the paper's PI in the (d,q)
+#: frame (section 3), nothing else, which is what its study ran. "psychoclick": the same PI
+#: with the feed-forward decoupling of the d/q cross-coupling and the finger-load
+#: compensation (ours, :mod:`psychoclick.physics.controller`), which restore 2 ms off
+#: resonance and under load. The paper's is the default everywhere, so a simulation
+#: reproduces the published study unless asked otherwise.
+CONTROLLERS: dict[str, ControllerSettings] = {
+    "paper": ControllerSettings(decoupling=False, load_compensation=False),
+    "psychoclick": ControllerSettings(decoupling=True, load_compensation=True),
+}
+DEFAULT_CONTROLLER = "paper"
+
 
 @dataclass(frozen=True, kw_only=True)
 class Condition:
@@ -74,6 +86,9 @@ class TrialSpec:
     phase of U_B ahead of U_L. f1_n, f2_n: force thresholds (paper: 0.4 N and f1 + 0.3 N).
     release_n: the device turns off when the force falls below it (below f1, for hysteresis).
     inversion_delay_s: the inversion fires this long after its threshold (0 in the paper).
+    controller: the (d,q) controller's settings; default the paper's PI as published
+    (``CONTROLLERS["paper"]``: no decoupling, no load compensation), the controller of the
+    paper's study. ``CONTROLLERS["psychoclick"]`` adds both feed-forwards.
     open_loop: drive the voltages the nominal plate needs without a finger, no feedback.
     """
 
@@ -87,7 +102,7 @@ class TrialSpec:
     inversion_delay_s: float = 0.0
     drive_frequency_hz: float = PAPER_DRIVE_FREQUENCY_HZ
     controller: ControllerSettings = field(
-        default_factory=lambda: ControllerSettings(decoupling=True, load_compensation=True))
+        default_factory=lambda: CONTROLLERS[DEFAULT_CONTROLLER])
     open_loop: bool = False
     fidelity: Literal["averaged", "carrier"] = "averaged"
 

@@ -59,6 +59,7 @@ FEATURE_COLUMNS: tuple[Column, ...] = (
     _c("friction_drop", "float", "", "friction reduction at f2 (fraction of mu0)"),
     _c("max_friction_drop", "float", "", "largest friction reduction of the press"),
     _c("onset_step_n", "float", "N", "tangential-force change at f1 (switch-on)"),
+    _c("onset_step_duration_s", "float", "s", "10-90 % duration of that change"),
     _c("t_stimulus_s", "float", "s", "time of the change at f2 from the trial start"),
 )
 
@@ -87,7 +88,7 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
     _c("flags", "str", "", "';'-separated flags: no_f1, no_f2, no_release; empty if none"),
     _c("peak_force_n", "float", "N", "peak normal force of the press"),
     *FEATURE_COLUMNS,
-    _c("stimulus_n", "float", "N", "the participant model's effective stimulus"),
+    _c("stimulus_n", "float", "N", "the participant model's effective stimulus (its largest event)"),
     _c("p_yes", "float", "", "the participant model's P(yes) (empty for a human)"),
     _c("seed", "int", "", "the trial's device seed (entropy of its SeedSequence)"),
     _c("wall_time_utc", "str", "", "wall-clock time the row was written; drop wall_* columns "

@@ -35,7 +35,7 @@ from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
 from psychoclick.errors import ParameterError, require
 from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.study import Study, draw_arrays, participant_normals, participants
-from psychoclick.participant.model import effective_stimulus_n, p_yes
+from psychoclick.participant.model import EVENTS, event_stimuli_n, p_yes_events
 from psychoclick.participant.population import Population, paper_population
 from psychoclick.simulate.pool import map_chunks, resolve
 from psychoclick.simulate.summary import percentile_of, quantiles
@@ -75,7 +75,7 @@ class Bank:
 
     conditions: tuple[str, ...]
     z: np.ndarray  # (R, P, 4) the normals that make each participant
-    stim_n: np.ndarray  # (R, P, K) effective stimulus size
+    stim_n: np.ndarray  # (R, P, K, E) effective size of each event (participant.model.EVENTS)
     u: np.ndarray  # (R, P, K) answer uniforms
     cond: np.ndarray  # (R, P, K) condition index
     catch: np.ndarray  # (n_conditions,) bool
@@ -120,10 +120,10 @@ def _build_chunk(study: Study, start: int, count: int, seed: int,
         d = draw_arrays(st, people)
         fa = device.feature_arrays(specs, d.condition, d.presses, d.device_seed)
         shape = (len(people), len(d) // max(len(people), 1))
-        # Participant.stimulus, element-wise
-        s = effective_stimulus_n(fa.column("lateral_step_n"), fa.column("lateral_step_duration_s"), tau)
+        # Participant.events, element-wise
+        s = event_stimuli_n(fa.column, tau)
         zs.append(participant_normals(st))
-        stims.append(s.reshape(shape))
+        stims.append(s.reshape(shape + (s.shape[-1],)))
         us.append(d.answer_u.reshape(shape))
         conds.append(d.condition.reshape(shape))
         analysed.append(~d.is_practice.reshape(shape))
@@ -131,12 +131,12 @@ def _build_chunk(study: Study, start: int, count: int, seed: int,
             progress(1)
     n_p = len(study.participant_ids)
 
-    def stack(parts, dtype):
+    def stack(parts, dtype, events=()):
         return (np.array(parts, dtype=dtype) if parts
-                else np.zeros((0, n_p, 0), dtype=dtype))
+                else np.zeros((0, n_p, 0, *events), dtype=dtype))
 
     return Bank(conditions=names, z=np.array(zs).reshape(count, n_p, 4),
-                stim_n=stack(stims, np.float64), u=stack(us, np.float64),
+                stim_n=stack(stims, np.float64, (len(EVENTS),)), u=stack(us, np.float64),
                 cond=stack(conds, np.int64), analysed=stack(analysed, bool),
                 catch=np.array([study.conditions[c].condition.catch for c in names]))
 
@@ -151,9 +151,9 @@ def concat_banks(banks: list[Bank]) -> Bank:
 
 def answers(bank: Bank, pop: Population) -> tuple[np.ndarray, np.ndarray]:
     """(P(yes), yes) per trial, (R, P, K), for population ``pop`` on the bank: the
-    psychometric function of every session (:func:`p_yes`) and the answer ``u < p``."""
+    psychometric function of every session (:func:`p_yes_events`) and the answer ``u < p``."""
     thr, wid, fa, la = pop.parameters_from_normals(bank.z)
-    p = p_yes(bank.stim_n, thr[..., None], wid[..., None], fa[..., None], la[..., None])
+    p = p_yes_events(bank.stim_n, thr[..., None], wid[..., None], fa[..., None], la[..., None])
     return p, bank.u < p
 
 

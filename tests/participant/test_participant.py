@@ -12,10 +12,17 @@ from hypothesis import strategies as st
 from psychoclick.device.press_model import PressModel, PressProfile
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.tactile import TactileFeatures
-from psychoclick.device.trial_spec import C1, C2, TrialSpec
+from psychoclick.device.trial_spec import C1, C2, CONTROLLERS, TrialSpec
 from psychoclick.errors import ParameterError
 from psychoclick.experiment.study import participants
-from psychoclick.participant.model import Participant, effective_stimulus_n, p_yes
+from psychoclick.participant.model import (
+    EVENTS,
+    Participant,
+    effective_stimulus_n,
+    event_stimuli_n,
+    p_yes,
+    p_yes_events,
+)
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
     Population,
@@ -50,17 +57,23 @@ def presses():
     return out, list(range(len(out)))
 
 
-def stimulus(presses, spec, device=None):
-    """Mean effective stimulus (N) and the median participant's mean P(yes) over presses."""
+def events(presses, spec, device=None):
+    """(n, 2) effective events (onset at f1, change at f2; N) of the presses."""
     dev = device or SimulatedDevice()
     dev.reset(seed=0)
     ps, seeds = presses
     res = dev.run_features([spec] * len(ps), ps, seeds)
-    s = effective_stimulus_n([r.features.lateral_step_n for r in res],
-                             [r.features.lateral_step_duration_s for r in res],
-                             POP.integration_time_s)
-    p = p_yes(s, POP.threshold_median_n, POP.width_median, POP.false_alarm_mean, POP.lapse_mean)
-    return float(s.mean()), float(p.mean())
+    return event_stimuli_n(lambda name: np.array([getattr(r.features, name) for r in res]),
+                           POP.integration_time_s)
+
+
+def stimulus(presses, spec, device=None):
+    """Mean effective change at f2 (N) and the median participant's mean P(yes) (every
+    event) over presses."""
+    ev = events(presses, spec, device)
+    p = p_yes_events(ev, POP.threshold_median_n, POP.width_median, POP.false_alarm_mean,
+                     POP.lapse_mean)
+    return float(ev[:, 1].mean()), float(p.mean())
 
 
 # --- what the physics implies ---
@@ -68,22 +81,28 @@ def stimulus(presses, spec, device=None):
 def test_detection_rises_with_setpoint_amplitude(presses):
     """A larger ellipse gives a larger reversal step (F_lat ~ mu0 F_N s(A)), hence more
     detections; s saturates once the pulp lifts off each cycle (A_s = 0.3 um), so from
-    ~0.2 m/s on the step stays flat (within 0.5 %) instead of growing."""
+    ~0.2 m/s on the step stays flat instead of growing: within 0.5 % in size, and within 3 %
+    in effect, because under the paper's PI the reversal's 10-90 % time grows a little with
+    the amplitude (1.8 ms at 0.2 m/s, 2.2 ms at 0.4 m/s)."""
     levels = [0.02, 0.05, 0.1, 0.2, 0.3, 0.4]
     s, p = zip(*(stimulus(presses, TrialSpec(condition=C1, u_b_m_s=u, u_l_m_s=u))
                  for u in levels), strict=True)
     assert all(np.diff(s[:4]) > 0) and all(np.diff(p[:4]) > 0), (s, p)
-    assert min(s[3:]) >= 0.995 * max(s), s
+    assert min(s[3:]) >= 0.97 * max(s) and max(s[3:]) <= 1.005 * s[3], s
     assert s[-1] > 2 * s[0] and p[-1] > p[0] + 0.2
 
 
 def test_equal_amplitudes_are_best_at_the_papers_level(presses):
     """At the paper's U_L = 0.3 m/s, U_B = U_L is the best U_B (within 0.5 %: the optimum is
     flat between 0.9 and 1.1 U_L) and clearly better than unequal ellipses (the ellipse
-    factor 2 U_B U_L / (U_B^2 + U_L^2) is 1 at equality; the amplitude term is saturated)."""
+    factor 2 U_B U_L / (U_B^2 + U_L^2) is 1 at equality; the amplitude term is saturated).
+    On psychoclick's controller, whose decoupled loop reaches the set-points in 2 ms, so that
+    the step is the tactile model's: under the paper's PI the cross-coupled transient of the
+    reversal overshoots, and U_B = 1.5 U_L is then ~5 % more effective than equality."""
     ul = 0.3
     ratios = [1 / 3, 0.5, 0.75, 0.9, 1.0, 1.1, 1.5, 2.0]
-    s = {r: stimulus(presses, TrialSpec(condition=C1, u_b_m_s=r * ul, u_l_m_s=ul))[0]
+    s = {r: stimulus(presses, TrialSpec(condition=C1, u_b_m_s=r * ul, u_l_m_s=ul,
+                                        controller=CONTROLLERS["psychoclick"]))[0]
          for r in ratios}
     assert s[1.0] >= 0.995 * max(s.values()), s
     for r in (1 / 3, 0.5, 2.0):
@@ -91,24 +110,31 @@ def test_equal_amplitudes_are_best_at_the_papers_level(presses):
 
 
 def test_detection_falls_open_loop_under_a_heavy_finger(presses):
+    """Open loop the finger's damping shrinks the vibration, hence the click; the closed
+    loop holds it. psychoclick's controller (load compensation) holds the step within 2 %;
+    the paper's PI holds the set-points too but reaches them more slowly under the heavy
+    finger (its zero no longer cancels the loaded plate's pole), so its click weakens."""
     heavy = SimulatedDevice(finger=FingerLoad(bending_damping_n_s_m_at_1n=30.0))
     normal = SimulatedDevice()
-    closed_heavy = stimulus(presses, TrialSpec(condition=C1), heavy)
-    closed = stimulus(presses, TrialSpec(condition=C1), normal)
+    ours = CONTROLLERS["psychoclick"]
+    ours_heavy = stimulus(presses, TrialSpec(condition=C1, controller=ours), heavy)
+    ours_normal = stimulus(presses, TrialSpec(condition=C1, controller=ours), normal)
+    paper_heavy = stimulus(presses, TrialSpec(condition=C1), heavy)
+    paper_normal = stimulus(presses, TrialSpec(condition=C1), normal)
     open_heavy = stimulus(presses, TrialSpec(condition=C1, open_loop=True), heavy)
     open_normal = stimulus(presses, TrialSpec(condition=C1, open_loop=True), normal)
-    # the closed loop holds the set-points whatever the finger ...
-    assert closed_heavy[0] == pytest.approx(closed[0], rel=0.02)
-    # ... open loop the finger's damping shrinks the vibration, hence the click
-    assert open_heavy[1] < open_normal[1] < closed_heavy[1]
-    assert open_heavy[1] < closed_heavy[1] - 0.2
+    assert ours_heavy[0] == pytest.approx(ours_normal[0], rel=0.02)
+    # the paper's slower (2 ms, 10-90 %) reversal is a less effective step even unloaded
+    assert paper_heavy[0] < paper_normal[0] < ours_normal[0]
+    # open loop the heavy finger shrinks the click; either closed loop holds most of it
+    assert open_heavy[0] < 0.5 * open_normal[0] and open_heavy[1] < open_normal[1] - 0.2
+    assert open_heavy[1] < paper_heavy[1] - 0.2 and paper_heavy[1] < ours_heavy[1]
 
 
 @pytest.fixture(scope="module")
 def matched(presses):
-    """The same presses under C1 and under C2: effective stimuli (N)."""
-    return {c.name: np.array([stimulus(([p], [s]), TrialSpec(condition=c))[0]
-                              for p, s in zip(*presses, strict=True)]) for c in (C1, C2)}
+    """The same presses under C1 and under C2: effective events (n, 2; N)."""
+    return {c.name: events(presses, TrialSpec(condition=c)) for c in (C1, C2)}
 
 
 # false-alarm and lapse means up to 0.15: with larger means a Beta draw can give g + l >= 1,
@@ -124,15 +150,17 @@ populations = st.builds(
 @settings(max_examples=25, deadline=None)
 @given(pop=populations, seed=st.integers(0, 2**32))
 def test_c2_below_c1_in_every_population(matched, pop, seed):
-    """Bending alone (a friction drop) is a smaller tangential change than the reversal, for
-    every press: every participant of every population says yes to C1 at least as often."""
-    assert np.all(matched["C2"] < matched["C1"])
+    """Bending alone (a friction drop) is a smaller tangential change than the reversal, and
+    C2 has no event at f1 where C1 switches on, for every press: every participant of every
+    population says yes to C1 at least as often."""
+    assert np.all(matched["C2"][:, 1] < matched["C1"][:, 1])
+    assert np.all(matched["C2"][:, 0] == 0) and np.all(matched["C1"][:, 0] > 0)
     people = pop.draw([f"P{i}" for i in range(8)],
                       np.random.SeedSequence(seed).spawn(8))
-    p1 = np.array([p_yes(matched["C1"], q.threshold_n, q.width, q.false_alarm, q.lapse).mean()
-                   for q in people])
-    p2 = np.array([p_yes(matched["C2"], q.threshold_n, q.width, q.false_alarm, q.lapse).mean()
-                   for q in people])
+    p1 = np.array([p_yes_events(matched["C1"], q.threshold_n, q.width, q.false_alarm,
+                                q.lapse).mean() for q in people])
+    p2 = np.array([p_yes_events(matched["C2"], q.threshold_n, q.width, q.false_alarm,
+                                q.lapse).mean() for q in people])
     assert np.all(p2 <= p1) and p2.mean() < p1.mean()
 
 
@@ -147,7 +175,7 @@ def test_c2_below_c1_in_simulated_studies():
 
 ZERO = TactileFeatures(lateral_step_n=0.0, lateral_step_duration_s=0.0, lateral_step_rate_n_s=0.0,
                       friction_drop=0.0, max_friction_drop=0.0, onset_step_n=0.0,
-                      t_stimulus_s=None)
+                      onset_step_duration_s=0.0, t_stimulus_s=None)
 
 
 def test_c0_yes_rate_is_the_false_alarm_rate():
@@ -187,7 +215,8 @@ def test_p_yes_bounded_and_monotone(fa, la, thr, width, s1, s2, dur):
     def feats(s):
         return TactileFeatures(lateral_step_n=s, lateral_step_duration_s=dur,
                                lateral_step_rate_n_s=0.0, friction_drop=0.0,
-                               max_friction_drop=0.0, onset_step_n=0.0, t_stimulus_s=None)
+                               max_friction_drop=0.0, onset_step_n=0.0,
+                               onset_step_duration_s=0.0, t_stimulus_s=None)
 
     p_lo, p_hi = q.p_yes(feats(lo)), q.p_yes(feats(hi))
     assert fa <= p_lo <= p_hi <= 1 - la + 1e-15
@@ -202,6 +231,77 @@ def test_a_sharper_step_feels_larger(step, d1, d2):
     fast, slow = sorted((d1, d2))
     s = effective_stimulus_n([step, step], [fast, slow], 0.01)
     assert s[0] >= s[1]
+
+
+@settings(max_examples=200, deadline=None)
+@given(fa=rates_, la=rates_, thr=st.floats(1e-3, 1.0), width=st.floats(0.05, 3.0),
+       e=st.lists(sizes, min_size=1, max_size=3), extra=sizes)
+def test_probability_summation_over_events(fa, la, thr, width, e, extra):
+    """P(yes) of several events: one event is p_yes; no event gives g; the order does not
+    matter; an extra event never lowers it, and it is at least the best single event's and
+    1 - g - l bounds it; the detections combine as independent ones."""
+    ev = np.array(e)
+    p = p_yes_events(ev, thr, width, fa, la)
+    single = p_yes(ev, thr, width, fa, la)
+    # 1 - (1 - d) rounds: equal to 1e-15 absolute
+    np.testing.assert_allclose(p_yes_events(ev[:1], thr, width, fa, la), single[0], rtol=1e-12,
+                               atol=1e-15)
+    assert p_yes_events(np.zeros(3), thr, width, fa, la) == fa
+    np.testing.assert_allclose(p_yes_events(ev[::-1], thr, width, fa, la), p, rtol=1e-12,
+                               atol=1e-15)
+    assert p_yes_events(np.r_[ev, extra], thr, width, fa, la) >= p - 1e-15
+    assert single.max() - 1e-12 <= p <= 1 - la + 1e-12
+    d = (single - fa) / (1 - fa - la) if fa + la < 1 else np.zeros_like(single)
+    np.testing.assert_allclose(p, fa + (1 - fa - la) * (1 - np.prod(1 - d)), rtol=1e-9,
+                               atol=1e-12)
+
+
+def test_every_event_of_the_physics_reaches_the_answer(presses):
+    """The events come from the simulated press: C1's switch-on at f1 (about twice C2's whole
+    stimulus) is detected on its own, a C1 without the reversal; C2 has none at f1."""
+    onset_only = replace(C1, name="onset only", invert_bending_at="never")
+    ev = {c.name: events(presses, TrialSpec(condition=c)) for c in (C1, C2, onset_only)}
+    # with nothing at f2, the "change at f2" is the drift of the forces with F_N (a few mN)
+    assert np.all(ev["C2"][:, 0] == 0) and np.all(ev["onset only"][:, 1] < 0.35 * ev["C2"][:, 1])
+    assert np.all(ev["C1"][:, 0] > 1.2 * ev["C2"][:, 1])
+    np.testing.assert_allclose(ev["onset only"][:, 0], ev["C1"][:, 0], rtol=1e-12)
+    args = (POP.threshold_median_n, POP.width_median, POP.false_alarm_mean, POP.lapse_mean)
+    p = {k: p_yes_events(v, *args).mean() for k, v in ev.items()}
+    assert p["C2"] < p["onset only"] < p["C1"]
+    assert p["onset only"] > POP.false_alarm_mean + 0.2
+
+
+def test_the_release_left_out_of_the_decision_is_negligible(presses):
+    """The model leaves out the release (drive off below 0.2 N; participant.model's
+    docstring): on whole simulated presses it is a tenth of the median threshold in C2, and
+    adding it as a third event changes the median participant's P(yes) by < 1 % in C1."""
+    from psychoclick.device.tactile import TactileModel, _change_at, tactile_traces
+
+    dev = SimulatedDevice()
+    dev.reset(seed=0)
+    args = (POP.threshold_median_n, POP.width_median, POP.false_alarm_mean, POP.lapse_mean)
+    for cond in (C1, C2):
+        spec = TrialSpec(condition=cond)
+        for press, seed in zip(*presses, strict=True):
+            r = dev.run_trial(spec, press, seed=seed)
+            _, _, stim = tactile_traces(r.u_m_s, r.force_true_n, spec.drive_frequency_hz,
+                                        TactileModel())
+            k = int(round(r.events.t_release_s / dev.sample_period_s))
+            size, dur, _ = _change_at(stim, k, dev.sample_period_s)
+            release = float(effective_stimulus_n(size, dur, POP.integration_time_s))
+            two = event_stimuli_n(lambda name, f=r.features: getattr(f, name),
+                                  POP.integration_time_s)
+            if cond is C2:
+                assert release < POP.threshold_median_n / 5, release
+            assert p_yes_events(np.r_[two, release], *args) - p_yes_events(two, *args) < 0.01
+
+
+def test_the_events_are_the_features_of_the_model():
+    assert [step for step, _ in EVENTS] == ["onset_step_n", "lateral_step_n"]
+    f = replace(ZERO, onset_step_n=0.05, onset_step_duration_s=0.01, lateral_step_n=0.02)
+    q = _participant(0.1, 0.05)
+    np.testing.assert_allclose(q.events(f), [0.025, 0.02])
+    assert q.stimulus(f) == pytest.approx(0.025)
 
 
 # --- the answer reads the stimulus, never the condition name ---
