@@ -11,6 +11,7 @@ HELP = "simulate one press on the device: trace, events and figure"
 EXAMPLES = """examples:
   psychoclick press --condition C1 --out out/press
   psychoclick press --condition C2 --f1-n 0.5 --u-m-s 0.2 --peak-force-n 1.5 --seed 4 --out out/press_c2
+  psychoclick press --condition C1 --controller psychoclick --out out/press_decoupled
 """
 
 #: the paper's conditions (psychoclick.device.trial_spec.PAPER_CONDITIONS; tests/cli checks)
@@ -20,6 +21,13 @@ MAX_FORCE_N = 10.0
 #: set-points the 150 V drive can reach on the paper's plate without a finger are 2.3 m/s
 #: (bending) and 3.1 m/s (longitudinal) at 34.2 kHz; above 2 m/s the press only saturates
 MAX_U_M_S = 2.0
+
+#: the controllers of psychoclick.device.trial_spec.CONTROLLERS (tests/cli checks), without
+#: importing it: --help stays quick
+CONTROLLER_HELP = {
+    "paper": "the paper's PI as published (no decoupling, no load compensation)",
+    "psychoclick": "the PI with psychoclick's d/q decoupling and finger-load compensation",
+}
 
 force_n = float_in(0.0, MAX_FORCE_N, low_open=True, name="force")
 
@@ -37,6 +45,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="M_S",
                         help=f"U_B = U_L set-point amplitude, m/s, in [0, {MAX_U_M_S:g}] "
                              f"(default: %(default)s)")
+    parser.add_argument("--controller", choices=tuple(CONTROLLER_HELP), default="paper",
+                        help="the (d,q) controller: " + "; ".join(
+                            f"{k}: {v}" for k, v in CONTROLLER_HELP.items())
+                        + " (default: %(default)s, the controller of the paper's study)")
     parser.add_argument("--peak-force-n", type=force_n, default=None, metavar="N",
                         help=f"peak normal force of the press, N, in (0, {MAX_FORCE_N:g}] "
                              f"(default: drawn for a typical participant)")
@@ -56,7 +68,7 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.device.figures import events_dict, plot_press
     from psychoclick.device.press_model import PressModel
     from psychoclick.device.simulated import SimulatedDevice
-    from psychoclick.device.trial_spec import PAPER_CONDITIONS, TrialSpec
+    from psychoclick.device.trial_spec import CONTROLLERS, PAPER_CONDITIONS, TrialSpec
     from psychoclick.outputs import make_out_dir, output_files
     from psychoclick.session.format import VELOCITY_COLUMNS, VOLTAGE_COLUMNS
 
@@ -66,7 +78,8 @@ def run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     trace, events, figure = output_files(out, "trace.csv", "events.json", "press.png")
     kw = {"condition": PAPER_CONDITIONS[args.condition], "f1_n": args.f1_n,
-          "u_b_m_s": args.u_m_s, "u_l_m_s": args.u_m_s}
+          "u_b_m_s": args.u_m_s, "u_l_m_s": args.u_m_s,
+          "controller": CONTROLLERS[args.controller]}
     if args.f2_n is not None:
         kw["f2_n"] = args.f2_n
     spec = TrialSpec(**kw)
@@ -88,11 +101,12 @@ def run(args: argparse.Namespace) -> int:
                "friction_coefficient", "lateral_force_n"]
     r.to_pandas()[columns].to_csv(trace, index=False)
     events.write_text(json.dumps(events_dict(r), indent=2) + "\n")
-    plot_press(r, figure)
+    plot_press(r, figure, dev.tactile)
     ev = r.events
     fmt = lambda x: "-" if x is None else f"{x * 1e3:.1f} ms"  # noqa: E731
-    print(f"{args.condition}: f1 at {fmt(ev.t_f1_s)}, f2 at {fmt(ev.t_f2_s)}, release at "
-          f"{fmt(ev.t_release_s)}; tangential step at f2 {r.features.lateral_step_n * 1e3:.1f} mN"
+    print(f"{args.condition} ({args.controller} controller): f1 at {fmt(ev.t_f1_s)}, f2 at {fmt(ev.t_f2_s)}, release at "
+          f"{fmt(ev.t_release_s)}; tangential change at f1 {r.features.onset_step_n * 1e3:.1f} mN, "
+          f"at f2 {r.features.lateral_step_n * 1e3:.1f} mN"
           f"{'; flags: ' + ', '.join(ev.flags) if ev.flags else ''}")
     print(f"wrote {trace}, {events}, {figure}")
     return 0
