@@ -19,6 +19,7 @@ HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
   psychoclick calibrate --check --protocol protocols/paper_psychoclick_controller.yaml --out out/check_pc
+  psychoclick calibrate --sensitivity --replicates 40 --out out/sensitivity
   psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
 """
 
@@ -45,6 +46,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--check", action="store_true",
                         help="do not fit: simulate the population (the protocol's, default "
                              "the paper's calibration) and compare (default: fit)")
+    parser.add_argument("--sensitivity", action="store_true",
+                        help="do not fit: scale each estimate of the model by x0.5 and x1.5 "
+                             "(population held) and write how the predicted Table 1 moves, "
+                             "on common random numbers (sensitivity.json, sensitivity.png; "
+                             "docs/model.md)")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
                         help="output directory (required; created if missing; must not be a "
                              "file)")
@@ -104,6 +110,13 @@ def run(args: argparse.Namespace) -> int:
     table = (load_target(args.target, tuple(base.conditions)) if args.target
              else {c: t for c, t in PAPER_TABLE.items() if c in base.conditions})
     # what the run writes is checked before the simulation, so before the first write
+    if args.sensitivity:
+        if args.check or args.target:
+            from psychoclick.errors import ParameterError
+
+            raise ParameterError("--sensitivity takes neither --check nor --target (it "
+                                 "predicts Table 1 with the study's population)")
+        return _sensitivity(args, base, out)
     files = output_files(out, "calibration.json", *(() if args.check else ("population.yaml",)))
     calibration_file = files[0]
     # a spec: each bank opens it (and a Dask one connects) for its own simulation
@@ -148,6 +161,36 @@ def run(args: argparse.Namespace) -> int:
         "population": pop.to_dict(), "targets": summary, "elapsed_s": time.perf_counter() - t0})
     _print_summary(summary)
     print(f"wrote {population_file} and {calibration_file}")
+    return 0
+
+
+def _sensitivity(args, study, out) -> int:
+    from psychoclick.outputs import make_out_dir, output_files
+    from psychoclick.progress import progress_bar
+    from psychoclick.simulate.calibration import write_json
+    from psychoclick.simulate.executors import choose
+    from psychoclick.simulate.sensitivity import (
+        largest_effects,
+        plot_sensitivity,
+        replications_needed,
+        sensitivity,
+    )
+
+    report_file, figure = output_files(out, "sensitivity.json", "sensitivity.png")
+    spec = choose(args.executor, args.workers)
+    with progress_bar("simulating the variants", total=replications_needed(args.replicates)) as advance:
+        report = sensitivity(study, args.replicates, args.seed, executor=spec, progress=advance)
+    report["protocol"] = str(args.protocol) if args.protocol else None
+    make_out_dir(out)
+    write_json(report_file, report)
+    plot_sensitivity(report, figure)
+    base = report["baseline"]
+    print("predicted Table 1 (mean over replications; success %): " + "; ".join(
+        f"{c} median {t['median']:.1f}, mean {t['mean']:.1f}" for c, t in base.items()))
+    print("largest effects on the predicted mean (points):")
+    for name, factor, c, d in largest_effects(report, 8):
+        print(f"  {name} x{factor:g}: {c} {d:+.1f}")
+    print(f"wrote {report_file} and {figure}")
     return 0
 
 

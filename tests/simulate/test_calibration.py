@@ -79,8 +79,10 @@ def test_bank_answers_are_the_study_answers(practice):
     dev.reset(seed=0)
     for r in range(2):
         trials = simulate_study(replace(study, seed=replicate_seed(9, r)), dev)
-        assert len(trials) == bank.stim_n[r].size
-        np.testing.assert_array_equal(trials["stimulus_n"].to_numpy(), bank.stim_n[r].ravel())
+        assert len(trials) == bank.stim_n[r, ..., 0].size
+        # a session's stimulus_n is the largest event (Participant.stimulus)
+        np.testing.assert_array_equal(trials["stimulus_n"].to_numpy(),
+                                      bank.stim_n[r].max(-1).ravel())
         np.testing.assert_allclose(trials["p_yes"].to_numpy(float), p[r].ravel(), rtol=1e-12)
         np.testing.assert_array_equal(trials["response"].eq("yes").to_numpy(), yes[r].ravel())
         np.testing.assert_array_equal(trials["is_practice"].to_numpy(), ~bank.analysed[r].ravel())
