@@ -104,3 +104,25 @@ def test_parallel_bank_equals_serial():
         par = build_bank(study, 6, 2, workers=workers, chunk_size=chunk)
         for k in ("z", "stim_n", "u", "cond", "analysed"):
             np.testing.assert_array_equal(getattr(par, k), getattr(serial, k))
+
+
+def test_the_calibrated_study_is_the_shipped_protocol():
+    """calibrate simulates protocols/paper.yaml (the paper's PI, as published) without its
+    practice trials (not analysed); protocols/paper_psychoclick_controller.yaml differs from
+    it only in the controller's two feed-forwards."""
+    from pathlib import Path
+
+    from psychoclick.device.trial_spec import CONTROLLERS
+    from psychoclick.experiment.protocol import load_study
+
+    root = Path(__file__).resolve().parents[2] / "protocols"
+    published, _ = load_study(root / "paper.yaml")
+    ours, _ = load_study(root / "paper_psychoclick_controller.yaml")
+    study = paper_study()
+    assert dict(published.conditions) == dict(study.conditions)
+    assert replace(published.design, practice=()) == study.design
+    assert published.population == study.population and published.finger == study.finger
+    assert {s.controller for s in published.conditions.values()} == {CONTROLLERS["paper"]}
+    assert {s.controller for s in ours.conditions.values()} == {CONTROLLERS["psychoclick"]}
+    assert {k: replace(s, controller=CONTROLLERS["paper"]) for k, s in ours.conditions.items()
+            } == dict(published.conditions)
