@@ -10,19 +10,16 @@ seed: 2020
 
 participants:
   count: 10
-  # the calibration on Table 1 under this protocol's controller (psychoclick calibrate;
-  # psychoclick/participant/data/population_paper.yaml): every number there is fitted or an
-  # estimate, none is the paper's (docs/model.md)
-  population: paper
+  population: paper          # the calibration on Table 1 under this protocol's controller
+  # (psychoclick calibrate; psychoclick/participant/data/population_paper.yaml): every
+  # number there is fitted or an estimate, none is the paper's (docs/model.md)
 
 stimulus:                    # shared by every condition unless it overrides a field
   f1_n: 0.4                  # both modes on at f1 (C1); paper section 4
   f2_n: 0.7                  # f2 = f1 + 0.3 N: the ellipse reverses (C1), bending on (C2); paper section 4
   release_n: 0.2             # estimate: the paper says only "when the user releases his finger"
-  # inferred from Fig. 11: the study's amplitudes are given only as "specific vibration
-  # speeds" (section 4); Fig. 11 shows the reversal with U_Ld = +-U_Bq = 0.3 m/s
-  u_b_m_s: 0.3
-  u_l_m_s: 0.3
+  u_b_m_s: 0.3               # inferred from Fig. 11: the study's amplitudes are given only
+  u_l_m_s: 0.3               # as "specific vibration speeds" (section 4); Fig. 11 reverses U_Ld = +-U_Bq = 0.3 m/s
   ellipse_phase_deg: 90      # paper section 3.1: U_Ld = U_Bq, U_Lq = U_Bd = 0 (quadrature)
 
 conditions:

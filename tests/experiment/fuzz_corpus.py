@@ -48,6 +48,16 @@ def population(old: str, new: str) -> str:
     return _sub(POPULATION, old, new)
 
 
+def population_value(key: str, new: str) -> str:
+    """The population file with ``key``'s value replaced (fitted values change with each
+    calibration)."""
+    import re
+
+    text, n = re.subn(rf"(?m)^{key}: .*$", f"{key}: {new}", POPULATION, count=1)
+    assert n == 1, key
+    return text
+
+
 def _laughs(levels: int = 9) -> str:
     lines = ['a0: &a0 ["lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol", "lol"]']
     for i in range(1, levels):
@@ -180,7 +190,7 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("protocol-quoted-number", paper("f1_n: 0.4 ", "f1_n: '0.4' "), ("valid number",)),
     ("protocol-boolean-number", paper("f1_n: 0.4 ", "f1_n: yes "), ("valid number",)),
     ("protocol-list-number", paper("f1_n: 0.4 ", "f1_n: [0.4] "), ("valid number",)),
-    ("protocol-integer-flag", paper("decoupling: true", "decoupling: 1"), ("valid boolean",)),
+    ("protocol-integer-flag", paper("decoupling: false", "decoupling: 0"), ("valid boolean",)),
     ("protocol-population-number", paper("population: paper ", "population: 5 "),
      ("must be 'paper', a population file",)),
     # ---- nonsense values ----
@@ -302,11 +312,11 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("population-binary", b"\xff\xd8\xff\xe0JFIF\x00", ("not UTF-8",)),
     ("population-empty", "# no population\n", ("empty",)),
     ("population-list", "- 1\n", ("must be a mapping",)),
-    ("population-nan", population("threshold_log_sd: 0.24503925324114334", "threshold_log_sd: .nan"),
+    ("population-nan", population_value("threshold_log_sd", ".nan"),
      ("'threshold_log_sd' must be a finite number",)),
-    ("population-inf", population("threshold_log_sd: 0.24503925324114334", "threshold_log_sd: .inf"),
+    ("population-inf", population_value("threshold_log_sd", ".inf"),
      ("'threshold_log_sd' must be a finite number",)),
-    ("population-nan-mean", population("false_alarm_mean: 0.03154107516490539", "false_alarm_mean: .nan"),
+    ("population-nan-mean", population_value("false_alarm_mean", ".nan"),
      ("finite number",)),
     ("population-inf-press", population("peak_force_median_n: 1.5", "peak_force_median_n: .inf"),
      ("press: 'peak_force_median_n' must be a finite number",)),
@@ -315,7 +325,7 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("population-unknown-key", population("width_log_sd: 0.2", "width_logsd: 0.2"),
      ("did you mean 'width_log_sd'",)),
     ("population-press-scalar", POPULATION.split("press:")[0] + "press: 3\n", ("'press' must be a mapping",)),
-    ("population-out-of-range", population("threshold_log_sd: 0.24503925324114334", "threshold_log_sd: 50"),
+    ("population-out-of-range", population_value("threshold_log_sd", "50"),
      ("must be in [0, 3]",)),
     ("population-sigma-out-of-range", population("hold_within_sigma: 0.25", "hold_within_sigma: 100"),
      ("must be in [0, 2]",)),

@@ -109,7 +109,9 @@ def test_f1_above_any_plausible_press_warns(tmp_path):
     f.write_text(f.read_text().replace("f1_n: 3.8 ", "f1_n: 50 ").replace("f2_n: 3.85", "f2_n: 50.3"))
     resolved, errors, warnings = validate_file(f)
     assert errors == []
-    assert any(":13: warning: stimulus.f1_n: f1 = 50 N is above any plausible press" in w
+    line = next(i for i, t in enumerate(f.read_text().splitlines(), 1)
+                if t.lstrip().startswith("f1_n:"))
+    assert any(f":{line}: warning: stimulus.f1_n: f1 = 50 N is above any plausible press" in w
                and "= 3.9 N): every trial would be flagged no_f1" in w for w in warnings), warnings
 
 

@@ -1,12 +1,13 @@
-# psychoclick calibrate --replicates 300 --seed 0
-# fitted to the paper Table 1; loss 1.94 -> 0.225
-threshold_median_n: 0.034800772171656266
-threshold_log_sd: 0.24503925324114334
-width_median: 0.5303083566939962
+# psychoclick calibrate --replicates 200 --seed 0
+# simulated study: paper (controller 'paper')
+# fitted to the paper Table 1; loss 1.8 -> 0.22
+threshold_median_n: 0.03288814471667226
+threshold_log_sd: 0.24428015685818033
+width_median: 0.4910291876089326
 width_log_sd: 0.2
-false_alarm_mean: 0.03154107516490539
+false_alarm_mean: 0.036708977524114325
 false_alarm_concentration: 8.0
-lapse_mean: 0.011107815299774884
+lapse_mean: 0.026084284094310035
 lapse_concentration: 8.0
 integration_time_s: 0.01
 press:
