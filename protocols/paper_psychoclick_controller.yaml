@@ -35,8 +35,8 @@ design:
   order: random              # "the condition were randomized"; estimate: shuffled within each repetition block
   practice: [C1, C2, C0]     # estimate: the paper's "training period" has no stated length; recorded, not analysed
 
-device:
-  drive_frequency_hz: 34200  # paper section 3.2, between the two resonances
+device:                      # the drive frequency: paper section 3.2, between the two resonances
+  drive_frequency_hz: 34200
   fidelity: averaged
   controller:
     response_time_s: 0.002   # paper section 3.1: t_r = 2 ms
