@@ -184,6 +184,9 @@ def plot_sensitivity(report: dict, path, *, statistic: str = "mean"):
             ax.barh(y + (i - (len(factors) - 1) / 2) * h, d, height=h, color=colors[f],
                     label=f"x{f:g}")
         ax.axvline(0, color="k", lw=0.8)
+        # at least +-2 points, so that a panel of small effects does not look like large ones
+        lo, hi = ax.get_xlim()
+        ax.set_xlim(min(lo, -2.0), max(hi, 2.0))
         ax.set_title(f"{c}: {statistic} success {report['baseline'][c][statistic]:.1f} %",
                      fontsize=10)
         ax.set_xlabel(f"change of the predicted {statistic} (points)")
