@@ -4,11 +4,13 @@ The DSP watches the force sensor: at f1 it switches modes on, at f2 it inverts U
 switches the bending mode on, for C2), and on release it turns the drive off (section 4).
 
 Robustness to sensor noise, two mechanisms:
-* debouncing: a threshold counts as crossed when ``DEBOUNCE_SAMPLES`` = 2 consecutive
+* debouncing (ours, an estimate: the paper does not describe its DSP's filtering): a
+  threshold counts as crossed when ``DEBOUNCE_SAMPLES`` = 2 consecutive
   readings are past it, so a single noise spike does not fire it; the event fires on the
   second sample, i.e. within one force sample of the first reading past the threshold;
 * a one-way state machine idle -> on (f1) -> inverted (f2) -> released: each event fires at
-  most once per press, and the release threshold (default 0.2 N) lies well below f1
+  most once per press, and the release threshold (default 0.2 N, an estimate: the paper
+  says only "when the user releases his finger") lies well below f1
   (hysteresis), so noise around f1 or f2 never re-triggers anything.
 A press that never reaches f1 (or f2) is a valid trial: the event is missing and flagged.
 """

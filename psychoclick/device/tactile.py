@@ -13,7 +13,9 @@ Models and constants (paper-notes section 5; all estimates, ours, unless marked)
   once the pulp is lifted off each cycle. The push is delivered while in contact, so its
   scale is the dry friction mu0 F_N, not the squeeze-film average mu(A) F_N (which would
   make a larger ellipse push less: the intermittent contact that lowers mean friction is the
-  same one that transmits the push, Vezzoli et al. 2017, Ghenna et al. 2017); k = 0.08.
+  same one that transmits the push, Vezzoli et al. 2017, Ghenna et al. 2017); k = 0.08,
+  an estimate below the 0.1-0.3 of paper-notes section 5 (docs/model.md gives why and how
+  much the predicted Table 1 depends on it).
   0.3 m/s on both modes at 0.7 N gives 56 mN, so the reversal is a ~110 mN step, within
   what comparable devices produce (UltraShiver up to 400 mN, eShiver +-300 mN).
 * Pressing stores shear in the pulp, c_s F_N with c_s = 0.05; when friction drops, the

@@ -30,7 +30,12 @@ PAPER_POPULATION_FILE = DATA_DIR / "population_paper.yaml"
 
 @dataclass(frozen=True, kw_only=True)
 class Population:
-    """Where participants come from. Log-normal threshold and width, Beta rates."""
+    """Where participants come from. Log-normal threshold and width, Beta rates.
+
+    ``psychoclick calibrate`` fits the threshold median and spread, the width median and
+    the false-alarm and lapse means; the width spread (0.2), the Beta concentrations (8)
+    and the integration time (10 ms) are estimates it does not fit (docs/model.md gives
+    their ranges and how much the predicted Table 1 depends on each)."""
 
     threshold_median_n: float = 0.034
     threshold_log_sd: float = 0.40
