@@ -18,8 +18,6 @@ from psychoclick.cli.arguments import (
 HELP = "fit (or --check) the participant population on Table 1"
 EXAMPLES = """examples:
   psychoclick calibrate --check --replicates 500 --out out/check
-  psychoclick calibrate --check --protocol protocols/paper_psychoclick_controller.yaml --out out/check_pc
-  psychoclick calibrate --sensitivity --replicates 40 --out out/sensitivity
   psychoclick calibrate --target my_table.yaml --replicates 200 --seed 1 --out out/calibration
 """
 
@@ -50,7 +48,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="do not fit: scale each estimate of the model by x0.5 and x1.5 "
                              "(population held) and write how the predicted Table 1 moves, "
                              "on common random numbers (sensitivity.json, sensitivity.png; "
-                             "docs/model.md)")
+                             "docs/model.md) (default: fit)")
     parser.add_argument("--out", required=True, type=Path, metavar="DIR",
                         help="output directory (required; created if missing; must not be a "
                              "file)")

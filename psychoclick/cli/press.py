@@ -11,7 +11,6 @@ HELP = "simulate one press on the device: trace, events and figure"
 EXAMPLES = """examples:
   psychoclick press --condition C1 --out out/press
   psychoclick press --condition C2 --f1-n 0.5 --u-m-s 0.2 --peak-force-n 1.5 --seed 4 --out out/press_c2
-  psychoclick press --condition C1 --controller psychoclick --out out/press_decoupled
 """
 
 #: the paper's conditions (psychoclick.device.trial_spec.PAPER_CONDITIONS; tests/cli checks)
