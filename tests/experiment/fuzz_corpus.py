@@ -28,6 +28,10 @@ def _sub(base: str, old: str, new: str) -> str:
     return base.replace(old, new, 1)
 
 
+#: the line of protocols/paper.yaml's seed (its header comments may grow)
+_SEED_LINE = next(i for i, t in enumerate(PAPER.splitlines(), 1) if t.startswith("seed:"))
+
+
 def paper(old: str, new: str) -> str:
     return _sub(PAPER, old, new)
 
@@ -115,7 +119,7 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("protocol-boolean-key", "name: x\nyes: 1\n", ("a key must be text",)),
     ("protocol-null-key", "name: x\n~: 1\n", ("a key must be text",)),
     ("protocol-duplicate-top-key", paper("seed: 2020\n", "seed: 2020\nseed: 3\n"),
-     ("duplicate key 'seed' (first at line 6, again at line 7)",)),
+     (f"duplicate key 'seed' (first at line {_SEED_LINE}, again at line {_SEED_LINE + 1})",)),
     ("protocol-duplicate-condition", paper("  C2: {bending_on: f2}", "  C2: {bending_on: f2}\n  C1: {}"),
      ("duplicate key 'C1'",)),
     ("protocol-duplicate-flow-key", paper("C0: {catch: true}", "C0: {catch: true, catch: false}"),
