@@ -30,7 +30,7 @@ from pydantic import (
 )
 
 from psychoclick.device.press_model import PressModel
-from psychoclick.device.trial_spec import STIMULUS_PARAMETERS
+from psychoclick.device.trial_spec import CONTROLLERS, STIMULUS_PARAMETERS
 from psychoclick.names import identifier_problem
 from psychoclick.participant.population import PRESS_BOUNDS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
@@ -132,10 +132,12 @@ class _Strict(BaseModel):
 
 
 class ControllerModel(_Strict):
+    # A protocol without a controller section runs the paper's PI as published, like
+    # TrialSpec and `press` (one default: CONTROLLERS["paper"]).
     response_time_s: Real = RESPONSE_TIME.field(2e-3)
     voltage_limit_v: Real = VOLTAGE_LIMIT.field(150.0)
-    decoupling: Flag = True
-    load_compensation: Flag = True
+    decoupling: Flag = CONTROLLERS["paper"].decoupling
+    load_compensation: Flag = CONTROLLERS["paper"].load_compensation
     computation_delay: Flag = False
     anti_windup: Flag = True
     open_loop: Flag = False

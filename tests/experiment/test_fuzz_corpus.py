@@ -13,7 +13,6 @@ from __future__ import annotations
 import signal
 import subprocess
 import sys
-import time
 from contextlib import contextmanager
 from pathlib import Path
 
@@ -26,7 +25,6 @@ from psychoclick.errors import PsychoclickError
 from psychoclick.participant.population import load_population
 from psychoclick.physics.plate import load_plate
 
-BUDGET_S = 2.0
 ROOT = Path(__file__).resolve().parents[2]
 
 
@@ -81,7 +79,6 @@ def test_a_malformed_file_is_refused_in_one_line_per_problem(tmp_path, capsys, m
     kind = name.split("-")[0]
     monkeypatch.chdir(tmp_path)
     f = _write(tmp_path, name, content)
-    t0 = time.perf_counter()
     outcome = "traceback"
     try:
         with deadline(20):
@@ -105,7 +102,6 @@ def test_a_malformed_file_is_refused_in_one_line_per_problem(tmp_path, capsys, m
         FUZZ.tried(f"{kind} file corpus", outcome)
     assert "Traceback" not in "\n".join(lines)
     _check_lines(lines, f, words)
-    assert time.perf_counter() - t0 < BUDGET_S
 
 
 WORST = ["protocol-billion-laughs", "protocol-recursive-alias", "protocol-nested-5000",

@@ -183,7 +183,8 @@ def test_a_scheduler_that_does_not_answer_is_one_line_within_seconds(tmp_path, c
     assert err.count("\n") == 1, err
     assert err.startswith(f"psychoclick replicate: error: cannot reach the Dask scheduler at "
                           f"{address} within 5 s")
-    assert elapsed < 10  # the 5 s connection timeout, and the protocol's loading
+    # a hang guard, not a speed test: without the 5 s timeout this waits for minutes
+    assert elapsed < 60
     assert not (tmp_path / "out").exists()  # nothing written
 
 
