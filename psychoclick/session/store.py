@@ -17,6 +17,7 @@ import datetime as dt
 import io
 import os
 from pathlib import Path
+from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
@@ -266,3 +267,60 @@ def rows_count(path: Path) -> int:
     return max(len(path.read_text().splitlines()) - 1, 0) if path.exists() else 0
 
 
+
+
+class TracePiece(NamedTuple):
+    """Where (part of) one trial's samples lie in a traces.parquet: ``length`` rows from
+    ``start`` of row group ``row_group``, and their first and last ``t_s``."""
+
+    row_group: int
+    start: int
+    length: int
+    t_first_s: float
+    t_last_s: float
+
+
+def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
+    """(participant, trial_index) -> its pieces in a traces.parquet, in file order.
+
+    :func:`merge_traces` writes one row group per trial, so the footer's statistics (min =
+    max of the two key columns, min and max of ``t_s``) say everything: the index costs one
+    footer read, whatever the session's length. A row group without them (a file written
+    elsewhere) is read, its key and time columns only, one row group at a time."""
+    pf = pq.ParquetFile(path)
+    names = pf.schema_arrow.names
+    for needed in ("participant", "trial_index", "t_s"):
+        if needed not in names:
+            raise SessionError(f"{path}: no '{needed}' column (docs/data-format.md)")
+    cols = [names.index(c) for c in ("participant", "trial_index", "t_s")]
+    index: dict[tuple[str, int], list[TracePiece]] = {}
+    for g in range(pf.num_row_groups):
+        meta = pf.metadata.row_group(g)
+        if meta.num_rows == 0:
+            continue
+        stats = [meta.column(c).statistics for c in cols]
+        if all(s is not None and s.has_min_max for s in stats) and \
+                stats[0].min == stats[0].max and stats[1].min == stats[1].max:
+            key = (str(stats[0].min), int(stats[1].min))
+            index.setdefault(key, []).append(
+                TracePiece(g, 0, meta.num_rows, float(stats[2].min), float(stats[2].max)))
+            continue
+        table = pf.read_row_group(g, columns=["participant", "trial_index", "t_s"])
+        pids, idx = table["participant"].to_pylist(), table["trial_index"].to_pylist()
+        t = table["t_s"].to_numpy()
+        start = 0
+        for i in range(1, len(pids) + 1):
+            if i == len(pids) or (pids[i], idx[i]) != (pids[start], idx[start]):
+                piece = t[start:i]
+                index.setdefault((str(pids[start]), int(idx[start])), []).append(
+                    TracePiece(g, start, i - start, float(piece.min()), float(piece.max())))
+                start = i
+    return index
+
+
+def read_trace(pf: pq.ParquetFile, pieces: list[TracePiece], columns: list[str] | None = None
+               ) -> pa.Table:
+    """One trial's rows of an open traces.parquet, from its :func:`trace_index` pieces."""
+    tables = [pf.read_row_group(p.row_group, columns=columns).slice(p.start, p.length)
+              for p in pieces]
+    return tables[0] if len(tables) == 1 else pa.concat_tables(tables)

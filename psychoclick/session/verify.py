@@ -111,19 +111,17 @@ def trial_keys(session_dir: Path) -> tuple[list[str] | None, list[tuple[str, int
 
 
 def trace_keys(session_dir: Path) -> set[tuple[str, int]]:
-    """(participant, trial_index) of every stored trace: the merged file and the parts."""
+    """(participant, trial_index) of every stored trace: the merged file and the parts.
+    The merged file's keys come from its footer (:func:`~psychoclick.session.store.
+    trace_index`): checking a session costs the same whatever its length."""
+    from psychoclick.session.store import parse_part_name, trace_index
+
     keys: set[tuple[str, int]] = set()
     merged = Path(session_dir) / TRACES_FILE
     if merged.exists():
-        import pyarrow.parquet as pq
-
-        t = pq.read_table(merged, columns=["participant", "trial_index"])
-        pairs = t.group_by(["participant", "trial_index"]).aggregate([])
-        keys |= set(zip(pairs["participant"].to_pylist(), pairs["trial_index"].to_pylist(), strict=True))
+        keys |= set(trace_index(merged))
     parts = Path(session_dir) / TRACE_PARTS_DIR
     if parts.is_dir():
-        from psychoclick.session.store import parse_part_name
-
         for p in parts.glob("*.arrow"):
             key = parse_part_name(p.name)
             if key is not None:
