@@ -3,8 +3,10 @@ verifies; and the repairs a resume can make.
 
 States (``session.json``, each write atomic): ``running`` -> ``finalizing`` -> ``complete``,
 or ``aborted``. Finalizing merges the trace parts (:func:`~psychoclick.session.store.
-merge_traces`, restartable), writes the recording to a temporary file and renames it, records
-the sha256 of the data files, and verifies the directory; only then is ``complete`` written.
+merge_traces`, restartable), completes the recording (logged live into a temporary file
+while the trials ran, :func:`open_live_recording`, or written now from the files, one trial
+at a time) and renames it, records the sha256 of the data files, and verifies the
+directory; only then is ``complete`` written.
 A kill at any instant therefore leaves a session that verifies as complete, or one that
 ``--resume`` finishes with the same files an uninterrupted run writes.
 
@@ -52,17 +54,18 @@ def write_meta(session_dir: Path, meta: Mapping) -> None:
     write_atomic(Path(session_dir) / SESSION_FILE, json.dumps(meta, indent=2) + "\n")
 
 
-def finalize(session_dir: Path, meta: dict, *, rerun: bool) -> pd.DataFrame:
-    """Merge, record, hash, verify, then mark complete (module docstring). Returns the
-    trials table. Raises SessionError (status left ``finalizing``) if the files do not
-    verify."""
+def finalize(session_dir: Path, meta: dict, *, rerun: bool, recorder=None) -> pd.DataFrame:
+    """Merge, record, hash, verify, then mark complete (module docstring). ``recorder``:
+    the live recording of the session's trials (:func:`open_live_recording`), closed here.
+    Returns the trials table. Raises SessionError (status left ``finalizing``) if the files
+    do not verify."""
     meta["status"] = "finalizing"
     meta["recording"] = bool(rerun)
     write_meta(session_dir, meta)
     merge_traces(session_dir)
     trials = pd.read_csv(session_dir / TRIALS_FILE, keep_default_na=False)
     if rerun:
-        write_recording_atomic(session_dir, trials, meta)
+        write_recording_atomic(session_dir, meta, recorder)
     files = [TRIALS_FILE, TRACES_FILE] + ([RECORDING_FILE] if rerun else [])
     meta["files"] = {name: sha256_file(session_dir / name) for name in files
                      if (session_dir / name).exists()}
@@ -75,14 +78,34 @@ def finalize(session_dir: Path, meta: dict, *, rerun: bool) -> pd.DataFrame:
     return trials
 
 
-def write_recording_atomic(session_dir: Path, trials: pd.DataFrame, meta: Mapping) -> Path:
-    """The rerun recording, written to a temporary file and renamed (a kill mid-way never
-    leaves a short recording under the real name)."""
-    from psychoclick.viewer.recording import write_recording
+def _partial_recording(session_dir: Path) -> Path:
+    return Path(session_dir) / f".{RECORDING_FILE}.partial.rrd"
 
-    traces = pd.read_parquet(session_dir / TRACES_FILE)
-    tmp = session_dir / f".{RECORDING_FILE}.partial.rrd"
-    write_recording(tmp, trials, traces, session_meta=dict(meta))
+
+def open_live_recording(session_dir: Path, meta: Mapping):
+    """A :class:`~psychoclick.viewer.recording.SessionRecorder` logging into the session's
+    temporary recording file, for the runner to feed trial by trial."""
+    from psychoclick.viewer.recording import SessionRecorder, default_recording_id, open_recording
+
+    rec = open_recording(_partial_recording(session_dir),
+                         default_recording_id(pd.DataFrame(), meta))
+    return SessionRecorder(rec, session_meta=meta)
+
+
+def write_recording_atomic(session_dir: Path, meta: Mapping, recorder=None) -> Path:
+    """The rerun recording, completed in (or, without ``recorder``, written from the files
+    to) a temporary file and renamed: a kill mid-way never leaves a short recording under
+    the real name."""
+    from psychoclick.viewer.recording import close_recording, write_session_recording
+
+    tmp = _partial_recording(session_dir)
+    if recorder is None:
+        write_session_recording(tmp, session_dir, session_meta=dict(meta))
+    else:
+        try:
+            recorder.finish(dict(meta))
+        finally:
+            close_recording(recorder.rec)
     final = session_dir / RECORDING_FILE
     os.replace(tmp, final)
     return final

@@ -5,6 +5,13 @@
 session runs, enough to resume or repeat it anywhere), ``session.json``, ``trials.csv``, the
 per-trial trace parts merged into ``traces.parquet`` at the end, and ``recording.rrd``.
 
+A session streams: at most one batch of trials (:data:`CHUNK`) is in flight between the
+device and the files, and each trial's traces, row and recording rows leave memory once they
+are stored, so its memory does not grow with its length. The recording is logged as the
+trials are stored (:class:`~psychoclick.viewer.recording.SessionRecorder`), when the model
+answers and the session starts afresh; a resumed or interactive session (where an undo takes
+a stored trial back) is recorded from its files when it completes, one trial at a time.
+
 The protocol is loaded once from the source file, written resolved to ``protocol.yaml``,
 and the session then runs what it loads from that record (checked equal to the source's
 trial specs); ``--resume`` reads only the record. Crash safety (:mod:`psychoclick.session.
@@ -23,6 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import pandas as pd
 
@@ -39,11 +47,17 @@ from psychoclick.session.format import (
     TRACE_PARTS_DIR,
     TRIALS_FILE,
 )
-from psychoclick.session.lifecycle import finalize, recompute_traces, write_meta
+from psychoclick.session.lifecycle import (
+    finalize,
+    open_live_recording,
+    recompute_traces,
+    write_meta,
+)
 from psychoclick.session.lock import SessionLock
 from psychoclick.session.rows import success_table, summary_stats, trial_row
 from psychoclick.session.store import (
     TrialWriter,
+    csv_value,
     inside,
     new_session_dir,
     parse_part_name,
@@ -56,6 +70,9 @@ from psychoclick.session.store import (
     write_part_atomic,
 )
 from psychoclick.session.verify import read_meta, sha256_file, verify
+
+if TYPE_CHECKING:
+    from psychoclick.viewer.recording import SessionRecorder
 
 #: trials simulated per kernel call for the model responder (rows are still written one
 #: by one, each flushed as it is answered)
@@ -239,7 +256,11 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         recompute_traces(session_dir, check.missing_traces, _redo(study, device, people, session_dir))
     todo = [(p, d) for p, d in plan if (p.id, d.planned.trial_index) not in done]
     writer = TrialWriter(session_dir / TRIALS_FILE, columns)
-    run = _Run(study=study, device=device, writer=writer, session_dir=session_dir)
+    # live recording only where no stored trial can be taken back or is stored already
+    live = rerun and responder is None and not done and not check.missing_traces
+    recorder = open_live_recording(session_dir, meta) if live else None
+    run = _Run(study=study, device=device, writer=writer, session_dir=session_dir,
+               recorder=recorder)
     table: dict = {}
     try:
         total = len(plan) if plan else len(people)
@@ -253,7 +274,8 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
             else:
                 run.interactive(todo, responder, advance)
         writer.close()
-        trials = finalize(session_dir, meta, rerun=rerun)
+        trials = finalize(session_dir, meta, rerun=rerun, recorder=recorder)
+        recorder = None  # finalize closed it
         table = summary_stats(success_table(_typed(trials)))
     except KeyboardInterrupt:
         _abort(session_dir, meta)
@@ -266,6 +288,8 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
     finally:
         writer.close()
         device.close()
+        if recorder is not None:  # stopped early: the partial recording is not the session's
+            recorder.rec.disconnect()
     return SessionSummary(path=session_dir, status=meta["status"],
                           n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table)
 
@@ -328,16 +352,24 @@ class _Run:
     device: DeviceBackend
     writer: TrialWriter
     session_dir: Path
+    recorder: SessionRecorder | None = None
 
     def _part(self, pid: str, trial_index: int) -> Path:
         return inside(self.session_dir, self.session_dir / TRACE_PARTS_DIR / part_name(pid, trial_index))
 
     def record(self, person, draw, result, yes, p, **extra) -> None:
-        """Traces first, then the row: a row in trials.csv always has its traces."""
-        write_part_atomic(trace_table(result, person.id, draw.planned.trial_index),
-                          self._part(person.id, draw.planned.trial_index))
-        self.writer.write(trial_row(self.study, person, draw, result, yes, p,
-                                    self.session_dir.name, wall_time_utc=utc_now(), **extra))
+        """Traces first, then the row: a row in trials.csv always has its traces; then
+        the recording's rows, from what was stored (the row as trials.csv holds it)."""
+        traces = trace_table(result, person.id, draw.planned.trial_index)
+        write_part_atomic(traces, self._part(person.id, draw.planned.trial_index))
+        row = trial_row(self.study, person, draw, result, yes, p, self.session_dir.name,
+                        wall_time_utc=utc_now(), **extra)
+        self.writer.write(row)
+        if self.recorder is not None:
+            from psychoclick.viewer.recording import trace_columns
+
+            self.recorder.add({k: str(csv_value(v)) for k, v in row.items()},
+                              trace_columns(traces))
 
     def model(self, todo, advance, on_trial) -> None:
         from psychoclick.device.simulated import SimulatedDevice
@@ -349,12 +381,17 @@ class _Run:
             chunk = todo[start:start + size]
             results = self.device.run_batch([d.spec for _, d in chunk], [d.press for _, d in chunk],
                                             [d.device_seed for _, d in chunk])
-            for k, ((person, draw), result) in enumerate(zip(chunk, results, strict=True)):
+            for k, (person, draw) in enumerate(chunk):
+                # each result leaves memory once stored, and the batch before the next one
+                # runs: one batch in flight, whatever the session's length
+                result, results[k] = results[k], None
                 yes, p = answer(person, draw, result)
                 self.record(person, draw, result, yes, p)
+                del result
                 advance(1)
                 if on_trial:
                     on_trial(start + k, len(todo))
+            del results
 
     def interactive(self, todo, responder, advance) -> None:
         i = 0

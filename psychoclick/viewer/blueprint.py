@@ -1,13 +1,17 @@
 """How the recording looks: the experimenter's blueprint, the per-entity styles and colours,
-and the static frames and axes of the 2D views.
+the static frames and axes of the 2D views, and their bounds.
 
-Rerun's 2D views point y down; the (d,q) planes and the particle plane carry a
-``Transform3D(scale=[1, -1, 1])`` on ``/{root}/{P}`` so that q and w_B point up while the
-stored values stay the data-format values.
+Rerun's 2D views point y down; the data entities of the (d,q) planes and of the particle
+plane (`FRAMES`) carry a ``Transform3D(scale=[1, -1, 1])`` so that q and w_B point up while
+the stored values stay the data-format values. The bounds of the views come from the
+traces' largest values, gathered trial by trial (`BoundsTracker`): a recording written as
+the session runs sends its blueprint and axes once its last trial is logged.
 """
 
 from __future__ import annotations
 
+import math
+from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import cache
 
@@ -37,8 +41,10 @@ SENSE_LABELS = {1: "ccw", -1: "cw", 0: "line"}
 # Rerun's 2D views are image-like (y down); this frame makes q and w_B point up.
 Y_UP = rr.Transform3D(scale=[1.0, -1.0, 1.0])
 
-#: the roots of the 2D views, each drawn in the Y_UP frame
+#: the roots of the 2D views
 PLANE_ROOTS: tuple[str, ...] = ("dq/velocity", "dq/voltage", "particle")
+#: the entities drawn in the Y_UP frame: each plane's data (and, below them, its axes)
+FRAMES: tuple[str, ...] = ("/dq/velocity/phasors", "/dq/voltage/phasors", "/particle/cycle")
 
 
 @dataclass(frozen=True)
@@ -88,30 +94,111 @@ def styles() -> Styles:
     )
 
 
-def make_blueprint(
+@dataclass(frozen=True, kw_only=True)
+class ViewBounds:
+    """Half-widths of the 2D views and the time window of the time-series views.
+
+    Attributes:
+        u_max_m_s: largest |U| (velocity and set-point, either mode), m/s.
+        v_max_v: largest |V|, V.
+        w_max_um: largest surface-particle displacement, um.
+        window_s: the time-series views show this much either side of the cursor, s.
+    """
+
+    u_max_m_s: float = 1.0
+    v_max_v: float = 1.0
+    w_max_um: float = 1.0
+    window_s: float = 0.75
+
+
+class BoundsTracker:
+    """The `ViewBounds` of a session, fed one trial at a time (O(1) memory).
+
+    |(d, q)| is bounded by hypot(max |d|, max |q|) of the two columns: enough for view
+    bounds, and the maxima of a session are the maxima of its trials' maxima."""
+
+    _COLUMNS = (*VELOCITY_COLUMNS, *SETPOINT_COLUMNS, *VOLTAGE_COLUMNS)
+
+    def __init__(self) -> None:
+        self._max = dict.fromkeys(self._COLUMNS, 0.0)
+        self._traces = 0
+        self._frequency_hz = math.inf
+        self._duration_s = 0.0
+
+    def add(
+        self, trace: Mapping[str, np.ndarray] | None, drive_frequency_hz: float, duration_s: float
+    ) -> None:
+        """One trial: its trace columns (None without a trace), its drive frequency (NaN if
+        unknown) and its slot's duration."""
+        self._duration_s = max(self._duration_s, duration_s)
+        if math.isfinite(drive_frequency_hz) and drive_frequency_hz > 0:
+            self._frequency_hz = min(self._frequency_hz, drive_frequency_hz)
+        if trace is None or len(trace["t_s"]) == 0:
+            return
+        self._traces += 1
+        for c in self._COLUMNS:
+            largest = float(np.abs(trace[c]).max())
+            if not math.isfinite(largest):  # a NaN sample: the largest of the others
+                finite = np.abs(trace[c])[np.isfinite(trace[c])]
+                largest = float(finite.max()) if finite.size else 0.0
+            self._max[c] = max(self._max[c], largest)
+
+    def bounds(self) -> ViewBounds:
+        window_s = 0.75 * (self._duration_s if self._duration_s > 0 else 1.0)
+        if not self._traces:
+            return ViewBounds(window_s=window_s)
+        m = self._max
+
+        def largest(d: str, q: str) -> float:
+            return float(np.hypot(m[d], m[q]))
+
+        # Every 4-vector is (Bd, Bq, Ld, Lq): [:2] is the bending mode, [2:] the longitudinal.
+        u_b = largest(*VELOCITY_COLUMNS[:2])
+        u_l = largest(*VELOCITY_COLUMNS[2:])
+        u_max = max(u_b, u_l, largest(*SETPOINT_COLUMNS[:2]), largest(*SETPOINT_COLUMNS[2:]))
+        v_max = max(largest(*VOLTAGE_COLUMNS[:2]), largest(*VOLTAGE_COLUMNS[2:]))
+        # Without a drive frequency, the paper's 34.2 kHz: the bounds only need a scale.
+        frequency = self._frequency_hz if math.isfinite(self._frequency_hz) else 34200.0
+        w_max_um = max(u_b, u_l) / (2 * np.pi * frequency) * 1e6
+        return ViewBounds(u_max_m_s=u_max or 1.0, v_max_v=v_max or 1.0,
+                          w_max_um=w_max_um or 1.0, window_s=window_s)
+
+
+def view_bounds(
     trials: pd.DataFrame, traces: pd.DataFrame, slots: SessionSlots | None = None
-) -> rrb.Blueprint:
+) -> ViewBounds:
+    """The `ViewBounds` of whole tables (a replay): the traces' maxima, the trials' lowest
+    drive frequency and the longest slot of ``slots`` (the whole session's)."""
+    tracker = BoundsTracker()
+    if not traces.empty:
+        tracker.add({c: traces[c].to_numpy() for c in ("t_s", *BoundsTracker._COLUMNS)},
+                    math.nan, 0.0)
+    freq = pd.to_numeric(trials.get("drive_frequency_hz", pd.Series(dtype=float)), errors="coerce")
+    for f in freq[np.isfinite(freq) & (freq > 0)].unique():
+        tracker.add(None, float(f), 0.0)
+    for s in (slots.by_trial.values() if slots else []):
+        tracker.add(None, math.nan, s.duration_s)
+    return tracker.bounds()
+
+
+def make_blueprint(bounds: ViewBounds) -> rrb.Blueprint:
     """The experimenter's layout: traces on the left, phasors, particle and log on the right."""
-    durations = [s.duration_s for s in (slots.by_trial.values() if slots else [])]
-    window_s = 0.75 * (max(durations) if durations else 1.0)
     # On session_time the plots show about one trial around the cursor (and stay readable
-    # with hundreds of trials); on trial_time they show everything (trials overlaid).
+    # with hundreds of trials).
     around_cursor = [
         rrb.VisibleTimeRange(
             SESSION_TIME,
-            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-window_s),
-            end=rrb.TimeRangeBoundary.cursor_relative(seconds=window_s),
+            start=rrb.TimeRangeBoundary.cursor_relative(seconds=-bounds.window_s),
+            end=rrb.TimeRangeBoundary.cursor_relative(seconds=bounds.window_s),
         )
     ]
 
     def series(origin: str, name: str) -> rrb.TimeSeriesView:
         return rrb.TimeSeriesView(origin=origin, name=name, time_ranges=around_cursor)
 
-    u_max, v_max, w_max_um = spatial_extents(trials, traces)
-
     def plane(origin: str, name: str, half: float) -> rrb.Spatial2DView:
-        bounds = rrb.VisualBounds2D(x_range=(-half, half), y_range=(-half, half))
-        return rrb.Spatial2DView(origin=origin, name=name, visual_bounds=bounds)
+        view = rrb.VisualBounds2D(x_range=(-half, half), y_range=(-half, half))
+        return rrb.Spatial2DView(origin=origin, name=name, visual_bounds=view)
 
     traces_column = rrb.Vertical(
         series("/force", "Normal force F_N, f1, f2 [N]"),
@@ -125,10 +212,10 @@ def make_blueprint(
     )
     right_column = rrb.Vertical(
         rrb.Horizontal(
-            plane("/dq/velocity", "Velocity (d,q) [m/s]", 1.15 * u_max),
-            plane("/dq/voltage", "Voltage (d,q) [V]", 1.15 * v_max),
+            plane("/dq/velocity", "Velocity (d,q) [m/s]", 1.15 * bounds.u_max_m_s),
+            plane("/dq/voltage", "Voltage (d,q) [V]", 1.15 * bounds.v_max_v),
         ),
-        plane("/particle", "Surface particle w_L, w_B [um]", 1.3 * w_max_um),
+        plane("/particle", "Surface particle w_L, w_B [um]", 1.3 * bounds.w_max_um),
         rrb.Tabs(
             rrb.TextLogView(origin="/events", name="Events"),
             rrb.DataframeView(origin="/trials", name="Trials"),
@@ -143,17 +230,18 @@ def make_blueprint(
     )
 
 
-def log_static_frames(rec: rr.RecordingStream, trials: pd.DataFrame, traces: pd.DataFrame) -> None:
-    """Y-up frames per participant, and (d,q) / (w_L, w_B) axes for orientation."""
-    u_max, v_max, w_max_um = spatial_extents(trials, traces)
-    for participant in pd.unique(trials["participant"]):
-        part = rr.escape_entity_path_part(str(participant))
-        for root in PLANE_ROOTS:
-            rec.log(f"/{root}/{part}", Y_UP, static=True)
+def log_frames(rec: rr.RecordingStream) -> None:
+    """The y-up frame of each plane's data entity (static)."""
+    for path in FRAMES:
+        rec.log(path, Y_UP, static=True)
+
+
+def log_axes(rec: rr.RecordingStream, bounds: ViewBounds) -> None:
+    """(d,q) and (w_L, w_B) axes of the three planes, sized by ``bounds`` (static)."""
     for root, half, names in (
-        ("dq/velocity", u_max, ("d", "q")),
-        ("dq/voltage", v_max, ("d", "q")),
-        ("particle", w_max_um, ("w_L", "w_B")),
+        ("dq/velocity", bounds.u_max_m_s, ("d", "q")),
+        ("dq/voltage", bounds.v_max_v, ("d", "q")),
+        ("particle", bounds.w_max_um, ("w_L", "w_B")),
     ):
         h = 1.1 * half
         rec.log(f"/{root}/axes", Y_UP, static=True)
@@ -179,26 +267,3 @@ def log_static_frames(rec: rr.RecordingStream, trials: pd.DataFrame, traces: pd.
             ),
             static=True,
         )
-
-
-def spatial_extents(trials: pd.DataFrame, traces: pd.DataFrame) -> tuple[float, float, float]:
-    """Largest |U| (m/s), |V| (V) and displacement (um) of the traces, for the view bounds."""
-    if traces.empty:
-        return 1.0, 1.0, 1.0
-
-    def largest(d: str, q: str) -> float:
-        # An upper bound of max |(d, q)| from the two column maxima: enough for view bounds,
-        # and it avoids a 3M-row hypot (this runs on whole sessions).
-        return float(np.hypot(np.nanmax(np.abs(traces[d])), np.nanmax(np.abs(traces[q]))))
-
-    # Every 4-vector is (Bd, Bq, Ld, Lq): [:2] is the bending mode, [2:] the longitudinal.
-    u_b = largest(*VELOCITY_COLUMNS[:2])
-    u_l = largest(*VELOCITY_COLUMNS[2:])
-    u_max = float(max(u_b, u_l, largest(*SETPOINT_COLUMNS[:2]), largest(*SETPOINT_COLUMNS[2:])))
-    v_max = float(max(largest(*VOLTAGE_COLUMNS[:2]), largest(*VOLTAGE_COLUMNS[2:])))
-    freq = pd.to_numeric(trials.get("drive_frequency_hz", pd.Series(dtype=float)), errors="coerce")
-    freq = freq[np.isfinite(freq) & (freq > 0)]
-    # Without a drive frequency, the paper's 34.2 kHz: the bounds only need a scale.
-    omega = 2 * np.pi * (float(freq.min()) if len(freq) else 34200.0)
-    w_max_um = float(max(u_b, u_l)) / omega * 1e6
-    return u_max or 1.0, v_max or 1.0, w_max_um or 1.0

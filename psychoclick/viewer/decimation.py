@@ -157,8 +157,12 @@ def decimate(n: int, in_window: np.ndarray, window_every: int, every: int) -> np
 
     The last sample is always kept, so that a decimated trace ends where the trace ends.
     """
-    k = np.arange(n)
-    keep = (in_window & (k % window_every == 0)) | (k % every == 0)
+    # strided writes instead of k % every over the whole trace: same indices, no modulo
+    keep = np.zeros(n, dtype=bool)
+    keep[::every] = True
+    on_grid = np.zeros(n, dtype=bool)
+    on_grid[::window_every] = True
+    keep |= in_window & on_grid
     if n:
         keep[-1] = True
     return np.flatnonzero(keep)

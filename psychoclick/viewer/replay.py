@@ -5,7 +5,8 @@ recording, and show it (native viewer, ``.rrd`` file or web viewer on localhost)
   ``session.json``) and selects trials: ``trials`` (``trial_index`` values of every selected
   participant) and ``participants``; both together select their intersection. A selection
   is recorded from the stored traces, with the trial numbers and ``session_time`` of the
-  full session (see `psychoclick.viewer.recording`);
+  full session (see `psychoclick.viewer.recording`); the whole session is recorded from its
+  files one trial at a time (`psychoclick.viewer.recording.write_session_recording`);
 * :meth:`Replay.save` writes the recording to a file and opens nothing;
 * :func:`open_in_viewer` opens an existing ``.rrd`` in the native viewer, :func:`spawn_viewer`
   streams a replay to one; both raise :class:`ViewerError` when the viewer does not start,
@@ -33,7 +34,6 @@ from typing import Any
 
 import pandas as pd
 import rerun as rr
-import rerun.blueprint as rrb
 
 from psychoclick.errors import PsychoclickError, SessionError
 from psychoclick.session.format import (
@@ -43,12 +43,19 @@ from psychoclick.session.format import (
     TRACES_FILE,
     TRIALS_FILE,
 )
-from psychoclick.viewer.blueprint import make_blueprint
+from psychoclick.session.store import TracePiece, trace_index
 from psychoclick.viewer.decimation import RecordingOptions
 from psychoclick.viewer.display import display_problem, has_display
 from psychoclick.viewer.inputs import normalize_trials
-from psychoclick.viewer.recording import default_recording_id, log_session, write_recording
-from psychoclick.viewer.slots import SessionSlots, session_slots, trace_extents
+from psychoclick.viewer.recording import (
+    default_recording_id,
+    log_session,
+    log_stored_session,
+    session_trials,
+    write_recording,
+    write_session_recording,
+)
+from psychoclick.viewer.slots import SessionSlots, session_slots
 from psychoclick.viewer.web import (
     WebAddresses,
     WebServeError,
@@ -90,7 +97,8 @@ class Replay:
     Attributes:
         session_dir: the session directory.
         trials: the selected rows of ``trials.csv``, in run order.
-        traces: the selected trials' rows of ``traces.parquet``.
+        traces: the selected trials' rows of ``traces.parquet``; None for the whole
+            session, which is read from its files one trial at a time.
         session_meta: ``session.json`` (empty if absent).
         slots: numbering and ``session_time`` of the whole session.
         selected: whether a selection was given (else this is the whole session).
@@ -99,7 +107,7 @@ class Replay:
 
     session_dir: Path
     trials: pd.DataFrame
-    traces: pd.DataFrame
+    traces: pd.DataFrame | None
     session_meta: Mapping[str, Any]
     slots: SessionSlots
     selected: bool
@@ -108,7 +116,7 @@ class Replay:
     @property
     def recording_id(self) -> str:
         """Rerun recording id (a selection gets its own, so the viewer keeps both apart)."""
-        return default_recording_id(self.trials, self.session_meta)
+        return default_recording_id(self.trials, self.session_meta, selection=self.selected)
 
     @property
     def session_recording(self) -> Path | None:
@@ -116,12 +124,11 @@ class Replay:
         path = self.session_dir / RECORDING_FILE
         return path if not self.selected and path.is_file() else None
 
-    def blueprint(self) -> rrb.Blueprint:
-        """The experimenter's layout, bounds fitted to these trials."""
-        return make_blueprint(self.trials, self.traces, self.slots)
-
     def save(self, path: Path) -> Path:
         """Write the recording to ``path`` (no viewer involved)."""
+        if self.traces is None:
+            return write_session_recording(path, self.session_dir,
+                                           session_meta=self.session_meta, options=self.options)
         return write_recording(
             path,
             self.trials,
@@ -133,7 +140,13 @@ class Replay:
         )
 
     def log_to(self, rec: rr.RecordingStream) -> None:
-        """Log the recording into an open stream (viewer or gRPC server)."""
+        """Log the recording, blueprint included, into an open stream (viewer or gRPC
+        server)."""
+        if self.traces is None:
+            meta = {"session": self.session_dir.name, **self.session_meta}
+            log_stored_session(rec, self.session_dir, session_trials(self.session_dir),
+                               session_meta=meta, options=self.options)
+            return
         log_session(
             rec,
             self.trials,
@@ -235,21 +248,17 @@ def build_replay(
     if not traces_path.is_file():
         raise SessionError(f"'{TRACES_FILE}' not found in {session_dir}")
     try:
+        # The whole session's time axis from the file's footer, so that a selection keeps
+        # its session_time and trial numbers; then only the selected trials' samples.
+        extents = _extents(trace_index(traces_path))
+        traces = None
         if selected:
-            # Read only the selected trials' samples, but the whole session's time axis,
-            # so that the selection keeps its session_time and trial numbers.
-            extents = trace_extents(
-                pd.read_parquet(traces_path, columns=["participant", "trial_index", "t_s"])
-            )
             filters = [
                 ("participant", "in", sorted(set(chosen["participant"]))),
                 ("trial_index", "in", sorted({int(i) for i in chosen["trial_index"]})),
             ]
             traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMN_NAMES), filters=filters)
             traces = _only(traces, chosen)
-        else:
-            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMN_NAMES))
-            extents = trace_extents(traces)
     except (OSError, ValueError) as exc:  # pyarrow raises ArrowInvalid (a ValueError)
         raise SessionError(f"cannot read {traces_path}: {exc}") from exc
     return Replay(
@@ -306,7 +315,6 @@ def spawn_viewer(replay: Replay) -> None:
         rr.spawn(
             connect=True,
             recording=rec,
-            default_blueprint=replay.blueprint(),
             executable_path=command[0] if len(command) == 1 else None,
         )
         replay.log_to(rec)
@@ -356,6 +364,21 @@ def serve_web(
 
 
 # --------------------------------------------------------------------------- internals
+
+
+def _extents(index: Mapping[tuple[str, int], Sequence[TracePiece]]) -> pd.DataFrame:
+    """`psychoclick.viewer.slots.trace_extents` from a traces.parquet's index (its footer)."""
+    keys = list(index)
+    out = pd.DataFrame(
+        {
+            "t_first_s": [min(p.t_first_s for p in index[k]) for k in keys],
+            "t_last_s": [max(p.t_last_s for p in index[k]) for k in keys],
+            "n_samples": [sum(p.length for p in index[k]) for k in keys],
+        },
+        index=pd.MultiIndex.from_tuples(keys, names=["participant", "trial_index"])
+        if keys else pd.MultiIndex.from_arrays([[], []], names=["participant", "trial_index"]),
+    )
+    return out
 
 
 def _only(traces: pd.DataFrame, trials: pd.DataFrame) -> pd.DataFrame:

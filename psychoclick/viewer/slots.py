@@ -23,8 +23,9 @@ the whole session and passed to the recording of the selection.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 import numpy.typing as npt
@@ -97,26 +98,51 @@ def session_slots(trials: pd.DataFrame, extents: pd.DataFrame) -> SessionSlots:
         extents: `trace_extents` of the session's traces (all trials, not a selection).
     """
     check_columns(trials, ("participant", "trial_index"), "trials")
-    slots: dict[tuple[str, int], TrialSlot] = {}
-    offset = 0.0
+    clock = SlotClock()
     events = [c for c in EVENT_TIME_COLUMNS if c in trials.columns]
-    for number, row in enumerate(trials.itertuples(index=False)):
+    for row in trials.itertuples(index=False):
         key = (str(row.participant), int(row.trial_index))
-        duration = 0.0
+        extent = None
         if key in extents.index:
             ext = extents.loc[key]
-            n = int(ext["n_samples"])
-            t_last = float(ext["t_last_s"])
+            extent = (float(ext["t_first_s"]), float(ext["t_last_s"]), int(ext["n_samples"]))
+        clock.next(key, extent, [getattr(row, c) for c in events])
+    return SessionSlots(clock.slots)
+
+
+class SlotClock:
+    """Lays trials end to end as they come (the recording of a running session): the
+    `TrialSlot` of each trial from its trace's extent alone, so that a session streamed
+    trial by trial gets the slots `session_slots` computes from its files."""
+
+    def __init__(self) -> None:
+        self.slots: dict[tuple[str, int], TrialSlot] = {}
+        self._number = 0
+        self._offset_s = 0.0
+
+    def next(
+        self,
+        key: tuple[str, int],
+        extent: tuple[float, float, int] | None,
+        event_times: Sequence[Any] = (),
+    ) -> TrialSlot:
+        """The slot of the next trial. ``extent``: (first t_s, last t_s, samples) of its
+        trace, None without one; ``event_times``: its f1, f2, release times (s, or empty)."""
+        duration = 0.0
+        if extent is not None:
+            t_first, t_last, n = extent
             # One more sample period, so that the next trial starts where this one ends.
-            period = (t_last - float(ext["t_first_s"])) / (n - 1) if n > 1 else 0.0
+            period = (t_last - t_first) / (n - 1) if n > 1 else 0.0
             duration = t_last + period
-        for col in events:
-            value = as_float(getattr(row, col))
-            if math.isfinite(value):
-                duration = max(duration, value)
-        slots[key] = TrialSlot(key[0], key[1], number, offset, duration)
-        offset += duration
-    return SessionSlots(slots)
+        for value in event_times:
+            t = as_float(value)
+            if math.isfinite(t):
+                duration = max(duration, t)
+        slot = TrialSlot(key[0], key[1], self._number, self._offset_s, duration)
+        self.slots[key] = slot
+        self._number += 1
+        self._offset_s += duration
+        return slot
 
 
 def to_ns(seconds: npt.ArrayLike) -> np.ndarray:

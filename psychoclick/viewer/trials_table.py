@@ -3,6 +3,8 @@ start, for the viewer's dataframe view (walk it on the ``trial`` timeline)."""
 
 from __future__ import annotations
 
+from collections.abc import Sequence
+
 import numpy as np
 import pandas as pd
 import rerun as rr
@@ -14,6 +16,7 @@ from psychoclick.viewer.slots import (
     TRIAL_SEQUENCE,
     TRIAL_TIME,
     SessionSlots,
+    TrialSlot,
     to_ns,
 )
 
@@ -49,13 +52,17 @@ def column_values(series: pd.Series) -> np.ndarray | list[str]:
 def log_trials_table(rec: rr.RecordingStream, trials: pd.DataFrame, slots: SessionSlots) -> None:
     """One ``/trials`` row per trial, at its start, on all three timelines, with the
     trial's ``trial_number`` (its row in the whole session's trials.csv)."""
-    keyed = [slots[key] for key in trial_keys(trials)]
-    offsets = to_ns([s.offset_s for s in keyed])
+    log_trial_rows(rec, trials, [slots[key] for key in trial_keys(trials)])
+
+
+def log_trial_rows(rec: rr.RecordingStream, rows: pd.DataFrame, slots: Sequence[TrialSlot]) -> None:
+    """`log_trials_table` for some rows and their slots (a recording written in chunks)."""
+    offsets = to_ns([s.offset_s for s in slots])
     indexes = [
-        rr.TimeColumn(TRIAL_SEQUENCE, sequence=[s.number for s in keyed]),
+        rr.TimeColumn(TRIAL_SEQUENCE, sequence=[s.number for s in slots]),
         rr.TimeColumn(SESSION_TIME, duration=offsets.astype("timedelta64[ns]")),
-        rr.TimeColumn(TRIAL_TIME, duration=np.zeros(len(keyed), dtype="timedelta64[ns]")),
+        rr.TimeColumn(TRIAL_TIME, duration=np.zeros(len(slots), dtype="timedelta64[ns]")),
     ]
-    values = {str(c): column_values(trials[c]) for c in trials.columns}
-    values["trial_number"] = np.asarray([s.number for s in keyed], dtype=np.int64)
+    values = {str(c): column_values(rows[c]) for c in rows.columns}
+    values["trial_number"] = np.asarray([s.number for s in slots], dtype=np.int64)
     rec.send_columns(TRIALS_ENTITY, indexes=indexes, columns=rr.AnyValues.columns(**values))

@@ -10,7 +10,8 @@ import pytest
 from rerun.chunk import RrdReader
 
 from psychoclick.session.runner import run_session
-from psychoclick.viewer.recording import entity_path
+from psychoclick.viewer.recording import EVENTS, FORCE
+from psychoclick.viewer.slots import session_slots, trace_extents
 
 PROTOCOL = """name: tiny
 seed: 3
@@ -40,21 +41,25 @@ def test_recording_of_a_real_session_matches_its_tables(session):
     batches = defaultdict(list)
     for chunk in reader.stream().to_chunks():
         batches[chunk.entity_path].append(chunk.to_record_batch())
-    for _, row in trials.iterrows():
+    parts = [b for b in batches[FORCE] if "Scalars:scalars" in b.schema.names]
+    table = pa.Table.from_batches(parts).combine_chunks()
+    t_ns = table["session_time"].cast(pa.int64()).to_numpy()
+    values = np.array([v[0] for v in table["Scalars:scalars"].to_pylist()])
+    slots = session_slots(trials, trace_extents(traces))
+    events = [b for b in batches[EVENTS] if "TextLog:text" in b.schema.names]
+    log = pa.Table.from_batches(events)
+    for number, (_, row) in enumerate(trials.iterrows()):
         pid, ti = row.participant, int(row.trial_index)
-        path = entity_path("force", pid, ti, "measured")
-        parts = [b for b in batches[path] if "Scalars:scalars" in b.schema.names]
-        assert parts, f"no force for {pid} trial {ti}"
-        table = pa.Table.from_batches(parts).combine_chunks()
-        t_ns = table["trial_time"].cast(pa.int64()).to_numpy()
-        values = np.array([v[0] for v in table["Scalars:scalars"].to_pylist()])
+        slot = slots[(pid, ti)]
+        start = round(slot.offset_s * 1e9)
+        mine = (t_ns >= start) & (t_ns < start + round(slot.duration_s * 1e9))
+        assert mine.any(), f"no force for {pid} trial {ti}"
         tr = traces[(traces.participant == pid) & (traces.trial_index == ti)]
         lookup = dict(zip(np.round(tr.t_s.to_numpy() * 1e4).astype(int), tr.force_n.to_numpy(), strict=True))
-        k = np.round(t_ns / 1e5).astype(int)
-        np.testing.assert_allclose(values, [lookup[x] for x in k], rtol=0, atol=1e-6)
-        events = [b for p, bs in batches.items() if "/events" in p and pid in p for b in bs]
-        text = " ".join(str(v) for b in events if "TextLog:text" in b.schema.names
-                        for v in b["TextLog:text"].to_pylist())
+        k = np.round((t_ns[mine] - start) / 1e5).astype(int)
+        np.testing.assert_allclose(values[mine], [lookup[x] for x in k], rtol=0, atol=1e-6)
+        text = " ".join(str(v) for v, n in zip(log["TextLog:text"].to_pylist(),
+                                               log["trial"].to_pylist(), strict=True) if n == number)
         assert "f1" in text and row.response in text
 
 

@@ -135,20 +135,49 @@ def test_kill_during_finalize_then_resume_gives_the_same_files(protocol, tmp_pat
 def test_a_recording_killed_mid_write_never_stands_under_its_name(protocol, tmp_path, monkeypatch):
     import psychoclick.viewer.recording as recording
 
-    def half(path, *a, **k):
-        Path(path).write_bytes(b"half a recording")
+    def killed(self, *a, **k):
         raise SystemExit("killed while recording")
 
-    monkeypatch.setattr(recording, "write_recording", half)
+    # the recording is logged while the trials run, and completed when they are done
+    monkeypatch.setattr(recording.SessionRecorder, "finish", killed)
     with pytest.raises(SystemExit):
         run_session(protocol, out=tmp_path / "s", rerun=True, progress=False)
     (session,) = (tmp_path / "s").glob("small-*")
     assert not (session / "recording.rrd").exists()
+    assert (session / ".recording.rrd.partial.rrd").exists()
     assert json.loads((session / "session.json").read_text())["status"] == "finalizing"
     monkeypatch.undo()
+    # the resume writes it from the files, one trial at a time
     assert run_session(None, resume=session, rerun=True, progress=False).status == "complete"
     check = verify(session)
     assert check.ok and (session / "recording.rrd").stat().st_size > 100_000
+
+
+def test_the_live_recording_is_the_recording_of_the_files(protocol, tmp_path):
+    """A session recorded as it runs holds what a recording of its stored files holds
+    (a resumed session is recorded from them): same entities, rows and values."""
+    from rerun.chunk import RrdReader
+
+    from psychoclick.viewer.recording import write_session_recording
+
+    session = run_session(protocol, out=tmp_path / "s", rerun=True, progress=False).path
+    meta = json.loads((session / "session.json").read_text())
+    again = write_session_recording(tmp_path / "again.rrd", session, session_meta=meta)
+
+    def content(path):
+        tables = {}
+        for chunk in RrdReader(path).stream().to_chunks():
+            batch = chunk.to_record_batch()
+            names = [n for n in batch.schema.names if not n.startswith("rerun.")
+                     and "properties" not in chunk.entity_path]
+            tables.setdefault(chunk.entity_path, []).append(batch.select(names).to_pylist())
+        return {k: sorted(map(repr, sum(v, []))) for k, v in tables.items()
+                if k not in ("/session", "/__properties/session")}
+
+    live, files = content(session / "recording.rrd"), content(again)
+    assert set(live) == set(files)
+    for path in live:
+        assert live[path] == files[path], path
 
 
 def test_deleted_trace_parts_are_recomputed_from_their_seeds(protocol, tmp_path, reference):

@@ -15,8 +15,9 @@ from rerun.chunk import RrdReader
 from psychoclick.cli import replay as replay_command
 from psychoclick.cli.main import command_parser
 from psychoclick.session.format import RECORDING_FILE
+from psychoclick.viewer import recording as R
 from psychoclick.viewer import replay
-from psychoclick.viewer.recording import entity_path, write_recording
+from psychoclick.viewer.recording import write_recording
 
 # The real viewer entry points, before the autouse fixture replaces them.
 REAL_SPAWN_VIEWER = replay.spawn_viewer
@@ -37,19 +38,22 @@ def test_replay_save_contains_only_the_selection(
     assert code == 0
     assert "wrote" in capsys.readouterr().out
     rrd = read_rrd(out)
-    recorded = {tuple(path.split("/")[2:4]) for path in rrd.paths if path.startswith("/force/")}
-    assert recorded == {("P02", "trial_001"), ("P02", "trial_002")}
-
     # Numbers and session_time of the full session (P02's trials are rows 3-5).
     seq, participants = rrd.column("/trials", "participant", "trial")
     assert seq.tolist() == [4, 5]
     assert [p[0] for p in participants] == ["P02", "P02"]
     trials, traces, meta = tables
     full = read_rrd(write_recording(tmp_path / "full.rrd", trials, traces, session_meta=meta))
-    path = entity_path("force", "P02", 1, "measured")
-    np.testing.assert_array_equal(
-        rrd.scalars(path, "session_time")[0], full.scalars(path, "session_time")[0]
-    )
+    # The selection's samples are the full recording's samples of those two trials.
+    slots = replay.build_replay(session_dir).slots
+    t_sel, f_sel = rrd.scalars(R.FORCE, "session_time")
+    t_full, f_full = full.scalars(R.FORCE, "session_time")
+    keep = np.zeros(len(t_full), dtype=bool)
+    for key in (("P02", 1), ("P02", 2)):
+        start = round(slots[key].offset_s * 1e9)
+        keep |= (t_full >= start) & (t_full < start + round(slots[key].duration_s * 1e9))
+    np.testing.assert_array_equal(t_sel, t_full[keep])
+    np.testing.assert_array_equal(f_sel, f_full[keep])
     # A selection is another recording for the viewer (same id would merge them).
     ids = {RrdReader(f).recordings()[0].recording_id for f in (out, tmp_path / "full.rrd")}
     assert len(ids) == 2
@@ -80,19 +84,17 @@ def test_native_viewer_paths(
 
     streamed = tmp_path / "streamed.rrd"
 
-    def fake_spawn(*, recording: rr.RecordingStream, default_blueprint: object, **_: object):
-        # Where the viewer would be: a file sink, with the blueprint the viewer would get.
-        recording.save(streamed, default_blueprint=default_blueprint)
+    def fake_spawn(*, recording: rr.RecordingStream, **_: object):
+        # Where the viewer would be: a file sink (the replay sends the blueprint itself,
+        # once it knows the bounds of what it sent).
+        recording.save(streamed)
 
     monkeypatch.setattr(replay, "spawn_viewer", REAL_SPAWN_VIEWER)
     monkeypatch.setattr(replay.rr, "spawn", fake_spawn)
     assert replay_main([str(session_dir), "--participant", "P01", "--trial", "2"]) == 0
-    recorded = {
-        tuple(path.split("/")[2:4])
-        for path in read_rrd(streamed).paths
-        if path.startswith("/voltage/")
-    }
-    assert recorded == {("P01", "trial_002")}
+    seq, recorded = read_rrd(streamed).column("/trials", "trial_index", "trial")
+    assert seq.tolist() == [2] and recorded == [[2]]
+    assert read_rrd(streamed).scalars(R.VOLTAGE, "session_time")[0].size
     assert len(RrdReader(streamed).blueprints()) == 1
 
 
