@@ -7,10 +7,16 @@ case builds its sessions in a temporary directory, then times one ``report()`` c
 loading, every statistic, figures, CSV/JSON/HTML/Markdown) in this process, after a warm-up
 report so that module imports (about 2 s for scipy, statsmodels and matplotlib) are counted
 once, separately. Prints the times and their ratio to the budget; asserts nothing.
+
+Then the growth of memory (issue 15): the peak RSS of ``psychoclick report`` in a fresh
+process (``os.wait4``: that child's own ``ru_maxrss``) on 10 and on 100 pooled sessions,
+and their ratio.
 """
 
 from __future__ import annotations
 
+import os
+import subprocess
 import sys
 import tempfile
 import time
@@ -70,6 +76,19 @@ def _time(label: str, directories: list[Path], budget_s: float, out: Path) -> No
     )
 
 
+def _peak_rss_mb(directories: list[Path], out: Path) -> tuple[float, float]:
+    """(wall s, peak RSS MB) of ``psychoclick report --out OUT DIRS...`` in a fresh process."""
+    root = Path(__file__).resolve().parents[1]
+    cmd = [sys.executable, "-m", "psychoclick", "report", "--out", str(out), *map(str, directories)]
+    start = time.perf_counter()
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                             env={**os.environ, "PYTHONPATH": str(root)})
+    _, status, usage = os.wait4(child.pid, 0)
+    if os.waitstatus_to_exitcode(status) != 0:
+        raise SystemExit(f"{' '.join(cmd[:6])} ... failed")
+    return time.perf_counter() - start, usage.ru_maxrss / 1e3  # kB on Linux
+
+
 def main() -> None:
     print(f"imports (scipy, statsmodels, matplotlib, analysis): {IMPORT_S:.2f} s")
     with tempfile.TemporaryDirectory(prefix="psychoclick-bench-") as tmp:
@@ -87,6 +106,13 @@ def main() -> None:
         _time("100 sessions pooled, same 10 participants", same, 30.0, root / "out-100")
         distinct = _paper_sessions(root / "distinct", 100, distinct_participants=True)
         _time("100 sessions pooled, 1000 participants", distinct, 30.0, root / "out-100d")
+
+        print("peak RSS of `psychoclick report` in a fresh process:")
+        peaks = {}
+        for count in (10, 100):
+            wall, peaks[count] = _peak_rss_mb(same[:count], root / f"rss-{count}")
+            print(f"  {count:>3} sessions pooled: {wall:6.2f} s, peak {peaks[count]:6.0f} MB, "
+                  f"ratio to 10 sessions {peaks[count] / peaks[10]:5.2f}")
 
 
 if __name__ == "__main__":

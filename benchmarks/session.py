@@ -1,46 +1,127 @@
-"""Benchmark: the paper's study end to end (issues 5 and 6).
+"""Benchmark: the paper's study end to end, and how it grows (issues 5, 6 and 15).
 
-    python benchmarks/session.py
+    python benchmarks/session.py [--participants 10 20 40] [--repeat 1]
 
-Runs protocols/paper.yaml (330 trials with the practice) through ``psychoclick run`` in a
-fresh process, without and with the rerun recording, in a temporary directory, and prints
-the wall time and the session directory's size against the budgets (5 s without rerun,
-20 s with it, 100 MB), as ratios.
+Runs protocols/paper.yaml (330 trials with the practice for 10 participants), and the same
+protocol with 20 and 40 participants, through ``psychoclick run`` in a fresh process each,
+without and with the rerun recording, in a temporary directory. For each run it prints the
+wall time and the child's peak RSS (``os.wait4``: that process's own ``ru_maxrss``), as
+ratios to the 10-participant run of the same kind, the rerun time as a ratio to the
+``--no-rerun`` time, and the sizes of traces.parquet and recording.rrd; then the issue-15
+targets against what was measured. Asserts nothing: timings depend on the machine's load.
 """
 
 from __future__ import annotations
 
+import argparse
+import os
 import subprocess
 import sys
 import tempfile
 import time
+from dataclasses import dataclass
 from pathlib import Path
 
+import yaml
+
 ROOT = Path(__file__).resolve().parents[1]
-BUDGETS = {"no_rerun": 5.0, "rerun": 20.0}
+PAPER = ROOT / "protocols" / "paper.yaml"
+#: issue 15: the paper study without rerun under this peak RSS, 40 participants within
+#: this factor of it, the rerun overhead at most this factor, the recording at most this size
+RSS_TARGET_MB = 350.0
+GROWTH_TARGET = 1.1
+RERUN_TIME_TARGET = 1.5
+RECORDING_TARGET_MB = 30.0
+
+
+@dataclass(frozen=True, kw_only=True)
+class Run:
+    participants: int
+    rerun: bool
+    wall_s: float
+    peak_rss_mb: float
+    traces_mb: float
+    recording_mb: float
+
+
+def protocol_with(participants: int, directory: Path) -> Path:
+    """protocols/paper.yaml with ``participants`` participants (the same population)."""
+    document = yaml.safe_load(PAPER.read_text())
+    document["participants"]["count"] = participants
+    document["name"] = f"paper{participants}"
+    path = directory / f"paper{participants}.yaml"
+    path.write_text(yaml.safe_dump(document, sort_keys=False))
+    return path
+
+
+def run(protocol: Path, out: Path, *, rerun: bool) -> tuple[float, float, Path]:
+    """(wall s, peak RSS MB, session dir) of one ``psychoclick run`` in a fresh process."""
+    cmd = [sys.executable, "-m", "psychoclick", "run", str(protocol), "--out", str(out)]
+    if not rerun:
+        cmd.append("--no-rerun")
+    env = {**os.environ, "PYTHONPATH": str(ROOT)}
+    t0 = time.perf_counter()
+    child = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, env=env)
+    # wait4: this child's own resource usage (RUSAGE_CHILDREN would be the max over all)
+    _, status, usage = os.wait4(child.pid, 0)
+    wall = time.perf_counter() - t0
+    child.returncode = os.waitstatus_to_exitcode(status)
+    if child.returncode != 0:
+        raise SystemExit(f"{' '.join(cmd)} failed ({child.returncode}): "
+                         f"{child.stderr.read().decode()[-500:]}")
+    child.stderr.close()
+    session = next(p for p in out.iterdir() if p.is_dir() and not p.name.startswith("."))
+    return wall, usage.ru_maxrss / 1e3, session  # ru_maxrss is in kB on Linux
 
 
 def size_mb(path: Path) -> float:
-    return sum(p.stat().st_size for p in path.rglob("*") if p.is_file()) / 1e6
+    return path.stat().st_size / 1e6 if path.exists() else 0.0
 
 
-def run(extra: list[str], out: Path) -> tuple[float, Path]:
-    cmd = [sys.executable, "-m", "psychoclick.cli.main", "run", str(ROOT / "protocols" / "paper.yaml"),
-           "--out", str(out), *extra]
-    t0 = time.perf_counter()
-    subprocess.run(cmd, check=True, capture_output=True)
-    return time.perf_counter() - t0, next(out.glob("paper-*"))
-
-
-def main() -> int:
-    with tempfile.TemporaryDirectory() as tmp:
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--participants", type=int, nargs="+", default=[10, 20, 40])
+    args = parser.parse_args(argv)
+    counts = sorted(set(args.participants))
+    runs: list[Run] = []
+    with tempfile.TemporaryDirectory(prefix="psychoclick-bench-") as tmp:
         tmp = Path(tmp)
-        run(["--no-rerun"], tmp / "warm")  # numba cache, imports
-        for label, extra in (("no_rerun", ["--no-rerun"]), ("rerun", [])):
-            t, session = run(extra, tmp / label)
-            mb = size_mb(session)
-            print(f"paper study, {label:8s}: {t:5.2f} s (budget {BUDGETS[label]:.0f} s: "
-                  f"{t / BUDGETS[label]:.2f}x), session {mb:5.1f} MB (budget 100 MB: {mb / 100:.2f}x)")
+        run(protocol_with(counts[0], tmp), tmp / "warm", rerun=False)  # numba cache, imports
+        for n in counts:
+            protocol = protocol_with(n, tmp)
+            for rerun in (False, True):
+                out = tmp / f"{n}-{'rerun' if rerun else 'no-rerun'}"
+                wall, rss, session = run(protocol, out, rerun=rerun)
+                runs.append(Run(participants=n, rerun=rerun, wall_s=wall, peak_rss_mb=rss,
+                                traces_mb=size_mb(session / "traces.parquet"),
+                                recording_mb=size_mb(session / "recording.rrd")))
+                print(f"  ran {n} participants, {'rerun' if rerun else 'no rerun'}: "
+                      f"{wall:.1f} s, {rss:.0f} MB", file=sys.stderr, flush=True)
+
+    by = {(r.participants, r.rerun): r for r in runs}
+    first = counts[0]
+    print(f"{'participants':>12} {'recording':>9} {'wall s':>7} {'x' + str(first):>6} "
+          f"{'peak MB':>8} {'x' + str(first):>6} {'rerun/no':>8} {'traces MB':>9} {'rrd MB':>7}")
+    for r in runs:
+        base = by[(first, r.rerun)]
+        overhead = f"{r.wall_s / by[(r.participants, False)].wall_s:8.2f}" if r.rerun else " " * 8
+        print(f"{r.participants:>12} {'rerun' if r.rerun else 'no':>9} {r.wall_s:7.1f} "
+              f"{r.wall_s / base.wall_s:6.2f} {r.peak_rss_mb:8.0f} "
+              f"{r.peak_rss_mb / base.peak_rss_mb:6.2f} {overhead} {r.traces_mb:9.1f} "
+              f"{r.recording_mb:7.1f}")
+    if 10 in counts:
+        paper, paper_rr = by[(10, False)], by[(10, True)]
+        print(f"paper study, no rerun: peak {paper.peak_rss_mb:.0f} MB (target < "
+              f"{RSS_TARGET_MB:.0f} MB: {paper.peak_rss_mb / RSS_TARGET_MB:.2f}x)")
+        print(f"paper study, rerun: {paper_rr.wall_s / paper.wall_s:.2f}x the no-rerun time "
+              f"(target <= {RERUN_TIME_TARGET}x), recording {paper_rr.recording_mb:.1f} MB "
+              f"(target <= {RECORDING_TARGET_MB:.0f} MB: "
+              f"{paper_rr.recording_mb / RECORDING_TARGET_MB:.2f}x)")
+        for rerun in (False, True):
+            if (40, rerun) in by:
+                ratio = by[(40, rerun)].peak_rss_mb / by[(10, rerun)].peak_rss_mb
+                print(f"40 participants vs 10, {'rerun' if rerun else 'no rerun'}: peak RSS "
+                      f"{ratio:.2f}x (target <= {GROWTH_TARGET}x)")
     return 0
 
 
