@@ -301,7 +301,8 @@ def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
         stats = [meta.column(c).statistics for c in cols]
         if all(s is not None and s.has_min_max for s in stats) and \
                 stats[0].min == stats[0].max and stats[1].min == stats[1].max:
-            key = (str(stats[0].min), int(stats[1].min))
+            pid = stats[0].min
+            key = (pid.decode() if isinstance(pid, bytes) else str(pid), int(stats[1].min))
             index.setdefault(key, []).append(
                 TracePiece(g, 0, meta.num_rows, float(stats[2].min), float(stats[2].max)))
             continue
