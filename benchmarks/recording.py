@@ -2,7 +2,8 @@
 
 Builds a synthetic session in the data-format contract (default: 300 trials of ~1 s at
 10 kHz, ~3M trace rows, 10 participants) and writes its recording. The budget is <= 10 s
-and <= ~80 MB on a 2-core machine.
+and <= ~80 MB on a 2-core machine (issue 15's layout: 4.0 s and 44 MB, against 9.7 s and
+69 MB for one entity per participant and trial, measured under load).
 
 The traces imitate the simulator closely enough for the sizes to be representative: a
 press/release force profile, set-point steps at f1 (ellipse on) and f2 (U_Bq reversed),

@@ -19,8 +19,8 @@ voltage spikes) and the plots are a few hundred pixels wide, so (`RecordingOptio
   transient windows, every ``spatial_period_s`` (20 ms) elsewhere, where they do not move.
 * f1 / f2: two points per trial (constant lines).
 
-With the defaults a one-second trial takes ~230 kB (~70 MB and ~4 s for 300 trials on
-2 cores, ``benchmarks/recording.py``). ``RecordingOptions(base_period_s=0)`` logs the
+With the defaults a one-second synthetic trial takes ~150 kB (~44 MB and ~4 s for 300
+trials on 2 cores, ``benchmarks/recording.py``; the paper study's 330 trials make 28 MB). ``RecordingOptions(base_period_s=0)`` logs the
 scalar traces at full rate (~9x larger).
 """
 
