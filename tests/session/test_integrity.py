@@ -270,3 +270,29 @@ def test_trace_parts_stay_inside_the_session(tmp_path):
         inside(tmp_path, tmp_path / "traces" / part_name("../../ESCAPED", 0))
     with pytest.raises(SessionError, match="outside the session"):
         inside(tmp_path, tmp_path / "traces" / part_name("/abs/P01", 0))
+
+
+def test_an_interactive_session_is_recorded_from_its_files(protocol, tmp_path):
+    """An undo takes a stored trial back, so a session with a responder is recorded when it
+    completes, from its files: the recording holds exactly the rows of trials.csv."""
+    from rerun.chunk import RrdReader
+
+    undone = []
+
+    def responder(person, draw, result, i, n):
+        if i == 2 and not undone:
+            undone.append(i)
+            return "undo"
+        return draw.planned.trial_index % 2 == 0
+
+    s = run_session(protocol, out=tmp_path / "s", responder=responder, responder_name="test",
+                    rerun=True, progress=False)
+    assert s.status == "complete" and undone and verify(s.path).ok
+    rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False)
+    recorded = []
+    for chunk in RrdReader(s.path / "recording.rrd").stream().to_chunks():
+        if chunk.entity_path == "/trials":
+            batch = chunk.to_record_batch()
+            recorded += list(zip((v[0] for v in batch["participant"].to_pylist()),
+                                 (v[0] for v in batch["trial_index"].to_pylist()), strict=True))
+    assert recorded == list(zip(rows["participant"], rows["trial_index"], strict=True))
