@@ -19,8 +19,8 @@ voltage spikes) and the plots are a few hundred pixels wide, so (`RecordingOptio
   transient windows, every ``spatial_period_s`` (20 ms) elsewhere, where they do not move.
 * f1 / f2: two points per trial (constant lines).
 
-With the defaults a one-second trial takes ~230 kB (~70 MB and ~4 s for 300 trials on
-2 cores, ``benchmarks/recording.py``). ``RecordingOptions(base_period_s=0)`` logs the
+With the defaults a one-second synthetic trial takes ~150 kB (~44 MB and ~4 s for 300
+trials on 2 cores, ``benchmarks/recording.py``; the paper study's 330 trials make 28 MB). ``RecordingOptions(base_period_s=0)`` logs the
 scalar traces at full rate (~9x larger).
 """
 
@@ -157,8 +157,12 @@ def decimate(n: int, in_window: np.ndarray, window_every: int, every: int) -> np
 
     The last sample is always kept, so that a decimated trace ends where the trace ends.
     """
-    k = np.arange(n)
-    keep = (in_window & (k % window_every == 0)) | (k % every == 0)
+    # strided writes instead of k % every over the whole trace: same indices, no modulo
+    keep = np.zeros(n, dtype=bool)
+    keep[::every] = True
+    on_grid = np.zeros(n, dtype=bool)
+    on_grid[::window_every] = True
+    keep |= in_window & on_grid
     if n:
         keep[-1] = True
     return np.flatnonzero(keep)
