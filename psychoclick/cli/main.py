@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -147,6 +148,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     """Run ``psychoclick``; ``argv`` is what follows it (default ``sys.argv[1:]``).
     Returns the exit code instead of raising SystemExit, for callers and tests."""
     argv = list(sys.argv[1:] if argv is None else argv)
+    # A session's memory must not grow with its length (issue 15). pyarrow's default
+    # allocator (mimalloc) keeps the pages of every freed trace batch, which made a
+    # 40-participant session peak 1.15x the paper study's; the system allocator returns
+    # them (1.05x). Read once when pyarrow loads, so set it before any command imports it;
+    # a user's own setting wins.
+    os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
     try:
         args = build_parser(_chosen(argv)).parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a usage error (2)

@@ -253,7 +253,8 @@ class SimulatedDevice:
                 res = simulate(self.plate, cmd, enable=en, force_n=f_win,
                                drive_frequency_hz=hz[rows_b], settings=settings,
                                controller_plate=self.controller_plate, finger=self.finger,
-                               fidelity=fidelity, closed_loop=not open_loop)
+                               fidelity=fidelity, closed_loop=not open_loop,
+                               voltages=False)  # the features read only the velocities
                 feats[rows_b] = window_features(res.u_m_s, f_win, hz[rows_b], start[rows_b],
                                                 n[rows_b], k_f1[rows_b], k_f2[rows_b], period,
                                                 self.tactile)
