@@ -98,9 +98,16 @@ def _print_summary(summary) -> None:
     from rich.console import Console
     from rich.table import Table
 
-    t = Table(title=f"success per condition ({summary.n_trials} trials, practice excluded)")
+    counts = f"{summary.n_trials} trials"
+    if summary.n_practice is not None:
+        counts = (f"{summary.n_trials} trials recorded, {summary.n_practice} practice, "
+                  f"{summary.n_trials - summary.n_practice} analysed")
+    t = Table()
     for col in ("condition", "median %", "std %", "mean %"):
         t.add_column(col, justify="right")
     for c, s in summary.table.items():
         t.add_row(c, f"{s['median']:.1f}", f"{s['std']:.2f}", f"{s['mean']:.1f}")
-    Console().print(t)
+    console = Console()
+    # one line, not the table's title: rich wraps a title to the table's width
+    console.print(f"success per condition ({counts})", soft_wrap=True)
+    console.print(t)

@@ -99,6 +99,9 @@ class SessionSummary:
     status: str
     n_trials: int
     table: dict
+    #: the practice trials among ``n_trials`` (None if the session did not complete); the
+    #: table is computed on the other ``n_trials - n_practice``
+    n_practice: int | None = None
 
 
 def _record_protocol(source: ResolvedProtocol, seed: int, session_dir: Path) -> ResolvedProtocol:
@@ -263,6 +266,7 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
     run = _Run(study=study, device=device, writer=writer, session_dir=session_dir,
                recorder=recorder)
     table: dict = {}
+    n_practice = None
     try:
         total = len(plan) if plan else len(people)
         label = f"{study.name}: {'trials' if plan else 'participants (adaptive)'}"
@@ -280,7 +284,9 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         writer.close()
         trials = finalize(session_dir, meta, rerun=rerun, recorder=recorder)
         recorder = None  # finalize closed it
-        table = summary_stats(success_table(_typed(trials)))
+        typed = _typed(trials)
+        table = summary_stats(success_table(typed))
+        n_practice = int(typed["is_practice"].astype(bool).sum())
     except KeyboardInterrupt:
         _abort(session_dir, meta)
     except DeviceError as exc:
@@ -295,7 +301,8 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         if recorder is not None:  # stopped early: the partial recording is not the session's
             recorder.rec.disconnect()
     return SessionSummary(path=session_dir, status=meta["status"],
-                          n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table)
+                          n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table,
+                          n_practice=n_practice)
 
 
 def _abort(session_dir: Path, meta: dict) -> None:

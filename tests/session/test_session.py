@@ -48,6 +48,8 @@ def test_session_files_and_contents(protocol, tmp_path):
     assert meta["status"] == "complete" and meta["seed"] == 11 and len(meta["protocol_sha256"]) == 64
     assert {"numpy", "rerun-sdk", "psychoclick"} <= set(meta["versions"]) and meta["ended_utc"]
     df = pd.read_csv(s.path / "trials.csv", keep_default_na=False)
+    # the run summary's counts: practice rows are recorded, the table is on the others
+    assert s.n_practice == int(df["is_practice"].astype(bool).sum())
     need = {"session", "participant", "trial_index", "block", "condition", "is_practice",
             "response", "correct", "f1_n", "f2_n", "u_b_m_s", "u_l_m_s", "t_f1_s", "t_f2_s",
             "t_release_s", "flags", "peak_force_n", "lateral_step_n", "friction_drop", "seed",
