@@ -11,7 +11,7 @@ voltage spikes) and the plots are a few hundred pixels wide, so (`RecordingOptio
 
 * scalar traces: every sample within ``[-transient_before_s, +transient_after_s]`` of each
   transient (a set-point change or a state change, i.e. f1, f2, release), every
-  ``base_period_s`` (2.5 ms) elsewhere, plus the last sample. Logged values are the parquet
+  ``base_period_s`` (5 ms) elsewhere, plus the last sample. Logged values are the parquet
   values at those samples, unchanged.
 * set-points: only the samples where they change (plus the first and last), drawn with
   step interpolation: this reproduces the 10 kHz step signal exactly.
@@ -19,8 +19,11 @@ voltage spikes) and the plots are a few hundred pixels wide, so (`RecordingOptio
   transient windows, every ``spatial_period_s`` (20 ms) elsewhere, where they do not move.
 * f1 / f2: two points per trial (constant lines).
 
-With the defaults a one-second synthetic trial takes ~150 kB (~44 MB and ~4 s for 300
-trials on 2 cores, ``benchmarks/recording.py``; the paper study's 330 trials make 28 MB). ``RecordingOptions(base_period_s=0)`` logs the
+The full-rate window after a transient (13 ms) covers the slowest closed-loop response
+the shipped protocols run: the paper's PI off resonance settles its cross-coupled
+component in 12.5 ms (Fig. 9). With these defaults the paper study's 330 trials make a
+28 MB recording (31 MB with the former 2.5 ms base period and 10 ms window, which the
+issue-15 budget of 30 MB did not allow); ``benchmarks/recording.py`` measures it. ``RecordingOptions(base_period_s=0)`` logs the
 scalar traces at full rate (~9x larger).
 """
 
@@ -42,16 +45,16 @@ class RecordingOptions:
     Attributes:
         base_period_s: period of the scalar traces outside transients, s; 0 = every sample.
         transient_before_s: full-rate window before a transient, s.
-        transient_after_s: full-rate window after a transient, s (covers the 2-6 ms
-            closed-loop response and its voltage spike).
+        transient_after_s: full-rate window after a transient, s (covers the 2-12.5 ms
+            closed-loop responses and their voltage spikes).
         spatial_transient_period_s: period of arrows and particle paths in the windows, s.
         spatial_period_s: period of arrows and particle paths elsewhere, s.
         ellipse_segments: segments of the particle path over one carrier cycle.
     """
 
-    base_period_s: float = 0.0025
+    base_period_s: float = 0.005
     transient_before_s: float = 0.001
-    transient_after_s: float = 0.010
+    transient_after_s: float = 0.013
     spatial_transient_period_s: float = 0.001
     spatial_period_s: float = 0.020
     ellipse_segments: int = 32
