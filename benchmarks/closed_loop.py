@@ -67,9 +67,9 @@ def run_ours(n, fidelity="averaged", **kw):
                             finger=FingerLoad(), fidelity=fidelity, **kw)
 
 
-def kernel_args(n):
-    """simulate()'s arguments to the kernel for the scenario (captured from one call)."""
-    cmd, enable, force = scenario(n)
+def captured_kernel_args(cmd, enable, force):
+    """The arguments simulate() passes to the kernel for these inputs (captured from one
+    call on their first 10 steps), with the full inputs put back."""
     captured = {}
     orig = kernel.run_batch
 
@@ -86,6 +86,11 @@ def kernel_args(n):
     a = list(captured["a"])
     a[:3] = cmd, enable, force
     return a, captured["kw"]
+
+
+def kernel_args(n):
+    """simulate()'s arguments to the kernel for the scenario."""
+    return captured_kernel_args(*scenario(n))
 
 
 def singles(n):
@@ -120,20 +125,8 @@ def round_robin(fns: dict, repeat=7) -> dict:
 
 
 def python_loop_single():
-    cmd, enable, force = scenario(1)
-    captured = {}
-    orig = kernel.run_batch
-
-    def spy(*a, **kw):
-        captured["a"], captured["kw"] = a, kw
-        return orig(*a, **kw)
-
-    kernel.run_batch = spy
-    try:
-        simulate(PLATE, cmd, enable=enable, force_n=force, settings=SETTINGS, finger=FingerLoad())
-    finally:
-        kernel.run_batch = orig
-    return lambda: kernel.run_python(*captured["a"], **captured["kw"])
+    a, kw = kernel_args(1)
+    return lambda: kernel.run_python(*a, **kw)
 
 
 def python_control_single():
