@@ -36,23 +36,13 @@ from scipy import special
 from scipy import stats as scipy_stats
 
 from analysis.errors import ReportError
-from analysis.io import NO_RESPONSES, PROTOCOL_FILE, YES_RESPONSES
+from analysis.io import PROTOCOL_FILE
 from analysis.stats import wilson_interval
 from analysis.text import cut, shown
 
 CONFIDENCE = 0.95
 # Reversals left out of a staircase's estimate (psychoclick's Staircase.estimate default).
 SKIPPED_REVERSALS = 2
-_COLUMNS = (
-    "session",
-    "participant",
-    "trial_index",
-    "is_practice",
-    "is_catch",
-    "response",
-    "stimulus_level",
-    "procedure",
-)
 
 
 # ------------------------------------------------------------------------------ settings
@@ -337,69 +327,44 @@ def quest_finished(spec: QuestSpec, levels: Sequence[float], responses: Sequence
 # ---------------------------------------------------------------------------- sessions
 
 
-def read_adaptive_trials(trials_csv: Path) -> pd.DataFrame:
-    """The analysed (non-practice) rows of an adaptive session in recording order: session,
-    participant, is_catch, yes, stimulus_level, procedure. Rows whose response is unreadable are
-    left out (the loader has already warned about them)."""
-    try:
-        raw = pd.read_csv(
-            trials_csv, dtype=str, keep_default_na=False, usecols=lambda c: c.strip() in _COLUMNS
-        )
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise ReportError(f"{trials_csv}: not a readable CSV file ({cut(exc, 200)})") from None
-    raw.columns = [c.strip() for c in raw.columns]
-    missing = [
-        c
-        for c in ("participant", "response", "procedure", "stimulus_level")
-        if c not in raw.columns
-    ]
-    if missing:
-        raise ReportError(f"{trials_csv}: an adaptive session needs column(s) {', '.join(missing)}")
-    raw = raw.fillna("")
-    if "is_practice" in raw:
-        raw = raw[raw["is_practice"].str.strip().str.lower() != "true"]
-    response = raw["response"].str.strip().str.lower()
-    readable = response.isin(YES_RESPONSES | NO_RESPONSES)
-    raw, response = raw[readable], response[readable]
-    procedure = raw["procedure"].str.strip()
-    level = pd.to_numeric(raw["stimulus_level"].str.strip(), errors="coerce")
-    bad = (procedure != "") & ~np.isfinite(level.to_numpy(float))
+def _procedure_trials(trials_csv: Path, rows: pd.DataFrame) -> pd.DataFrame:
+    """One source's analysed rows as the loader gave them (:class:`analysis.io.Dataset`:
+    practice and unreadable responses already left out, recording order kept): session,
+    participant, is_catch, yes, stimulus_level, procedure. A procedure's trial must have a
+    numeric level."""
+    bad = (rows["procedure"] != "") & ~np.isfinite(rows["stimulus_level"].to_numpy(float))
     if bad.any():
-        line = int(raw.index[np.flatnonzero(bad.to_numpy())[0]]) + 2
+        row = rows[bad].iloc[0]
         raise ReportError(
-            f"{trials_csv}: line {line}: 'stimulus_level' must be a number on a procedure's "
-            f"trial (got {shown(raw.loc[bad, 'stimulus_level'].iloc[0])})"
+            f"{trials_csv}: 'stimulus_level' must be a number on a procedure's trial (a "
+            f"{shown(row['procedure'])} trial of participant {shown(row['participant'])} has none)"
         )
-    is_catch = (
-        raw["is_catch"].str.strip().str.lower() == "true"
-        if "is_catch" in raw
-        else pd.Series(False, index=raw.index)
-    )
     return pd.DataFrame(
         {
-            "session": raw["session"].str.strip() if "session" in raw else trials_csv.parent.name,
-            "participant": raw["participant"].str.strip(),
-            "is_catch": is_catch.to_numpy(bool),
-            "yes": response.isin(YES_RESPONSES).to_numpy(bool),
-            "stimulus_level": level.to_numpy(float),
-            "procedure": procedure,
+            "session": rows["session"].to_numpy(object),
+            "participant": rows["participant"].to_numpy(object),
+            "is_catch": rows["is_catch"].to_numpy(bool),
+            "yes": rows["response_yes"].to_numpy(bool),
+            "stimulus_level": rows["stimulus_level"].to_numpy(float),
+            "procedure": rows["procedure"].to_numpy(object),
         }
-    ).reset_index(drop=True)
+    )
 
 
 def analyse_adaptive(
-    sources: Sequence[tuple[Path, AdaptiveDesign]],
+    sources: Sequence[tuple[Path, AdaptiveDesign, pd.DataFrame]],
 ) -> dict[str, Any]:
     """Tracks, estimates and catch-trial false alarms of the adaptive sources.
 
-    ``sources``: (trials.csv, design) of each adaptive session. Procedures are merged by name
+    ``sources``: (trials.csv, design, the source's rows of :attr:`analysis.io.Dataset.trials`)
+    of each adaptive session. Procedures are merged by name
     across sessions (a pooled study runs the same protocol); each (session, participant) is its
     own track.
     """
     procedures: dict[str, dict[str, Any]] = {}
     catch_rows: list[dict[str, Any]] = []
-    for trials_csv, design in sources:
-        trials = read_adaptive_trials(trials_csv)
+    for trials_csv, design, rows in sources:
+        trials = _procedure_trials(trials_csv, rows)
         unknown = sorted(set(trials["procedure"]) - set(design.procedures) - {""})
         if unknown:
             raise ReportError(

@@ -56,6 +56,7 @@ _OPTIONAL_COLUMNS = (
     "is_catch",
     "stimulus_parameter",
     "stimulus_level",
+    "procedure",
 )
 _USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
 
@@ -124,8 +125,9 @@ class Dataset:
     ``session``, ``participant``, ``condition``, ``is_catch``, ``response_yes``, ``success``
     (``yes`` on a stimulus trial, ``no`` on a catch trial), ``repetition`` (0-based count of
     the participant's earlier trials of that condition, in recording order: the matching key
-    for within-subject tests), ``stimulus_parameter`` (``""`` if none) and ``stimulus_level``
-    (NaN if none).
+    for within-subject tests), ``stimulus_parameter`` (``""`` if none), ``stimulus_level``
+    (NaN if none) and ``procedure`` (the adaptive procedure that chose the level, ``""`` if
+    none). Rows keep the recording order of their source.
     """
 
     trials: pd.DataFrame
@@ -368,6 +370,10 @@ def _clean_trials(
         level = pd.to_numeric(raw["stimulus_level"].str.strip(), errors="coerce").to_numpy(float)
     else:
         level = np.full(len(raw), np.nan)
+    if "procedure" in raw:
+        procedure = raw["procedure"].str.strip().to_numpy(dtype=object)
+    else:
+        procedure = np.full(len(raw), "", dtype=object)
 
     frame = pd.DataFrame(
         {
@@ -379,6 +385,7 @@ def _clean_trials(
             "success": response_yes != is_catch,
             "stimulus_parameter": parameter,
             "stimulus_level": level,
+            "procedure": procedure,
         }
     )
     counts = {

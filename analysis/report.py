@@ -104,8 +104,8 @@ def report(
     data_warnings = tuple(caught)
     designs = [read_design(source.directory / PROTOCOL_FILE) for source in dataset.sources]
     adaptive_sources = [
-        (source.trials_csv, design)
-        for source, design in zip(dataset.sources, designs, strict=True)
+        (source.trials_csv, design, dataset.trials[dataset.trials["source"] == index])
+        for index, (source, design) in enumerate(zip(dataset.sources, designs, strict=True))
         if design is not None
     ]
     adaptive = analyse_adaptive(adaptive_sources) if adaptive_sources else None
