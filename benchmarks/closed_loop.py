@@ -6,7 +6,8 @@
 finger load on. The batch is timed with every trace kept as float64 (what simulate() returns
 by default), with float32 traces (the precision a session file stores), with the velocities
 only (what the tactile features read), and with no trace stored at all (the loop's own cost,
-the floor of the others); each against one trial and against that no-trace loop, as ratios.
+the floor of the others: the kernel still writes each trial's final state, so the compiler
+cannot drop the loop); each against one trial and against that no-trace loop, as ratios.
 The variants run round-robin (best of 7 each), so a load on the machine hits them alike.
 Then the carrier fidelity's batch, the start-up time (a fresh interpreter importing
 psychoclick and running one tiny simulation: imports plus loading the compiled kernel from

@@ -36,14 +36,20 @@ Storing the traces is a large batch's main cost beyond the loop (issue 15): 300 
 (1.2-2.4x the loop alone on the 2-core development machine, depending on its load). So they
 are stored at the caller's precision (float32 is what a session file keeps; the loop itself
 always runs in float64, so only the stored values are rounded) and only the traces the
-caller reads are stored at all (``keep_u``, ``keep_v``). (Running both modes of a trial
-block by block, so that the second mode finds the block's arrays in cache, was tried and
-measured no faster: the second pass hits the 36 MB L3.)
+caller reads are stored at all (``keep_u``, ``keep_v``). The switches (closed loop,
+decoupling, ..., which traces to store) are compile-time constants: :func:`_batch_kernel`
+builds one kernel per setting that a process uses, cached on disk by numba. (Running both
+modes of a trial block by block, so that the second mode finds the block's arrays in cache,
+was tried and measured no faster: the second pass hits the 36 MB L3. So were two
+independent loops interleaved in one pass, for instruction-level parallelism, and the
+force-dependent coefficients computed 64 steps at a time in a vectorised loop: a period is
+bound by the throughput of its square root and divisions, not by the state recursion.)
 """
 
 from __future__ import annotations
 
 import cmath
+import functools
 import math
 import os
 
@@ -87,10 +93,11 @@ def _run_mode(
     kp, kit, decouple_coef, inv_ffac_nom, comp_b1, comp_exp,
     closed_loop, decouple, load_comp, delay, anti_windup, carrier,
     vmax, period,
-    u_d_out, u_q_out, v_d_out, v_q_out, store_u, store_v,
+    u_d_out, u_q_out, v_d_out, v_q_out, store_u, store_v, u_end,
 ):  # pragma: no cover - compiled; the .py_func twin is tested
     """One mode of one trial. Arrays are 1-D over the steps; outputs are written in place,
-    u only if store_u, v only if store_v (an output not stored may be any array).
+    u only if store_u, v only if store_v (an output not stored may be any array); u_end (2,)
+    receives U[n], the phasor after the last period.
 
     w0, mass, damping, ffac: the true plate's mode (rad/s, kg, N s/m, N/V).
     kp, kit, decouple_coef, inv_ffac_nom: the controller's gains, 2 M dw / N and 1/N from
@@ -98,6 +105,17 @@ def _run_mode(
     finger-load model the controller believes in, for the load compensation. cmd is the set-point (closed loop) or the
     voltage (open loop), enable the drive's on/off, force the normal force in N.
     """
+    # every switch is a compile-time constant: each setting gets its own machine code with
+    # the dead branches gone (issue 15: with them tested at run time in the loop, the batch
+    # ran 1.4x slower and twice as slow serially, 31.8 vs 14.7 ns per mode and step)
+    nb.literally(closed_loop)
+    nb.literally(decouple)
+    nb.literally(load_comp)
+    nb.literally(delay)
+    nb.literally(anti_windup)
+    nb.literally(carrier)
+    nb.literally(store_u)
+    nb.literally(store_v)
     n = len(cmd_d)
     dw = w_drive - w0
     stiff = mass * w0 * w0
@@ -315,6 +333,10 @@ def _run_mode(
                 rot0 = cmath.exp(1j * ((w_drive * period * k_phase) % TWO_PI))
             else:
                 rot0 = rot1
+    # the state the trial ends in, U[n], kept whatever is stored (and the loop's one
+    # observable effect when nothing is: the compiler may not drop it)
+    u_end[0] = um_d
+    u_end[1] = um_q
 
 
 # fastmath limited to fused multiply-add and x/y as x*(1/y) (within an ulp of the exact
@@ -326,35 +348,39 @@ _run_mode_jit = nb.njit(cache=True, nogil=True, error_model="numpy",
 
 # error_model="numpy": no zero-division checks on the hot path (no divisor here is ever 0:
 # masses, damping and alpha^2 + dw^2 > 0), identical results otherwise
-def _run_batch_py(
-    cmd, enable, force, w_drive,
-    plate_true, finger, gains, finger_ctrl,
-    closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-    u_out, v_out, store_u, store_v,
-):  # pragma: no cover - compiled
-    """All trials x both modes; trials in parallel. Shapes: cmd (n, T, 4) with components
-    [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when stored (any (n, ., 4) array otherwise); enable (n, T, 2); force (n, T); w_drive (n,);
-    plate_true (2, 4) [w0, mass, damping, ffac]; finger (3,) [b1_B, b1_L, exponent];
-    gains (n, 2, 4) [kp, kit, decouple_coef, 1/N] per trial and mode; finger_ctrl (3,) the
-    controller's finger model for the load compensation."""
-    n = cmd.shape[0]
-    for i in nb.prange(n):
-        for m in range(2):
-            _run_mode_jit(
-                cmd[i, :, 2 * m], cmd[i, :, 2 * m + 1], enable[i, :, m], force[i], w_drive[i],
-                plate_true[m, 0], plate_true[m, 1], plate_true[m, 2], plate_true[m, 3],
-                finger[m], finger[2],
-                gains[i, m, 0], gains[i, m, 1], gains[i, m, 2], gains[i, m, 3],
-                finger_ctrl[m], finger_ctrl[2],
-                closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
-                u_out[i, :, 2 * m], u_out[i, :, 2 * m + 1],
-                v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1], store_u, store_v,
-            )
+@functools.cache
+def _batch_kernel(closed_loop, decouple, load_comp, delay, anti_windup, carrier, store_u,
+                  store_v, parallel):
+    """All trials x both modes for one setting of the switches, compiled with them as
+    constants (and trials on numba's threads if ``parallel``). Shapes: cmd (n, T, 4) with
+    components [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when stored (any (n, ., 4) array
+    otherwise); u_end (n, 4); enable (n, T, 2); force (n, T); w_drive (n,); plate_true
+    (2, 4) [w0, mass, damping, ffac]; finger (3,) [b1_B, b1_L, exponent]; gains (n, 2, 4)
+    [kp, kit, decouple_coef, 1/N] per trial and mode; finger_ctrl (3,) the controller's
+    finger model for the load compensation."""
+    # a free variable, so that numba's on-disk cache keys the serial and parallel builds
+    # apart: it keys a function by its code and closure, not by the njit options, and one
+    # function jitted twice with and without parallel=True loaded whichever build was cached
+    # first for both (so the "parallel" batch could run on one thread)
+    trials = nb.prange if parallel else range
 
+    def run(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, vmax, period,
+            u_out, v_out, u_end):  # pragma: no cover - compiled
+        for i in trials(cmd.shape[0]):
+            for m in range(2):
+                _run_mode_jit(
+                    cmd[i, :, 2 * m], cmd[i, :, 2 * m + 1], enable[i, :, m], force[i], w_drive[i],
+                    plate_true[m, 0], plate_true[m, 1], plate_true[m, 2], plate_true[m, 3],
+                    finger[m], finger[2],
+                    gains[i, m, 0], gains[i, m, 1], gains[i, m, 2], gains[i, m, 3],
+                    finger_ctrl[m], finger_ctrl[2],
+                    closed_loop, decouple, load_comp, delay, anti_windup, carrier, vmax, period,
+                    u_out[i, :, 2 * m], u_out[i, :, 2 * m + 1],
+                    v_out[i, :, 2 * m], v_out[i, :, 2 * m + 1], store_u, store_v,
+                    u_end[i, 2 * m:2 * m + 2],
+                )
 
-_run_batch = nb.njit(cache=True, parallel=True, nogil=True, error_model="numpy")(_run_batch_py)
-#: one thread, for callers that parallelise over chunks themselves (the GIL is released)
-_run_batch_serial = nb.njit(cache=True, nogil=True, error_model="numpy")(_run_batch_py)
+    return nb.njit(cache=True, parallel=parallel, nogil=True, error_model="numpy")(run)
 
 
 def _outputs(shape, dtype, keep_u, keep_v):
@@ -371,10 +397,12 @@ def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctr
     u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
     # one trial has nothing to share out: waking numba's threads for it costs more than the
     # trial (tens of ms when the machine is busy)
-    (_run_batch if parallel and cmd.shape[0] > 1 else _run_batch_serial)(
-        cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, closed_loop,
-        decouple, load_comp, delay, anti_windup, carrier, float(vmax), float(period), u, v,
-        keep_u, keep_v)
+    kern = _batch_kernel(bool(closed_loop), bool(decouple), bool(load_comp), bool(delay),
+                         bool(anti_windup), bool(carrier), bool(keep_u), bool(keep_v),
+                         bool(parallel and cmd.shape[0] > 1))
+    u_end = np.empty((cmd.shape[0], 4))
+    kern(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, float(vmax),
+         float(period), u, v, u_end)
     return (u if keep_u else None), (v if keep_v else None)
 
 
@@ -388,13 +416,14 @@ def run_python(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ct
     for i in range(cmd.shape[0]):
         for m in range(2):
             u_d, u_q, v_d, v_q = ([0.0] * steps for _ in range(4))
+            u_end = [0.0, 0.0]
             _run_mode(
                 cmd[i, :, 2 * m].tolist(), cmd[i, :, 2 * m + 1].tolist(),
                 enable[i, :, m].tolist(), force[i].tolist(), float(w_drive[i]),
                 *map(float, plate_true[m]), float(finger[m]), float(finger[2]),
                 *map(float, gains[i, m]), float(finger_ctrl[m]), float(finger_ctrl[2]),
                 closed_loop, decouple, load_comp, delay, anti_windup, carrier, float(vmax),
-                float(period), u_d, u_q, v_d, v_q, keep_u, keep_v,
+                float(period), u_d, u_q, v_d, v_q, keep_u, keep_v, u_end,
             )
             if keep_u:
                 u[i, :, 2 * m], u[i, :, 2 * m + 1] = u_d, u_q

@@ -1,5 +1,9 @@
 """The closed-loop kernel against closed forms and invariants (issue 2)."""
 
+import os
+import subprocess
+import sys
+
 import numpy as np
 import pytest
 from scipy.linalg import expm
@@ -187,3 +191,44 @@ def test_simulate_keeps_float32_and_velocities_only_on_request():
     np.testing.assert_array_equal(lean.u_m_s, full.u_m_s.astype(np.float32))
     with pytest.raises(ValueError, match="'trace_dtype' must be float64 or float32"):
         simulate(PLATE, cmd, trace_dtype=np.int32)
+
+
+SWITCHES = ("closed_loop", "decouple", "load_comp", "delay", "anti_windup")
+
+
+@pytest.mark.parametrize("flipped", [None, *SWITCHES])
+def test_each_switch_setting_gives_the_interpreter_twins_traces(flipped):
+    """Each setting of the switches is its own compiled kernel (the switches are compile-time
+    constants): each one flipped from the run's setting, serial and parallel, agrees with the
+    plain-Python twin of the same code. (One at a time: every setting costs a compilation.)"""
+    a, kw = _kernel_inputs("averaged", steps=600)
+    if flipped:
+        kw = {**kw, flipped: not kw[flipped]}
+    want_u, want_v = kernel.run_python(*a, **kw)
+    for parallel in (False, True):
+        u, v = kernel.run_batch(*a, **{**kw, "parallel": parallel})
+        np.testing.assert_allclose(u, want_u, rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(v, want_v, rtol=1e-9, atol=1e-9)
+
+
+_CACHE_PROBE = """
+import numpy as np
+from psychoclick.physics import kernel
+from psychoclick.physics.loop import simulate
+from psychoclick.physics.plate import PlateParameters
+simulate(PlateParameters(), np.zeros((1, 10, 4)))  # the serial build, compiled and cached
+simulate(PlateParameters(), np.zeros((2, 10, 4)))  # the parallel build: must not load it
+flags = (True, False, False, False, True, False, True, True)
+serial, parallel = kernel._batch_kernel(*flags, False), kernel._batch_kernel(*flags, True)
+print(sum(serial.stats.cache_hits.values()), sum(parallel.stats.cache_hits.values()),
+      parallel.targetoptions.get("parallel"))
+"""
+
+
+def test_the_parallel_kernel_is_not_the_serial_one_from_the_cache(tmp_path):
+    """numba keys its on-disk cache by a function's code and closure, not by njit's options:
+    one function jitted serial and parallel used to load the first build cached for both."""
+    env = {**os.environ, "NUMBA_CACHE_DIR": str(tmp_path)}
+    out = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, check=True,
+                         capture_output=True, text=True).stdout.split()
+    assert out == ["0", "0", "True"], out
