@@ -395,10 +395,15 @@ def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctr
     of ``dtype`` (float64 or float32: the loop itself always runs in float64, only the
     stored values are rounded), or None where not kept."""
     u, v = _outputs(cmd.shape, dtype, keep_u, keep_v)
+    # the controller's switches do nothing in open loop: one kernel serves all their settings
+    # (every setting costs a compilation, a few seconds, once per machine)
+    closed_loop = bool(closed_loop)
+    decouple, load_comp, anti_windup = (bool(x) and closed_loop
+                                        for x in (decouple, load_comp, anti_windup))
     # one trial has nothing to share out: waking numba's threads for it costs more than the
     # trial (tens of ms when the machine is busy)
-    kern = _batch_kernel(bool(closed_loop), bool(decouple), bool(load_comp), bool(delay),
-                         bool(anti_windup), bool(carrier), bool(keep_u), bool(keep_v),
+    kern = _batch_kernel(closed_loop, decouple, load_comp, bool(delay), anti_windup,
+                         bool(carrier), bool(keep_u), bool(keep_v),
                          bool(parallel and cmd.shape[0] > 1))
     u_end = np.empty((cmd.shape[0], 4))
     kern(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, float(vmax),
