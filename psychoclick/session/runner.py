@@ -5,9 +5,9 @@
 session runs, enough to resume or repeat it anywhere), ``session.json``, ``trials.csv``, the
 per-trial trace parts merged into ``traces.parquet`` at the end, and ``recording.rrd``.
 
-A session streams: at most one batch of trials (:data:`CHUNK`) is in flight between the
-device and the files, and each trial's traces, row and recording rows leave memory once they
-are stored, so its memory does not grow with its length. The recording is logged as the
+A session streams: at most one batch of trials (:data:`CHUNK` trials, :data:`BATCH_SAMPLES`
+samples) is in flight between the device and the files, and each trial's traces, row and
+recording rows leave memory once they are stored, so its memory does not grow with its length. The recording is logged as the
 trials are stored (:class:`~psychoclick.viewer.recording.SessionRecorder`), when the model
 answers and the session starts afresh; a resumed or interactive session (where an undo takes
 a stored trial back) is recorded from its files when it completes, one trial at a time.
@@ -35,6 +35,7 @@ from typing import TYPE_CHECKING
 import pandas as pd
 
 from psychoclick.device.backend import DeviceBackend, TrialResult
+from psychoclick.device.force import n_samples
 from psychoclick.errors import DeviceError, SessionError
 from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
 from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
@@ -78,6 +79,11 @@ if TYPE_CHECKING:
 #: trials simulated per kernel call for the model responder (rows are still written one
 #: by one, each flushed as it is answered)
 CHUNK = 16
+#: and at most this many samples per call (the presses' whole length at the device's rate,
+#: one trial at least): a batch's arrays are most of a running session's memory, and 16 of
+#: the longest presses a large population draws hold 1.7x the median batch's samples, so a
+#: longer session would peak higher only because it drew a longer batch (issue 15)
+BATCH_SAMPLES = 2**18
 
 Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], Response | bool | str]
 
@@ -305,6 +311,23 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
                           n_practice=n_practice)
 
 
+def batches(lengths: Sequence[int], *, max_trials: int, max_samples: int) -> list[range]:
+    """Consecutive spans of the trials whose lengths (in samples) are ``lengths``, in order:
+    each of at most ``max_trials`` trials and ``max_samples`` samples, but never empty (a
+    trial longer than ``max_samples`` is a batch of its own). Results do not depend on it:
+    the simulation of a trial does not depend on the batch it runs in."""
+    spans: list[range] = []
+    start, total = 0, 0
+    for i, n in enumerate(lengths):
+        if i > start and (i - start >= max_trials or total + n > max_samples):
+            spans.append(range(start, i))
+            start, total = i, 0
+        total += n
+    if start < len(lengths):
+        spans.append(range(start, len(lengths)))
+    return spans
+
+
 def _abort(session_dir: Path, meta: dict) -> None:
     meta["status"] = "aborted"
     meta["ended_utc"] = utc_now()
@@ -387,9 +410,13 @@ class _Run:
 
         # the simulation computes trials in batches (speed); any other device runs and
         # records one trial at a time, so a failure loses at most the trial in flight
-        size = CHUNK if isinstance(self.device, SimulatedDevice) else 1
-        for start in range(0, len(todo), size):
-            chunk = todo[start:start + size]
+        if isinstance(self.device, SimulatedDevice):
+            lengths = [n_samples(d.press, self.device.sample_period_s) for _, d in todo]
+            spans = batches(lengths, max_trials=CHUNK, max_samples=BATCH_SAMPLES)
+        else:
+            spans = batches([0] * len(todo), max_trials=1, max_samples=0)
+        for span in spans:
+            start, chunk = span.start, todo[span.start:span.stop]
             results = self.device.run_batch([d.spec for _, d in chunk], [d.press for _, d in chunk],
                                             [d.device_seed for _, d in chunk])
             for k, (person, draw) in enumerate(chunk):
