@@ -2,10 +2,11 @@
 written (the export changes no value: no float re-formatting, no seed through a float), and
 its traces one trial at a time.
 
-The traces are read per trial from ``traces.parquet`` (one row group per trial, as
-:func:`psychoclick.session.store.merge_traces` writes it): the row-group statistics say
-which group holds which (participant, trial_index), so a trial costs one row-group read and
-the whole file is never in memory.
+The traces are read per trial from ``traces.parquet`` (row groups of whole trials, as
+:func:`psychoclick.session.store.merge_traces` writes them): its index
+(:func:`~psychoclick.session.store.trace_index`) says where each (participant, trial_index)
+lies, the trials are read in file order, so each row group is decoded once, and the whole
+file is never in memory.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
 from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
+from psychoclick.session.store import read_trace, row_group_reader, trace_index
 from psychoclick.session.verify import verify
 
 
@@ -74,31 +76,14 @@ class TraceReader:
     """The traces of one session, one trial at a time (see the module docstring)."""
 
     def __init__(self, session: Session):
-        self._file = pq.ParquetFile(session.path / TRACES_FILE)
-        self._groups: dict[tuple[str, int], list[int]] = {}
-        self._unindexed: list[int] = []
-        names = self._file.schema_arrow.names
-        ip, it = names.index("participant"), names.index("trial_index")
-        meta = self._file.metadata
-        for g in range(meta.num_row_groups):
-            sp, st = meta.row_group(g).column(ip).statistics, meta.row_group(g).column(it).statistics
-            if sp is not None and st is not None and sp.has_min_max and st.has_min_max \
-                    and sp.min == sp.max and st.min == st.max:
-                key = (sp.min.decode() if isinstance(sp.min, bytes) else sp.min, int(st.min))
-                self._groups.setdefault(key, []).append(g)
-            else:  # a group of several trials (not what merge_traces writes): filter it
-                self._unindexed.append(g)
+        self._index = trace_index(session.path / TRACES_FILE)
+        self._read = row_group_reader(pq.ParquetFile(session.path / TRACES_FILE))
 
     def trial(self, participant: str, trial_index: int) -> pa.Table:
         """Every sample of one trial, in time order."""
-        parts = [self._file.read_row_group(g) for g in self._groups.get((participant, trial_index), [])]
-        for g in self._unindexed:
-            t = self._file.read_row_group(g)
-            mask = pa.compute.and_(pa.compute.equal(t["participant"], participant),
-                                   pa.compute.equal(t["trial_index"], trial_index))
-            parts.append(t.filter(mask))
-        if not parts:
+        pieces = self._index.get((participant, trial_index))
+        if not pieces:
             raise SessionError(f"{TRACES_FILE}: no trace for participant {participant} "
                                f"trial {trial_index}")
-        table = pa.concat_tables(parts)
+        table = read_trace(self._read, pieces)
         return table.take(pa.compute.sort_indices(table, [("t_s", "ascending")]))

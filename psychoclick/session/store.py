@@ -5,7 +5,8 @@
   most the row being written (a torn last line, dropped on resume);
 * a trial's traces go to their own Arrow file in ``traces/`` (temp name, then rename)
   *before* its row, so a row always has its traces; they are merged into
-  ``traces.parquet`` (zstd, byte-stream-split floats) when the session completes.
+  ``traces.parquet`` (zstd, byte-stream-split floats, row groups of whole trials) when the
+  session completes.
 
 File names and columns come from :mod:`psychoclick.session.format`.
 """
@@ -14,8 +15,10 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
+import functools
 import io
 import os
+from collections.abc import Callable, Iterable, Iterator
 from pathlib import Path
 from typing import NamedTuple
 
@@ -35,6 +38,14 @@ from psychoclick.session.format import (
     VELOCITY_COLUMNS,
     VOLTAGE_COLUMNS,
 )
+
+#: traces.parquet's row groups hold whole consecutive trials, closed once they reach this many
+#: rows (about 3 of the paper's trials). Not one per trial: a ParquetWriter keeps every row
+#: group's metadata until it closes (~35 kB a group of 19 columns), so the merge of a
+#: 1,320-trial session held 35 MB more than a 330-trial one's (issue 15); not many more,
+#: since the merge holds a group's trials at once (2^17 rows: 42 MB for any session,
+#: 2^15: 18 MB for 330 trials, 28 MB for 1,320), and a trial's read decodes its group.
+ROW_GROUP_ROWS = 2**15
 
 
 def utc_now() -> str:
@@ -159,8 +170,8 @@ def inside(directory: Path, path: Path) -> Path:
 def merge_traces(session_dir: Path) -> Path | None:
     """traces/*.arrow (and a traces.parquet a killed merge or a repair left) ->
     traces.parquet (zstd, byte-stream-split floats: ~2x smaller), ordered by participant
-    and trial, one row group per trial. It streams: one trial in memory at a time, whatever
-    the session's length. Written to a temporary name and renamed, then the parts removed:
+    and trial, in row groups of whole trials (:func:`whole_trial_groups`). It streams: one
+    row group in memory at a time, whatever the session's length. Written to a temporary name and renamed, then the parts removed:
     a kill at any instant leaves either the parts or the merged file holding every trace,
     and running it again finishes the job."""
     import heapq
@@ -184,7 +195,8 @@ def merge_traces(session_dir: Path) -> Path | None:
         tmp = out.with_name(out.name + ".tmp")
         writer = None
         try:
-            for _, table in heapq.merge(*sources, key=lambda kv: kv[0]):
+            trials = (table for _, table in heapq.merge(*sources, key=lambda kv: kv[0]))
+            for table in whole_trial_groups(trials, ROW_GROUP_ROWS):
                 if writer is None:
                     writer = pq.ParquetWriter(tmp, table.schema, compression="zstd",
                                               use_dictionary=["participant"],
@@ -201,19 +213,31 @@ def merge_traces(session_dir: Path) -> Path | None:
     return out if out.exists() else None
 
 
+def whole_trial_groups(trials: Iterable[pa.Table], rows: int) -> Iterator[pa.Table]:
+    """The trial tables ``trials``, in order, gathered into tables of at least ``rows`` rows
+    (the last one may have fewer), each of whole trials: a trial never spans two row
+    groups, so reading one costs one row group, and the index of a group's trials is its
+    key columns' runs. Holds one group's trials at a time."""
+    pending: list[pa.Table] = []
+    count = 0
+    for table in trials:
+        pending.append(table)
+        count += table.num_rows
+        if count >= rows:
+            yield pa.concat_tables(pending)
+            pending, count = [], 0
+    if pending:
+        yield pa.concat_tables(pending)
+
+
 def _merged_trials(path: Path, skip: set):
     """(key, table) of each trial of a merged traces file, in its order, but ``skip``."""
     pf = pq.ParquetFile(path)
     for g in range(pf.num_row_groups):
         table = pf.read_row_group(g)
-        pids, idx = table["participant"].to_pylist(), table["trial_index"].to_pylist()
-        start = 0
-        for i in range(1, len(pids) + 1):
-            if i == len(pids) or (pids[i], idx[i]) != (pids[start], idx[start]):
-                key = (pids[start], idx[start])
-                if key not in skip:
-                    yield key, table.slice(start, i - start)
-                start = i
+        for key, start, stop in trial_runs(table):
+            if key not in skip:
+                yield key, table.slice(start, stop - start)
 
 
 def new_session_dir(out: Path, name: str) -> tuple[Path, Path]:
@@ -283,10 +307,11 @@ class TracePiece(NamedTuple):
 def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
     """(participant, trial_index) -> its pieces in a traces.parquet, in file order.
 
-    :func:`merge_traces` writes one row group per trial, so the footer's statistics (min =
-    max of the two key columns, min and max of ``t_s``) say everything: the index costs one
-    footer read, whatever the session's length. A row group without them (a file written
-    elsewhere) is read, its key and time columns only, one row group at a time."""
+    :func:`merge_traces` writes row groups of several whole trials: each is read, its key
+    and time columns only (a few percent of the file), one row group at a time, and its
+    trials are the runs of equal keys. A row group whose footer statistics pin one trial
+    (min = max of both key columns: the one-group-per-trial files psychoclick wrote before)
+    is indexed from the footer alone."""
     pf = pq.ParquetFile(path)
     names = pf.schema_arrow.names
     for needed in ("participant", "trial_index", "t_s"):
@@ -307,21 +332,47 @@ def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
                 TracePiece(g, 0, meta.num_rows, float(stats[2].min), float(stats[2].max)))
             continue
         table = pf.read_row_group(g, columns=["participant", "trial_index", "t_s"])
-        pids, idx = table["participant"].to_pylist(), table["trial_index"].to_pylist()
         t = table["t_s"].to_numpy()
-        start = 0
-        for i in range(1, len(pids) + 1):
-            if i == len(pids) or (pids[i], idx[i]) != (pids[start], idx[start]):
-                piece = t[start:i]
-                index.setdefault((str(pids[start]), int(idx[start])), []).append(
-                    TracePiece(g, start, i - start, float(piece.min()), float(piece.max())))
-                start = i
+        for key, start, stop in trial_runs(table):
+            index.setdefault(key, []).append(TracePiece(
+                g, start, stop - start, float(t[start:stop].min()), float(t[start:stop].max())))
     return index
 
 
-def read_trace(pf: pq.ParquetFile, pieces: list[TracePiece], columns: list[str] | None = None
-               ) -> pa.Table:
-    """One trial's rows of an open traces.parquet, from its :func:`trace_index` pieces."""
-    tables = [pf.read_row_group(p.row_group, columns=columns).slice(p.start, p.length)
-              for p in pieces]
+def trial_runs(table: pa.Table) -> list[tuple[tuple[str, int], int, int]]:
+    """((participant, trial_index), start, stop) of each run of rows of one trial in a
+    traces table, in order; computed on arrays (a row group holds ~10^5 rows)."""
+    import pyarrow.compute as pc
+
+    if table.num_rows == 0:
+        return []
+    pids = table["participant"].combine_chunks()
+    if pa.types.is_dictionary(pids.type):
+        pids = pids.cast(pa.string())
+    codes = pc.dictionary_encode(pids)
+    who = codes.indices.to_numpy(zero_copy_only=False)
+    idx = table["trial_index"].to_numpy()
+    cut = np.flatnonzero((who[1:] != who[:-1]) | (idx[1:] != idx[:-1])) + 1
+    starts = [0, *cut.tolist()]
+    stops = [*cut.tolist(), table.num_rows]
+    names = codes.dictionary.to_pylist()
+    return [((str(names[who[a]]), int(idx[a])), a, b) for a, b in zip(starts, stops, strict=True)]
+
+
+def row_group_reader(pf: pq.ParquetFile, columns: list[str] | None = None
+                     ) -> Callable[[int], pa.Table]:
+    """``read(g)``: row group ``g`` of an open traces.parquet (``columns`` of it), keeping the
+    last one read: a group holds several trials, and readers go through them in file order,
+    so each group is decoded once (and one group is in memory at a time)."""
+    @functools.lru_cache(maxsize=1)
+    def read(g: int) -> pa.Table:
+        return pf.read_row_group(g, columns=columns)
+
+    return read
+
+
+def read_trace(read: Callable[[int], pa.Table], pieces: list[TracePiece]) -> pa.Table:
+    """One trial's rows of a traces.parquet, from its :func:`trace_index` pieces, with
+    ``read`` = :func:`row_group_reader` of the open file."""
+    tables = [read(p.row_group).slice(p.start, p.length) for p in pieces]
     return tables[0] if len(tables) == 1 else pa.concat_tables(tables)

@@ -535,7 +535,7 @@ def stored_trials(session_dir: Path, trials: pd.DataFrame
     from the session's traces.parquet at a time."""
     import pyarrow.parquet as pq
 
-    from psychoclick.session.store import read_trace, trace_index
+    from psychoclick.session.store import read_trace, row_group_reader, trace_index
 
     path = Path(session_dir) / TRACES_FILE
     index = trace_index(path)
@@ -543,13 +543,13 @@ def stored_trials(session_dir: Path, trials: pd.DataFrame
     if missing:
         raise RecordingInputError(f"'{path}' is missing columns {missing} required by "
                                   f"docs/data-format.md")
-    pf = pq.ParquetFile(path)
+    read = row_group_reader(pq.ParquetFile(path), list(SAMPLE_COLUMNS))
     for row in trials.to_dict("records"):
         pieces = index.get((str(row["participant"]), int(row["trial_index"])))
         if not pieces:
             yield row, None
             continue
-        table = read_trace(pf, pieces, list(SAMPLE_COLUMNS))
+        table = read_trace(read, pieces)
         yield row, {c: table[c].to_numpy() for c in SAMPLE_COLUMNS}
 
 

@@ -1,5 +1,6 @@
-"""The index of a traces.parquet (psychoclick.session.store.trace_index): from the footer
-for the one-row-group-per-trial files the runner writes, by reading for any other file."""
+"""The index of a traces.parquet (psychoclick.session.store.trace_index): by reading the key
+columns of the row groups of whole trials the runner writes (or of any other layout), from
+the footer alone for the one-row-group-per-trial files psychoclick wrote before."""
 
 from pathlib import Path
 
@@ -9,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from psychoclick.errors import SessionError
-from psychoclick.session.store import read_trace, trace_index
+from psychoclick.session.store import read_trace, row_group_reader, trace_index
 
 
 def _trial(pid: str, index: int, n: int, t0: float = 0.0) -> pa.Table:
@@ -52,8 +53,7 @@ def test_other_layouts_are_read_one_row_group_at_a_time(tmp_path: Path) -> None:
     index = trace_index(path)
     assert _flat(index) == _truth(table)
     assert len(index[("P01", 1)]) == 2
-    pf = pq.ParquetFile(path)
-    got = read_trace(pf, index[("P01", 1)], ["t_s", "force_n"])
+    got = read_trace(row_group_reader(pq.ParquetFile(path), ["t_s", "force_n"]), index[("P01", 1)])
     np.testing.assert_array_equal(got["force_n"].to_numpy(), np.arange(50, dtype=np.float32))
 
 
@@ -62,3 +62,38 @@ def test_a_file_without_the_key_columns_is_one_line(tmp_path: Path) -> None:
     pq.write_table(pa.table({"t_s": [0.0]}), path)
     with pytest.raises(SessionError, match="no 'participant' column"):
         trace_index(path)
+
+
+def test_row_groups_of_whole_trials_are_indexed_and_read(tmp_path: Path) -> None:
+    # what merge_traces writes: several trials to a group, a trial never split; the first
+    # group's last trial ends where the second group begins
+    trials = [_trial("P01", 0, 30), _trial("P01", 1, 50, 0.01), _trial("P01", 2, 20),
+              _trial("P02", 0, 40, 0.3), _trial("P02", 1, 10)]
+    path = tmp_path / "traces.parquet"
+    with pq.ParquetWriter(path, trials[0].schema) as writer:
+        for group in (trials[:3], trials[3:]):
+            table = pa.concat_tables(group)
+            writer.write_table(table, row_group_size=table.num_rows)
+    index = trace_index(path)
+    assert _flat(index) == _truth(pa.concat_tables(trials))
+    assert index[("P01", 2)] == [(0, 80, 20, 0.0, pytest.approx(19e-4))]
+    assert [(p.row_group, p.start) for p in index[("P02", 0)]] == [(1, 0)]
+    read = row_group_reader(pq.ParquetFile(path))
+    for t in trials:
+        key = (t["participant"][0].as_py(), t["trial_index"][0].as_py())
+        assert read_trace(read, index[key]).equals(t)
+
+
+def test_each_row_group_is_read_once_in_file_order(tmp_path: Path, monkeypatch) -> None:
+    trials = [_trial("P01", i, 10 + i) for i in range(6)]
+    path = tmp_path / "traces.parquet"
+    pq.write_table(pa.concat_tables(trials), path, row_group_size=10 ** 6)
+    index = trace_index(path)
+    reads = []
+    real = pq.ParquetFile.read_row_group
+    monkeypatch.setattr(pq.ParquetFile, "read_row_group",
+                        lambda self, g, **k: reads.append(g) or real(self, g, **k))
+    read = row_group_reader(pq.ParquetFile(path))
+    for i in range(6):
+        assert read_trace(read, index[("P01", i)]).num_rows == 10 + i
+    assert reads == [0]
