@@ -17,7 +17,7 @@ import argparse
 import importlib
 import os
 import sys
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from types import ModuleType
 
@@ -144,6 +144,34 @@ def _chosen(argv: Sequence[str]) -> str | None:
     return None
 
 
+#: glibc's mallopt parameter for the number of malloc arenas (malloc.h's M_ARENA_MAX)
+M_ARENA_MAX = -8
+#: the arenas a process keeps: the main thread's and one for all others
+MALLOC_ARENAS = 2
+
+
+def limit_malloc_arenas(environ: Mapping[str, str] | None = None) -> bool:
+    """Let glibc's malloc keep at most :data:`MALLOC_ARENAS` arenas (True if set). Each
+    thread otherwise gets its own (up to 8 per core), and memory freed into one is reused by
+    that thread only: the simulation's batch threads, pyarrow's readers and the main thread
+    each kept their own free pages, so every phase of a session (the trials, the merge, the
+    check) grew the process on top of the last one's, and a 40-participant session peaked
+    1.12x the paper study's (1.04x with two arenas, no slower; issue 15). Not Linux, no
+    mallopt, or ``MALLOC_ARENA_MAX`` set by the user (glibc read it already): left alone."""
+    import ctypes
+    import ctypes.util
+
+    environ = os.environ if environ is None else environ
+    if "MALLOC_ARENA_MAX" in environ or not sys.platform.startswith("linux"):
+        return False
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        mallopt = libc.mallopt
+    except (OSError, AttributeError):
+        return False
+    return bool(mallopt(M_ARENA_MAX, MALLOC_ARENAS))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run ``psychoclick``; ``argv`` is what follows it (default ``sys.argv[1:]``).
     Returns the exit code instead of raising SystemExit, for callers and tests."""
@@ -154,6 +182,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     # them (1.05x). Read once when pyarrow loads, so set it before any command imports it;
     # a user's own setting wins.
     os.environ.setdefault("ARROW_DEFAULT_MEMORY_POOL", "system")
+    limit_malloc_arenas()
     try:
         args = build_parser(_chosen(argv)).parse_args(argv)
     except SystemExit as exc:  # --help, --version (0) or a usage error (2)
