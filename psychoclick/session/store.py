@@ -312,7 +312,7 @@ def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
     trials are the runs of equal keys. A row group whose footer statistics pin one trial
     (min = max of both key columns: the one-group-per-trial files psychoclick wrote before)
     is indexed from the footer alone."""
-    pf = pq.ParquetFile(path)
+    pf = pq.ParquetFile(path, read_dictionary=["participant"])  # its runs from the codes
     names = pf.schema_arrow.names
     for needed in ("participant", "trial_index", "t_s"):
         if needed not in names:
@@ -347,11 +347,11 @@ def trial_runs(table: pa.Table) -> list[tuple[tuple[str, int], int, int]]:
     if table.num_rows == 0:
         return []
     pids = table["participant"].combine_chunks()
-    if pa.types.is_dictionary(pids.type):
-        pids = pids.cast(pa.string())
-    codes = pc.dictionary_encode(pids)
+    # codes as read (ParquetFile(read_dictionary=...)), else encoded here
+    codes = pids if pa.types.is_dictionary(pids.type) else pc.dictionary_encode(pids)
     who = codes.indices.to_numpy(zero_copy_only=False)
-    idx = table["trial_index"].to_numpy()
+    # an Array's to_numpy, not the ChunkedArray's: that one took 30 ms per 32k int32 values
+    idx = table["trial_index"].combine_chunks().to_numpy(zero_copy_only=False)
     cut = np.flatnonzero((who[1:] != who[:-1]) | (idx[1:] != idx[:-1])) + 1
     starts = [0, *cut.tolist()]
     stops = [*cut.tolist(), table.num_rows]
