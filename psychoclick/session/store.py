@@ -312,11 +312,11 @@ def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
     trials are the runs of equal keys. A row group whose footer statistics pin one trial
     (min = max of both key columns: the one-group-per-trial files psychoclick wrote before)
     is indexed from the footer alone."""
-    pf = pq.ParquetFile(path, read_dictionary=["participant"])  # its runs from the codes
-    names = pf.schema_arrow.names
+    names = pq.read_schema(path).names
     for needed in ("participant", "trial_index", "t_s"):
         if needed not in names:
             raise SessionError(f"{path}: no '{needed}' column (docs/data-format.md)")
+    pf = pq.ParquetFile(path, read_dictionary=["participant"])  # its runs from the codes
     cols = [names.index(c) for c in ("participant", "trial_index", "t_s")]
     index: dict[tuple[str, int], list[TracePiece]] = {}
     for g in range(pf.num_row_groups):
