@@ -134,6 +134,10 @@ PLANES: tuple[str, ...] = (DQ_VELOCITY, DQ_VOLTAGE, PARTICLE)
 
 #: trials per chunk: fewer, larger chunks (each costs its schema and row ids in the file)
 TRIALS_PER_CHUNK = 16
+#: trials.csv rows per /trials chunk: a row is small, but sending it costs per column (one
+#: AnyValues field each, some 70): every 16 trials this was a quarter of the recording's
+#: cost. 128 rows are about 0.5 MB.
+ROWS_PER_CHUNK = 128
 
 
 def default_recording_id(
@@ -174,7 +178,7 @@ class SessionRecorder:
 
     ``add`` takes one trial (its trials.csv row and its stored trace); every
     ``trials_per_chunk`` trials one chunk per entity is sent, and the trials' arrays are
-    dropped. ``finish`` sends what is left, then ``session.json``, the axes and the
+    dropped (the small trials.csv rows go every `ROWS_PER_CHUNK` trials). ``finish`` sends what is left, then ``session.json``, the axes and the
     blueprint, whose bounds (`psychoclick.viewer.blueprint.BoundsTracker`) are known only
     once every trial is seen. The stream's automatic ``log_time`` is turned off: the data
     carry their own timelines.
@@ -197,6 +201,7 @@ class SessionRecorder:
         self.clock = SlotClock()
         self._rows: list[Mapping[str, Any]] = []
         self._slots: list[TrialSlot] = []
+        self._pending = 0  # trials in self._chunks
         # (entity, what): a Clear and the data it clears go to one entity in two chunks
         self._chunks: dict[tuple[str, str], _Chunk] = defaultdict(_Chunk)
         self.n_trials = 0
@@ -233,18 +238,21 @@ class SessionRecorder:
         self._slots.append(slot)
         self._trial(row, trace, slot)
         self.n_trials += 1
-        if len(self._rows) >= self.trials_per_chunk:
-            self.flush()
+        self._pending += 1
+        if self._pending >= self.trials_per_chunk:
+            self.flush(rows=len(self._rows) >= max(ROWS_PER_CHUNK, self.trials_per_chunk))
         return slot
 
-    def flush(self) -> None:
-        """Send the trials added since the last flush (one chunk per entity)."""
-        if self._rows:
+    def flush(self, *, rows: bool = True) -> None:
+        """Send the trials added since the last flush (one chunk per entity), and with
+        ``rows`` their trials.csv rows (else those wait for a later flush)."""
+        if rows and self._rows:
             log_trial_rows(self.rec, pd.DataFrame(list(self._rows)), self._slots)
+            self._rows, self._slots = [], []
         for (path, _), chunk in self._chunks.items():
             chunk.send(self.rec, path)
-        self._rows, self._slots = [], []
         self._chunks = defaultdict(_Chunk)
+        self._pending = 0
 
     def finish(
         self, session_meta: Mapping[str, Any], *, bounds: ViewBounds | None = None,

@@ -8,6 +8,7 @@ import pytest
 from psychoclick.viewer.decimation import (
     RecordingOptions,
     change_points,
+    changed_rows,
     decimate,
     kept_samples,
     transient_starts,
@@ -35,6 +36,18 @@ def test_transients_are_setpoint_and_state_changes_and_events() -> None:
     # Event rows outside the trace are dropped; a duplicate of a change counts once.
     starts = transient_starts(setpoints, state, [2, 4, 10, -1])
     assert starts.tolist() == [2, 4, 7]
+
+
+def test_changed_rows_is_a_change_of_any_column() -> None:
+    rng = np.random.default_rng(5)
+    # piecewise constant, with a sign flip through -0.3 and a -0.0 == 0.0 (no change)
+    values = rng.choice([0.0, 0.3, -0.3], size=(500, 4)).repeat(7, axis=0).astype(np.float32)
+    values[10:20, 2] = -0.0
+    want = np.any(np.diff(values, axis=0) != 0.0, axis=1)
+    np.testing.assert_array_equal(changed_rows(values), want)
+    assert changed_rows(values[:1]).shape == (0,) and changed_rows(values[:0]).shape == (0,)
+    state = np.zeros(len(values), dtype=np.int8)
+    assert transient_starts(values, state).tolist() == (np.flatnonzero(want) + 1).tolist()
 
 
 def test_kept_samples_of_one_trial() -> None:
