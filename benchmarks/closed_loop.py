@@ -29,7 +29,7 @@ import numpy as np
 from psychoclick.physics import kernel
 from psychoclick.physics.controller import ControllerSettings, tune
 from psychoclick.physics.finger import FingerLoad
-from psychoclick.physics.loop import simulate
+from psychoclick.physics.loop import kernel_arguments, simulate
 from psychoclick.physics.plate import PlateParameters
 
 PLATE = PlateParameters()
@@ -68,30 +68,11 @@ def run_ours(n, fidelity="averaged", **kw):
                             finger=FingerLoad(), fidelity=fidelity, **kw)
 
 
-def captured_kernel_args(cmd, enable, force):
-    """The arguments simulate() passes to the kernel for these inputs (captured from one
-    call on their first 10 steps), with the full inputs put back."""
-    captured = {}
-    orig = kernel.run_batch
-
-    def spy(*a, **kw):
-        captured["a"], captured["kw"] = a, kw
-        return orig(*a, **kw)
-
-    kernel.run_batch = spy
-    try:
-        simulate(PLATE, cmd[:, :10], enable=enable[:, :10], force_n=force[:, :10],
-                 settings=SETTINGS, finger=FingerLoad())
-    finally:
-        kernel.run_batch = orig
-    a = list(captured["a"])
-    a[:3] = cmd, enable, force
-    return a, captured["kw"]
-
-
 def kernel_args(n):
     """simulate()'s arguments to the kernel for the scenario."""
-    return captured_kernel_args(*scenario(n))
+    cmd, enable, force = scenario(n)
+    return kernel_arguments(PLATE, cmd, enable=enable, force_n=force, settings=SETTINGS,
+                            finger=FingerLoad())
 
 
 def singles(n):

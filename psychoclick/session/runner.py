@@ -7,9 +7,10 @@ per-trial trace parts merged into ``traces.parquet`` at the end, and ``recording
 
 A session streams: at most one batch of trials (:data:`CHUNK` trials, :data:`BATCH_SAMPLES`
 samples) is in flight between the device and the files, and each trial's traces, row and
-recording rows leave memory once they are stored, so its memory does not grow with its length. The recording is logged as the
-trials are stored (:class:`~psychoclick.viewer.recording.SessionRecorder`), when the model
-answers and the session starts afresh; a resumed or interactive session (where an undo takes
+recording rows leave memory once they are stored, so its memory does not grow with its
+length. The recording is logged as the trials are stored
+(:class:`~psychoclick.viewer.recording.SessionRecorder`), when the model answers and the
+session starts afresh; a resumed or interactive session (where an undo takes
 a stored trial back) is recorded from its files when it completes, one trial at a time.
 
 The protocol is loaded once from the source file, written resolved to ``protocol.yaml``,

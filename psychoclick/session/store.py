@@ -171,9 +171,9 @@ def merge_traces(session_dir: Path) -> Path | None:
     """traces/*.arrow (and a traces.parquet a killed merge or a repair left) ->
     traces.parquet (zstd, byte-stream-split floats: ~2x smaller), ordered by participant
     and trial, in row groups of whole trials (:func:`whole_trial_groups`). It streams: one
-    row group in memory at a time, whatever the session's length. Written to a temporary name and renamed, then the parts removed:
-    a kill at any instant leaves either the parts or the merged file holding every trace,
-    and running it again finishes the job."""
+    row group in memory at a time, whatever the session's length. Written to a temporary
+    name and renamed, then the parts removed: a kill at any instant leaves either the parts
+    or the merged file holding every trace, and running it again finishes the job."""
     import heapq
 
     import pyarrow.feather as feather

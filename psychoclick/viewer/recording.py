@@ -178,10 +178,10 @@ class SessionRecorder:
 
     ``add`` takes one trial (its trials.csv row and its stored trace); every
     ``trials_per_chunk`` trials one chunk per entity is sent, and the trials' arrays are
-    dropped (the small trials.csv rows go every `ROWS_PER_CHUNK` trials). ``finish`` sends what is left, then ``session.json``, the axes and the
-    blueprint, whose bounds (`psychoclick.viewer.blueprint.BoundsTracker`) are known only
-    once every trial is seen. The stream's automatic ``log_time`` is turned off: the data
-    carry their own timelines.
+    dropped (the small trials.csv rows wait for `ROWS_PER_CHUNK` of them). ``finish``
+    sends what is left, then ``session.json``, the axes and the blueprint, whose bounds
+    (`psychoclick.viewer.blueprint.BoundsTracker`) are known only once every trial is seen.
+    The stream's automatic ``log_time`` is turned off: the data carry their own timelines.
     """
 
     def __init__(
@@ -201,7 +201,6 @@ class SessionRecorder:
         self.clock = SlotClock()
         self._rows: list[Mapping[str, Any]] = []
         self._slots: list[TrialSlot] = []
-        self._pending = 0  # trials in self._chunks
         # (entity, what): a Clear and the data it clears go to one entity in two chunks
         self._chunks: dict[tuple[str, str], _Chunk] = defaultdict(_Chunk)
         self.n_trials = 0
@@ -238,9 +237,8 @@ class SessionRecorder:
         self._slots.append(slot)
         self._trial(row, trace, slot)
         self.n_trials += 1
-        self._pending += 1
-        if self._pending >= self.trials_per_chunk:
-            self.flush(rows=len(self._rows) >= max(ROWS_PER_CHUNK, self.trials_per_chunk))
+        if self.n_trials % self.trials_per_chunk == 0:
+            self.flush(rows=len(self._rows) >= ROWS_PER_CHUNK)
         return slot
 
     def flush(self, *, rows: bool = True) -> None:
@@ -252,7 +250,6 @@ class SessionRecorder:
         for (path, _), chunk in self._chunks.items():
             chunk.send(self.rec, path)
         self._chunks = defaultdict(_Chunk)
-        self._pending = 0
 
     def finish(
         self, session_meta: Mapping[str, Any], *, bounds: ViewBounds | None = None,

@@ -11,7 +11,7 @@ from scipy.linalg import expm
 from psychoclick.physics import kernel
 from psychoclick.physics.controller import ControllerSettings
 from psychoclick.physics.finger import FingerLoad
-from psychoclick.physics.loop import simulate
+from psychoclick.physics.loop import kernel_arguments, simulate
 from psychoclick.physics.plate import PlateParameters
 
 PLATE = PlateParameters()
@@ -91,20 +91,9 @@ def test_compiled_kernel_equals_plain_python(fidelity):
                 settings=ControllerSettings(decoupling=True, load_compensation=True,
                                             computation_delay=True))
     res = simulate(PLATE, cmd, **args)
-    # rebuild the kernel inputs the way simulate() does and run the interpreter twin
-    orig = kernel.run_batch
-    captured = {}
-
-    def spy(*a, **kw):
-        captured["a"], captured["kw"] = a, kw
-        return orig(*a, **kw)
-
-    kernel.run_batch = spy
-    try:
-        simulate(PLATE, cmd, **args)
-    finally:
-        kernel.run_batch = orig
-    u, v = kernel.run_python(*captured["a"], **captured["kw"])
+    # the kernel inputs simulate() builds, run by the interpreter twin
+    a, kw = kernel_arguments(PLATE, cmd, **args)
+    u, v = kernel.run_python(*a, **kw)
     np.testing.assert_allclose(u, res.u_m_s, rtol=1e-12, atol=1e-12)
     np.testing.assert_allclose(v, res.v_v, rtol=1e-12, atol=1e-12)
 
@@ -143,21 +132,10 @@ def _kernel_inputs(fidelity, n=2, steps=2600):
     force = np.clip(rng.normal(0.7, 0.2, (n, steps)), 0, None)
     enable = np.ones((n, steps, 2), bool)
     enable[1, 2200:, :] = False
-    captured = {}
-    orig = kernel.run_batch
-
-    def spy(*a, **kw):
-        captured["a"], captured["kw"] = a, kw
-        return orig(*a, **kw)
-
-    kernel.run_batch = spy
-    try:
-        simulate(PLATE, cmd, enable=enable, force_n=force, finger=FingerLoad(), fidelity=fidelity,
-                 settings=ControllerSettings(decoupling=True, load_compensation=True,
-                                             computation_delay=True))
-    finally:
-        kernel.run_batch = orig
-    return captured["a"], captured["kw"]
+    return kernel_arguments(
+        PLATE, cmd, enable=enable, force_n=force, finger=FingerLoad(), fidelity=fidelity,
+        settings=ControllerSettings(decoupling=True, load_compensation=True,
+                                    computation_delay=True))
 
 
 @pytest.mark.parametrize("fidelity", ["averaged", "carrier"])
@@ -214,7 +192,7 @@ def test_each_switch_setting_gives_the_interpreter_twins_traces(flipped):
 _CACHE_PROBE = """
 import numpy as np
 from psychoclick.physics import kernel
-from psychoclick.physics.loop import simulate
+from psychoclick.physics.loop import kernel_arguments, simulate
 from psychoclick.physics.plate import PlateParameters
 simulate(PlateParameters(), np.zeros((1, 10, 4)))  # the serial build, compiled and cached
 simulate(PlateParameters(), np.zeros((2, 10, 4)))  # the parallel build: must not load it
