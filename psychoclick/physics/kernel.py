@@ -44,6 +44,12 @@ was tried and measured no faster: the second pass hits the 36 MB L3. So were two
 independent loops interleaved in one pass, for instruction-level parallelism, and the
 force-dependent coefficients computed 64 steps at a time in a vectorised loop: a period is
 bound by the throughput of its square root and divisions, not by the state recursion.)
+Those coefficients are half the loop's cost: with the force changing every step a mode-step
+costs 18.0 ns, with a constant force 8.7 ns (serial, the closed-loop benchmark's trials, on
+the 2-core development machine). Two more ways around them were measured and dropped: computed
+four steps ahead into a ring, off the state's critical path (no faster in the batch), and in
+256-step blocks of branch-free vector loops (the square root and division vectorise, yet the
+mode-step took 30 ns).
 """
 
 from __future__ import annotations
