@@ -52,8 +52,12 @@ def study(args: list[str]) -> int:
 
 
 def test(args: list[str]) -> int:
+    """The suite on up to four worker processes (pytest-xdist: its subprocess, browser and
+    cluster tests spend much of their time waiting; 11 -> 5 min on 2 cores). Arguments go
+    to pytest after ours, so ``-n 0`` runs it in this one process."""
     py = str(ensure_env())
-    code = run(py, "-m", "pytest", *args)
+    workers = str(max(1, min(4, os.cpu_count() or 1)))
+    code = run(py, "-m", "pytest", "-n", workers, *args)
     if code == 5:  # pytest: no tests collected. Never let that pass as green.
         print("pytest collected no tests: failing", file=sys.stderr)
         return 1

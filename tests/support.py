@@ -1,5 +1,24 @@
 """Shared test helpers."""
 
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import os
+import shutil
+from collections.abc import Iterator
+from pathlib import Path
+
+ROOT = Path(__file__).resolve().parents[1]
+#: git-ignored: what the test setup installs (npm packages) and its locks
+CACHE = ROOT / ".cache"
+#: what the test setup installs when it is missing: Debian's Chromium for the report page
+#: tests (apt-get, as root), the official BIDS validator for the export tests (npm)
+CHROMIUM_PACKAGE = "chromium"
+VALIDATOR_PACKAGE = "bids-validator@1"
+NPM_CACHE = CACHE / "npm"
+VALIDATOR = NPM_CACHE / "node_modules" / ".bin" / "bids-validator"
+
 
 def interrupt_after(count: int):
     """An ``on_trial`` callback for run_session that acts as Ctrl-C after ``count`` trials."""
@@ -42,6 +61,13 @@ class FuzzTally:
     def lost(self, n: int, kind: str) -> None:
         self._row(kind)["data lost"] += n
 
+    def merge(self, rows: dict[str, dict[str, int]]) -> None:
+        """Add another process's counts (a pytest-xdist worker's, tests/conftest.py)."""
+        for kind, row in rows.items():
+            mine = self._row(kind)
+            for column, count in row.items():
+                mine[column] += count
+
     def table(self) -> list[str]:
         if not self.rows:
             return []
@@ -58,3 +84,39 @@ class FuzzTally:
 
 
 FUZZ = FuzzTally()
+
+
+@contextlib.contextmanager
+def install_lock(name: str) -> Iterator[None]:
+    """One installer at a time across the test processes (pytest-xdist workers): a second
+    one waits, then finds the package installed. apt-get would fail on dpkg's lock, and two
+    npm installs into one prefix can leave it broken."""
+    CACHE.mkdir(parents=True, exist_ok=True)
+    with open(CACHE / f"install-{name}.lock", "w") as lock:
+        fcntl.flock(lock, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(lock, fcntl.LOCK_UN)
+
+
+def setup_header() -> list[str]:
+    """What the test setup will install, said before the run starts (tests/conftest.py):
+    the installing fixtures may run in a pytest-xdist worker, whose output is not shown."""
+    lines = []
+    found = shutil.which("chromium")
+    if found:
+        lines.append(f"report page tests: headless Chromium {found}")
+    elif hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get"):
+        lines.append(f"report page tests: will install {CHROMIUM_PACKAGE} with apt-get "
+                     "(chromium not found)")
+    else:
+        lines.append("report page tests: chromium not found and not root, they will be skipped")
+    if VALIDATOR.exists():
+        lines.append(f"BIDS export tests: {VALIDATOR_PACKAGE} from {NPM_CACHE}")
+    elif shutil.which("npm"):
+        lines.append(f"BIDS export tests: will install {VALIDATOR_PACKAGE} with npm into "
+                     f"{NPM_CACHE}")
+    else:
+        lines.append("BIDS export tests: npm not found, the validator test will be skipped")
+    return lines

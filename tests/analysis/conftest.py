@@ -11,30 +11,27 @@ from __future__ import annotations
 import os
 import shutil
 import subprocess
+import warnings
 from pathlib import Path
 
 import pytest
-
-CHROMIUM_PACKAGE = "chromium"
-
-
-def pytest_report_header(config):
-    found = shutil.which("chromium")
-    if found:
-        return f"analysis: report page tests in headless Chromium ({found})"
-    if hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get"):
-        return f"analysis: the report page tests install {CHROMIUM_PACKAGE} with apt-get (once)"
-    return "analysis: chromium not found and not root, the report page tests will be skipped"
+from support import CHROMIUM_PACKAGE, install_lock
 
 
 @pytest.fixture(scope="session")
 def chromium() -> str:
-    """The system Chromium's executable; installs it with apt-get (saying so) if absent."""
+    """The system Chromium's executable; installs it with apt-get if absent (one process at
+    a time), saying so in a warning of the run's summary."""
     found = shutil.which("chromium")
-    if found is None:
-        apt = shutil.which("apt-get")
-        if not (hasattr(os, "geteuid") and os.geteuid() == 0) or apt is None:
-            pytest.skip("chromium not found and cannot install it (needs root and apt-get)")
+    if found is not None:
+        return found
+    apt = shutil.which("apt-get")
+    if not (hasattr(os, "geteuid") and os.geteuid() == 0) or apt is None:
+        pytest.skip("chromium not found and cannot install it (needs root and apt-get)")
+    with install_lock(CHROMIUM_PACKAGE):
+        found = shutil.which("chromium")  # another test process may have installed it
+        if found is not None:
+            return found
         print(f"\nanalysis tests: apt-get install -y {CHROMIUM_PACKAGE} ...", flush=True)
         env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
         done = subprocess.run(
@@ -57,6 +54,8 @@ def chromium() -> str:
         found = shutil.which("chromium")
         if done.returncode != 0 or found is None:
             pytest.fail(f"apt-get install {CHROMIUM_PACKAGE} failed:\n{done.stderr[-2000:]}")
+        warnings.warn(f"the report page tests installed {CHROMIUM_PACKAGE} with apt-get "
+                      f"({found})", UserWarning, stacklevel=1)
     return found
 
 

@@ -6,17 +6,14 @@ from __future__ import annotations
 
 import shutil
 import subprocess
+import warnings
 from pathlib import Path
 
 import pytest
+from support import NPM_CACHE, VALIDATOR, VALIDATOR_PACKAGE, install_lock
 
 from psychoclick.session.responders import Response
 from psychoclick.session.runner import run_session
-
-ROOT = Path(__file__).resolve().parents[2]
-NPM_CACHE = ROOT / ".cache" / "npm"
-VALIDATOR_PACKAGE = "bids-validator@1"
-VALIDATOR = NPM_CACHE / "node_modules" / ".bin" / "bids-validator"
 
 SMALL = """name: exp_small
 seed: 11
@@ -27,15 +24,6 @@ conditions:
   C2: {bending_on: f2}
 design: {repetitions: 2, practice: [C1]}
 """
-
-
-def pytest_report_header(config):
-    if VALIDATOR.exists():
-        return f"export: BIDS validator {VALIDATOR_PACKAGE} from {NPM_CACHE}"
-    if shutil.which("npm"):
-        return (f"export: the BIDS tests install {VALIDATOR_PACKAGE} with npm into "
-                f"{NPM_CACHE} (once)")
-    return "export: npm not found, the BIDS validator test will be skipped"
 
 
 @pytest.fixture(scope="session")
@@ -65,11 +53,16 @@ def human_session_dir(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="session")
 def bids_validator() -> Path:
-    """The validator's executable; installs it (saying so on the terminal) if absent."""
-    if not VALIDATOR.exists():
-        npm = shutil.which("npm")
-        if npm is None:
-            pytest.skip("npm not found: cannot install the BIDS validator (bids-validator@1)")
+    """The validator's executable; installs it if absent (one process at a time), saying so
+    in a warning of the run's summary."""
+    if VALIDATOR.exists():
+        return VALIDATOR
+    npm = shutil.which("npm")
+    if npm is None:
+        pytest.skip(f"npm not found: cannot install the BIDS validator ({VALIDATOR_PACKAGE})")
+    with install_lock("npm"):
+        if VALIDATOR.exists():  # another test process installed it
+            return VALIDATOR
         NPM_CACHE.mkdir(parents=True, exist_ok=True)
         print(f"\nexport tests: npm install {VALIDATOR_PACKAGE} into {NPM_CACHE} ...", flush=True)
         done = subprocess.run([npm, "install", "--prefix", str(NPM_CACHE), "--no-audit",
@@ -77,4 +70,6 @@ def bids_validator() -> Path:
                               timeout=900)
         if done.returncode != 0 or not VALIDATOR.exists():
             pytest.fail(f"npm install {VALIDATOR_PACKAGE} failed:\n{done.stderr[-2000:]}")
+        warnings.warn(f"the BIDS export tests installed {VALIDATOR_PACKAGE} with npm into "
+                      f"{NPM_CACHE}", UserWarning, stacklevel=1)
     return VALIDATOR
