@@ -415,7 +415,7 @@ class _Run:
             lengths = [n_samples(d.press, self.device.sample_period_s) for _, d in todo]
             spans = batches(lengths, max_trials=CHUNK, max_samples=BATCH_SAMPLES)
         else:
-            spans = batches([0] * len(todo), max_trials=1, max_samples=0)
+            spans = [range(i, i + 1) for i in range(len(todo))]
         for span in spans:
             start, chunk = span.start, todo[span.start:span.stop]
             results = self.device.run_batch([d.spec for _, d in chunk], [d.press for _, d in chunk],
