@@ -27,7 +27,7 @@ from analysis.text import cut, shown
 TRIALS_FILE = "trials.csv"
 TRACES_FILE = "traces.parquet"
 COMPLETE = "complete"
-"""The ``status`` of a finished session (psychoclick.session.format.SESSION_STATUSES)."""
+"""The ``status`` of a finished session (psychoclick.record.format.SESSION_STATUSES)."""
 
 #: a trial's identity: one row of trials.csv per key
 TRIAL_KEY = ("session", "participant", "trial_index")

@@ -41,7 +41,7 @@ from analysis.integrity import (
 from analysis.provenance import sha256_file
 from analysis.text import cut, shown
 
-# Names of psychoclick.session.format, copied (analysis imports nothing of psychoclick;
+# Names of psychoclick.record.format, copied (analysis imports nothing of psychoclick;
 # tests/analysis/test_integrity.py checks that they agree).
 PROTOCOL_FILE = "protocol.yaml"
 SESSION_FILE = "session.json"

@@ -24,7 +24,7 @@ import numpy as np
 import pandas as pd
 from scipy.signal import lfilter
 
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     RECORDING_FILE,
     SETPOINT_COLUMNS,
     VELOCITY_COLUMNS,

@@ -69,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.device.simulated import SimulatedDevice
     from psychoclick.device.trial_spec import CONTROLLERS, PAPER_CONDITIONS, TrialSpec
     from psychoclick.outputs import make_out_dir, output_files
-    from psychoclick.session.format import VELOCITY_COLUMNS, VOLTAGE_COLUMNS
+    from psychoclick.record.format import VELOCITY_COLUMNS, VOLTAGE_COLUMNS
 
     # a bad --out, or a file in it that leads out of it, fails before the simulation; the
     # inputs are checked before anything is created (the spec and the press validate

@@ -108,7 +108,7 @@ def run(
     ``os.environ``), ``wait`` is called while serving ``--web`` (default: until Ctrl-C).
     Returns the exit code (see the module docstring)."""
     from psychoclick.errors import SessionError
-    from psychoclick.session.format import RECORDING_FILE
+    from psychoclick.record.format import RECORDING_FILE
     from psychoclick.viewer import replay as viewer
     from psychoclick.viewer.inputs import RecordingInputError
 

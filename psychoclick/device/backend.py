@@ -25,7 +25,7 @@ from psychoclick.device import click
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.tactile import TactileFeatures, TactileModel, features, tactile_traces
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.physics.components import COMPONENTS
+from psychoclick.components import COMPONENTS
 
 
 @dataclass(frozen=True, kw_only=True)

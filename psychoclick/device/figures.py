@@ -18,7 +18,7 @@ from pathlib import Path
 
 from psychoclick.device.backend import TrialResult
 from psychoclick.device.tactile import TactileModel, tactile_traces
-from psychoclick.session.format import COMPONENTS
+from psychoclick.record.format import COMPONENTS
 
 #: the zooms around f1 and f2: from 2 ms before to 12 ms after the event (ms)
 ZOOM_MS = (-2.0, 12.0)

@@ -35,7 +35,7 @@ from psychoclick.names import identifier_problem
 from psychoclick.participant.population import PRESS_BOUNDS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
 from psychoclick.physics.finger import FingerLoad
-from psychoclick.session.format import REFERENCE_STATISTICS
+from psychoclick.record.format import REFERENCE_STATISTICS
 
 #: a finite number (an integer is one too); NaN, +-inf, booleans and strings are refused
 Real = Annotated[float, Strict(), AllowInfNan(False)]

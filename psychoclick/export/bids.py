@@ -10,7 +10,7 @@ Layout (``sub-<label>/[ses-<label>/]beh/``)::
 * the values of ``_beh.tsv`` are trials.csv's text unchanged, but the empty cell, which
   BIDS writes ``n/a``; every column is described in the JSON sidecar (Description, Units,
   Levels for booleans, the response and the conditions, Format) from
-  :data:`psychoclick.session.format.TRIAL_COLUMNS`. ``seed`` is a 64-bit integer: its
+  :data:`psychoclick.record.format.TRIAL_COLUMNS`. ``seed`` is a 64-bit integer: its
   Format is ``string`` so that a reader keeps all its digits (a double holds 53 bits);
   a person's ``response_key`` (text) and ``rt_s`` (Units ``s``) are ``n/a`` for the
   participant model, which presses no key;
@@ -35,7 +35,7 @@ from psychoclick.export.labels import alphanumeric, labels
 from psychoclick.export.physio import NA, write_physio
 from psychoclick.export.source import Session, TraceReader
 from psychoclick.export.target import output_file
-from psychoclick.session.format import FALSE_TEXT, TRUE_TEXT, trial_column
+from psychoclick.record.format import FALSE_TEXT, TRUE_TEXT, trial_column
 
 BIDS_VERSION = "1.9.0"
 #: BIDS column Format of each kind of psychoclick column

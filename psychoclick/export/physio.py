@@ -10,7 +10,7 @@ in seconds from the trial start (the time origin of ``t_f1_s``, ``t_release_s``.
 row). The columns are the traces' columns but the two the file name carries (participant,
 trial_index), values as stored (float32 in their shortest decimal form), ``t_s`` kept so
 that no data change; the JSON gives each column's description and unit from
-:data:`psychoclick.session.format.TRACE_COLUMNS`.
+:data:`psychoclick.record.format.TRACE_COLUMNS`.
 """
 
 from __future__ import annotations
@@ -26,7 +26,7 @@ import pyarrow.compute as pc
 import pyarrow.csv as pacsv
 
 from psychoclick.errors import SessionError
-from psychoclick.session.format import TRACE_COLUMNS
+from psychoclick.record.format import TRACE_COLUMNS
 
 #: the columns a physio file's name carries instead
 KEY_COLUMNS = ("participant", "trial_index")

@@ -31,7 +31,7 @@ import yaml
 from psychoclick.errors import SessionError
 from psychoclick.export.source import Session
 from psychoclick.export.target import output_file
-from psychoclick.session.format import PROTOCOL_FILE, TRUE_TEXT
+from psychoclick.record.format import PROTOCOL_FILE, TRUE_TEXT
 
 LOOPS = ("practice", "trials")
 COUNTERS = ("thisRepN", "thisTrialN", "thisN", "thisIndex")

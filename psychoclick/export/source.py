@@ -20,7 +20,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
-from psychoclick.session.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
+from psychoclick.record.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
 from psychoclick.session.store import read_trace, row_group_reader, trace_index
 from psychoclick.session.verify import verify
 

@@ -25,7 +25,7 @@ from pathlib import Path
 import pandas as pd
 
 from psychoclick.errors import SessionError
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     FEATURE_COLUMNS,
     RECORDING_FILE,
     SESSION_FILE,

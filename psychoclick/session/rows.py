@@ -1,6 +1,6 @@
 """A row of ``trials.csv``, and the per-condition summary of a session's rows.
 
-The columns, their order and types are :data:`psychoclick.session.format.TRIAL_COLUMNS`;
+The columns, their order and types are :data:`psychoclick.record.format.TRIAL_COLUMNS`;
 :func:`trial_row` fills exactly those (tested against the format and the docs).
 """
 
@@ -10,7 +10,7 @@ import pandas as pd
 
 from psychoclick.experiment.study import Study, TrialDraw
 from psychoclick.participant.model import Participant
-from psychoclick.session.format import TRIAL_COLUMN_NAMES
+from psychoclick.record.format import TRIAL_COLUMN_NAMES
 
 
 def _num(x):

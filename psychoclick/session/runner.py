@@ -1,7 +1,7 @@
 """Running a session: the only place that owns files and time.
 
 ``<out>/<protocol-name>-<UTC timestamp>/`` holds (docs/data-format.md,
-:mod:`psychoclick.session.format`): ``protocol.yaml`` (the resolved protocol: what the
+:mod:`psychoclick.record.format`): ``protocol.yaml`` (the resolved protocol: what the
 session runs, enough to resume or repeat it anywhere), ``session.json``, ``trials.csv``, the
 per-trial trace parts merged into ``traces.parquet`` at the end, and ``recording.rrd``.
 
@@ -42,7 +42,7 @@ from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
 from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
 from psychoclick.participant.model import Participant
 from psychoclick.physics.plate import save_plate
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     PLATE_FILE,
     PROTOCOL_FILE,
     SESSION_FILE,

@@ -8,7 +8,7 @@
   ``traces.parquet`` (zstd, byte-stream-split floats, row groups of whole trials) when the
   session completes.
 
-File names and columns come from :mod:`psychoclick.session.format`.
+File names and columns come from :mod:`psychoclick.record.format`.
 """
 
 from __future__ import annotations
@@ -27,7 +27,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     SETPOINT_COLUMNS,
     TRACE_AFTER_S,
     TRACE_BEFORE_S,

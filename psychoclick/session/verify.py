@@ -24,7 +24,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from psychoclick.errors import SessionError
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     PROTOCOL_FILE,
     RECORDING_FILE,
     SESSION_FILE,

@@ -20,7 +20,7 @@ import pandas as pd
 import rerun as rr
 import rerun.blueprint as rrb
 
-from psychoclick.session.format import SETPOINT_COLUMNS, VELOCITY_COLUMNS, VOLTAGE_COLUMNS
+from psychoclick.record.format import SETPOINT_COLUMNS, VELOCITY_COLUMNS, VOLTAGE_COLUMNS
 from psychoclick.viewer.slots import SESSION_TIME, SessionSlots
 
 # Colours (RGB) chosen to read on both the dark and the light viewer theme.

@@ -1,5 +1,5 @@
 """The two input tables of a recording, ``trials.csv`` and ``traces.parquet`` rows, checked
-against the data format (`psychoclick.session.format`) and given their key types; and the
+against the data format (`psychoclick.record.format`) and given their key types; and the
 lenient readers of single trials.csv values that the event log and the slots share.
 """
 
@@ -13,7 +13,7 @@ import numpy as np
 import pandas as pd
 
 from psychoclick.errors import PsychoclickError
-from psychoclick.session.format import TRACE_COLUMN_NAMES
+from psychoclick.record.format import TRACE_COLUMN_NAMES
 
 REQUIRED_TRIAL_COLUMNS: tuple[str, ...] = ("participant", "trial_index", "f1_n", "f2_n")
 """Columns of ``trials.csv`` the recording cannot do without (the others are optional)."""

@@ -67,7 +67,7 @@ import numpy as np
 import pandas as pd
 import rerun as rr
 
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     SETPOINT_COLUMNS,
     TRACE_COLUMN_NAMES,
     TRACES_FILE,

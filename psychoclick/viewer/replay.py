@@ -36,7 +36,7 @@ import pandas as pd
 import rerun as rr
 
 from psychoclick.errors import PsychoclickError, SessionError
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     RECORDING_FILE,
     SESSION_FILE,
     TRACE_COLUMN_NAMES,

@@ -9,7 +9,7 @@ import numpy as np
 import pandas as pd
 import rerun as rr
 
-from psychoclick.session.format import trial_column
+from psychoclick.record.format import trial_column
 from psychoclick.viewer.inputs import trial_keys
 from psychoclick.viewer.slots import (
     SESSION_TIME,
@@ -24,7 +24,7 @@ TRIALS_ENTITY = "/trials"
 
 
 def column_kind(name: str) -> str:
-    """The type of the trials.csv column ``name``: its kind in `psychoclick.session.format`,
+    """The type of the trials.csv column ``name``: its kind in `psychoclick.record.format`,
     "str" for a column the format does not define (text holds any value)."""
     try:
         return trial_column(name).kind

@@ -340,7 +340,7 @@ def test_analysis_imports_nothing_of_psychoclick() -> None:
 
 
 def test_the_copied_names_are_psychoclicks() -> None:
-    from psychoclick.session import format as fmt
+    from psychoclick.record import format as fmt
 
     assert io.PROTOCOL_FILE == fmt.PROTOCOL_FILE
     assert io.SESSION_FILE == fmt.SESSION_FILE

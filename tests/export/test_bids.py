@@ -13,7 +13,7 @@ import pytest
 from psychoclick.cli import main as cli
 from psychoclick.export.labels import labels
 from psychoclick.export.physio import COLUMNS
-from psychoclick.session.format import TRACES_FILE, TRIAL_COLUMN_NAMES, TRIALS_FILE
+from psychoclick.record.format import TRACES_FILE, TRIAL_COLUMN_NAMES, TRIALS_FILE
 from psychoclick.session.runner import run_session
 
 

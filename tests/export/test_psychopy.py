@@ -5,7 +5,7 @@ import csv
 
 from psychoclick.cli import main as cli
 from psychoclick.export.psychopy import COUNTERS, psychopy_date
-from psychoclick.session.format import TRIAL_COLUMN_NAMES, TRIALS_FILE
+from psychoclick.record.format import TRIAL_COLUMN_NAMES, TRIALS_FILE
 
 
 def _rows(path):

@@ -1,4 +1,4 @@
-"""The data format has one definition (psychoclick/session/format.py): a real session writes
+"""The data format has one definition (psychoclick/record/format.py): a real session writes
 exactly its columns, docs/data-format.md documents exactly them, and the report reads the
 same reference statistics (issue 12)."""
 
@@ -8,7 +8,7 @@ from pathlib import Path
 import pandas as pd
 import pyarrow.parquet as pq
 
-from psychoclick.session import format as fmt
+from psychoclick.record import format as fmt
 from psychoclick.session.runner import run_session
 
 ROOT = Path(__file__).resolve().parents[2]

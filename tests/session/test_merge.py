@@ -8,7 +8,7 @@ import pyarrow as pa
 import pyarrow.parquet as pq
 
 from psychoclick.session import store
-from psychoclick.session.format import TRACE_PARTS_DIR, TRACES_FILE
+from psychoclick.record.format import TRACE_PARTS_DIR, TRACES_FILE
 from psychoclick.session.store import merge_traces, part_name, trial_runs, whole_trial_groups
 
 

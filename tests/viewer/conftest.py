@@ -20,7 +20,7 @@ import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
 
-from psychoclick.session.format import (
+from psychoclick.record.format import (
     SESSION_FILE,
     SETPOINT_COLUMNS,
     TRACES_FILE,

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-from psychoclick.session.format import SETPOINT_COLUMNS, VELOCITY_COLUMNS, VOLTAGE_COLUMNS
+from psychoclick.record.format import SETPOINT_COLUMNS, VELOCITY_COLUMNS, VOLTAGE_COLUMNS
 from psychoclick.viewer import recording as R
 from psychoclick.viewer.decimation import RecordingOptions
 from psychoclick.viewer.inputs import RecordingInputError

@@ -14,7 +14,7 @@ from rerun.chunk import RrdReader
 
 from psychoclick.cli import replay as replay_command
 from psychoclick.cli.main import command_parser
-from psychoclick.session.format import RECORDING_FILE
+from psychoclick.record.format import RECORDING_FILE
 from psychoclick.viewer import recording as R
 from psychoclick.viewer import replay
 from psychoclick.viewer.recording import write_recording

@@ -18,7 +18,7 @@ import pytest
 
 from psychoclick.cli import replay as replay_command
 from psychoclick.cli.main import command_parser
-from psychoclick.session.format import RECORDING_FILE
+from psychoclick.record.format import RECORDING_FILE
 from psychoclick.viewer import display, replay, web
 from psychoclick.viewer.recording import write_recording
 

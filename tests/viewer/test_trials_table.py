@@ -1,4 +1,4 @@
-"""The ``/trials`` entity: trials.csv typed by psychoclick.session.format."""
+"""The ``/trials`` entity: trials.csv typed by psychoclick.record.format."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pyarrow as pa
 import pytest
 from rerun.chunk import RrdReader
 
-from psychoclick.session.format import FALSE_TEXT, TRIAL_COLUMNS, TRUE_TEXT, trial_column
+from psychoclick.record.format import FALSE_TEXT, TRIAL_COLUMNS, TRUE_TEXT, trial_column
 from psychoclick.viewer.recording import write_recording
 from psychoclick.viewer.trials_table import TRIALS_ENTITY, column_kind, column_values
 

@@ -5,7 +5,7 @@ writer and reader in psychoclick (runner, store, recording, replay, replications
 is tested against it (tests/session/test_format.py).
 
 Pure data: importing this module costs nothing (no numpy, no pandas).
-COMPONENTS (psychoclick.physics.components) names the (d,q) columns.
+COMPONENTS (psychoclick.components) names the (d,q) columns.
 """
 
 from __future__ import annotations
@@ -13,7 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 from typing import Literal
 
-from psychoclick.physics.components import COMPONENTS
+from psychoclick.components import COMPONENTS
 
 # ------------------------------------------------------------------ files of a session
 
