@@ -21,11 +21,11 @@ from typing import Protocol, Self, runtime_checkable
 
 import numpy as np
 
+from psychoclick.components import COMPONENTS
 from psychoclick.device import click
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.tactile import TactileFeatures, TactileModel, features, tactile_traces
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.components import COMPONENTS
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -23,8 +23,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from psychoclick.errors import require  # noqa: E402
 from psychoclick.components import COMPONENTS  # noqa: E402
+from psychoclick.errors import require  # noqa: E402
 
 LABELS = {"bd": "$U_{Bd}$", "bq": "$U_{Bq}$", "ld": "$U_{Ld}$", "lq": "$U_{Lq}$"}
 VLABELS = {"bd": "$V_{Bd}$", "bq": "$V_{Bq}$", "ld": "$V_{Ld}$", "lq": "$V_{Lq}$"}
