@@ -36,3 +36,8 @@ def check_identifier(kind: str, value: object) -> str:
         shown = repr(value) if len(repr(value)) <= 60 else repr(value)[:57] + "..."
         raise ValueError(f"{problem} (got {shown})")
     return value  # type: ignore[return-value]
+
+
+def default_participant_ids(count: int) -> list[str]:
+    """The ids of ``participants: {count: N}``: P01, P02, ... (P100 past 99)."""
+    return [f"P{i:02d}" for i in range(1, count + 1)]

@@ -13,9 +13,6 @@ import argparse
 import math
 from collections.abc import Callable
 
-#: seeds are what numpy's SeedSequence takes and a signed 64-bit integer holds (the
-#: session files and pandas store them as int64)
-SEED_LIMIT = 2**63
 #: the bounds of the simulation counts (replicate, calibrate): 100000 replications of the
 #: paper's study are about 1 GB of simulated trials; a process per core, 64 cores at most
 MAX_REPLICATES = 100_000
@@ -50,10 +47,12 @@ workers = int_in(1, MAX_WORKERS, "workers")
 
 
 def seed(text: str) -> int:
-    """A seed: an integer in [0, 2**63)."""
+    """A seed: an integer in [0, 2**63) (psychoclick.seedtree.SEED_LIMIT, the one range)."""
+    from psychoclick.seeds import SEED_LIMIT, SEED_RULE
+
     v = int(text)
     if not 0 <= v < SEED_LIMIT:
-        raise argparse.ArgumentTypeError(f"must be an integer in [0, 2**63) (got {v})")
+        raise argparse.ArgumentTypeError(f"must be {SEED_RULE} (got {v})")
     return v
 
 

@@ -31,11 +31,12 @@ from pydantic import (
 
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import CONTROLLERS, STIMULUS_PARAMETERS
-from psychoclick.names import identifier_problem
+from psychoclick.names import default_participant_ids, identifier_problem
 from psychoclick.participant.population import PRESS_BOUNDS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.record.format import REFERENCE_STATISTICS
+from psychoclick.seeds import SEED_LIMIT
 
 #: a finite number (an integer is one too); NaN, +-inf, booleans and strings are refused
 Real = Annotated[float, Strict(), AllowInfNan(False)]
@@ -55,7 +56,7 @@ MAX_TRIALS_PER_PARTICIPANT = 10_000
 MAX_STUDY_TRIALS = 100_000
 MAX_DESCRIPTION_CHARS = 10_000
 MAX_PATH_CHARS = 4096
-MAX_SEED = 2**64 - 1
+MAX_SEED = SEED_LIMIT - 1
 
 
 @dataclass(frozen=True)
@@ -210,7 +211,7 @@ class ParticipantsModel(_Strict):
         return self
 
     def resolved_ids(self) -> list[str]:
-        return list(self.ids) if self.ids is not None else [f"P{i:02d}" for i in range(1, self.count + 1)]
+        return list(self.ids) if self.ids is not None else default_participant_ids(self.count)
 
 
 class StimulusModel(_Strict):

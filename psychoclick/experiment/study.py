@@ -28,8 +28,9 @@ from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.plate import PlateParameters
+from psychoclick.seeds import SEED_LIMIT
 
-SEED_BITS = 2**63
+SEED_BITS = SEED_LIMIT  # device seeds: rng.integers(2**63)
 
 
 @dataclass(frozen=True, kw_only=True)
