@@ -36,6 +36,12 @@ _MERGE_TAG = "tag:yaml.org,2002:merge"
 _STR_TAG = "tag:yaml.org,2002:str"
 #: YAML 1.2's float with an exponent and no dot (1e-3), which YAML 1.1 reads as text
 _EXPONENT = re.compile(r"[-+]?([0-9]+(\.[0-9]*)?|\.[0-9]+)[eE][-+]?[0-9]+")
+_INT_TAG = "tag:yaml.org,2002:int"
+_FLOAT_TAG = "tag:yaml.org,2002:float"
+#: numbers YAML 1.1 (PyYAML) and YAML 1.2 (and every other reader of the file) read
+#: differently: a leading zero (017: octal 15 in 1.1, 17 in 1.2), sexagesimal (1:30: 90 in
+#: 1.1, text in 1.2), digit separators (1_000: 1000 in 1.1, text in 1.2)
+_AMBIGUOUS_NUMBER = re.compile(r"[-+]?0[0-7_]+|[-+]?0b[01_]+|.*:.*|.*_.*")
 _COLLECTION_TAGS = {yaml.MappingNode: "tag:yaml.org,2002:map",
                     yaml.SequenceNode: "tag:yaml.org,2002:seq"}
 _Loader = getattr(yaml, "CSafeLoader", yaml.SafeLoader)  # libyaml when built with it
@@ -158,6 +164,16 @@ class _Builder:
         return self.mapping(node, loc, depth, active)
 
     def scalar(self, node, loc: Loc, *, key: bool = False):
+        if (not key and not node.style and node.tag in (_INT_TAG, _FLOAT_TAG)
+                and _AMBIGUOUS_NUMBER.fullmatch(node.value)):
+            read = self.constructor.construct_object(node, deep=True)
+            v = node.value
+            other = (f"{int(v.replace('_', ''), 10)}" if ":" not in v and "_" not in v
+                     and "b" not in v else f"the text {v!r}")
+            self.problem(node, loc, f"an ambiguous number {v!r}: YAML 1.1 reads it as "
+                                    f"{read!r}, YAML 1.2 as {other}; write the number without "
+                                    f"leading zeros, ':' or '_' (or quote it for text)")
+            return None
         if not key and node.tag == _STR_TAG and not node.style and _EXPONENT.fullmatch(node.value):
             # YAML 1.1 reads 1e-3 (no dot) as text; YAML 1.2 and every reader of this file
             # mean a number. Quoted, it stays text.
