@@ -194,6 +194,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     except PsychoclickError as exc:
         print(f"psychoclick {args.command}: error: {exc}", file=sys.stderr)
         return EXIT_INVALID_INPUT
+    except OSError as exc:  # a full disk, a read-only file system, a refused permission
+        where = f"{exc.filename}: " if exc.filename else ""
+        print(f"psychoclick {args.command}: error: {where}{exc.strerror or exc}",
+              file=sys.stderr)
+        return EXIT_INVALID_INPUT
     except KeyboardInterrupt:
         print(f"psychoclick {args.command}: interrupted", file=sys.stderr)
         return EXIT_INTERRUPTED

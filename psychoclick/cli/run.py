@@ -26,9 +26,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--participants", metavar="P01,P02",
                         help="comma-separated participant ids to run (default: all of the "
                              "protocol's)")
-    parser.add_argument("--participant", choices=("model", "human"), default="model",
+    parser.add_argument("--participant", choices=("model", "human"), default=None,
                         help="who answers: the participant model, or a person at this "
-                             "terminal (default: %(default)s)")
+                             "terminal (default: model; with --resume, who answered the "
+                             "session, from its record, which a resume cannot change)")
     parser.add_argument("--device", metavar="URL",
                         help="run on this device instead of the protocol's: serial:///dev/ttyACM0"
                              "?baudrate=N, socket://127.0.0.1:PORT (psychoclick emulate), or a "
@@ -49,6 +50,9 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.session.responders import TerminalResponder
     from psychoclick.session.runner import run_session
 
+    who = args.participant or "model"
+    if args.resume is not None:
+        who = _recorded_responder(args.resume, args.participant)
     loaded = None
     if args.resume is None:
         if args.protocol is None:
@@ -66,11 +70,11 @@ def run(args: argparse.Namespace) -> int:
             print(f"psychoclick run: error: --participants {args.participants!r} names no "
                   f"participant", file=sys.stderr)
             return 2
-    responder = TerminalResponder() if args.participant == "human" else None
+    responder = TerminalResponder() if who == "human" else None
     try:
         # the protocol validated above is the one that runs (it is loaded once)
-        summary = run_session(loaded if args.resume is None else args.protocol, out=args.out, seed=args.seed, participant_ids=ids,
-                              responder=responder, responder_name=args.participant,
+        summary = run_session(loaded if args.resume is None else args.protocol, out=args.out,
+                              seed=args.seed, participant_ids=ids, responder=responder,
                               resume=args.resume, rerun=not args.no_rerun,
                               device_url=args.device)
     except ProtocolError as exc:
@@ -92,6 +96,26 @@ def run(args: argparse.Namespace) -> int:
     if args.view:
         return main(["replay", str(summary.path)])
     return 0
+
+
+def _recorded_responder(session_dir: Path, asked: str | None) -> str:
+    """Who answers a resumed session: its record's responder (a person's session resumes
+    as a person's). ``--participant`` may repeat it, not change it. Says so when the
+    session resumes under other package versions than it started with."""
+    from psychoclick.errors import SessionError
+    from psychoclick.session.meta import read_meta, version_changes
+
+    meta = read_meta(session_dir)
+    recorded = str(meta.get("responder", "model"))
+    if asked is not None and asked != recorded:
+        raise SessionError(f"--participant {asked}: {session_dir} is answered by "
+                           f"{'a person' if recorded == 'human' else 'the participant model'} "
+                           f"(its responder is {recorded}); a resume cannot change who answers")
+    changes = version_changes(meta)
+    if changes:
+        print(f"resuming under other versions than the session started with: "
+              f"{'; '.join(changes)} (session.json records each run's)", file=sys.stderr)
+    return recorded
 
 
 def _print_summary(summary) -> None:

@@ -25,12 +25,15 @@ def run(args: argparse.Namespace) -> int:
     bad = 0
     for session in args.sessions:
         check = verify(session)
+        notes = "".join(f"; {n}" for n in check.notes)
         if check.ok:
-            print(f"{session}: verifies ({check.status}, {check.n_rows} trial(s))")
+            writer = f", being written by process {check.writer}" if check.writer else ""
+            print(f"{session}: verifies ({check.status}, {check.n_rows} trial(s){writer}{notes})")
             continue
         bad += 1
         for problem in check.problems:
             print(f"{session}: {problem}", file=sys.stderr)
-        if check.status in ("running", "aborted", "finalizing", "complete"):
-            print(f"{session}: repair with: psychoclick run --resume {session}", file=sys.stderr)
+        if check.advice:
+            # never a command that would bless a change: a damaged record gets none
+            print(f"{session}: {check.advice}", file=sys.stderr)
     return 1 if bad else 0

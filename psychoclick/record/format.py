@@ -15,6 +15,13 @@ from typing import Literal
 
 from psychoclick.components import COMPONENTS
 
+# ------------------------------------------------------------------ versions
+
+FORMAT_VERSION = 3
+"""session.json's ``format_version``: what this psychoclick writes. Every version's changes
+are in docs/data-format.md ("Format versions"); a session without the key is format 1 or 2
+(told apart by trials.csv's header: format 2 has ``response_key`` and ``rt_s``)."""
+
 # ------------------------------------------------------------------ files of a session
 
 PROTOCOL_FILE = "protocol.yaml"
@@ -64,7 +71,8 @@ FEATURE_COLUMNS: tuple[Column, ...] = (
 )
 
 TRIAL_COLUMNS: tuple[Column, ...] = (
-    _c("session", "str", "", "session directory name"),
+    _c("session", "str", "", "the session's name (session.json's 'session': its directory's "
+                             "name when it was created)"),
     _c("participant", "str", "", "participant id (e.g. P01)"),
     _c("trial_index", "int", "", "0-based index within the participant's run (practice included)"),
     _c("block", "int", "", "repetition block (practice = -1)"),
@@ -76,6 +84,8 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
                                   "line if answers were piped in); empty for the participant model"),
     _c("rt_s", "float", "s", "response time: from the end of the press (the prompt) to that key, "
                              "monotonic clock, pauses excluded; empty for the participant model"),
+    _c("responder", "str", "", "who answered: 'model' (the participant model) or 'human' (a "
+                               "person at the terminal); session.json's 'responder'"),
     _c("correct", "bool", "", "response == (no if is_catch else yes)"),
     _c("stimulus_parameter", "str", "", "the trial parameter a design varies (e.g. u_b_m_s), else empty"),
     _c("stimulus_level", "float", "", "its value for this trial, in its unit, else empty"),
@@ -98,11 +108,33 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
                           "read it as text or int64, never as a double"),
     _c("wall_time_utc", "str", "", "wall-clock time the row was written; drop wall_* columns "
                                    "for deterministic comparisons"),
+    _c("row_sha256", "str", "", "the record's hash chain: sha256 of the previous row's hash and "
+                                "this row's other cells as written (docs/data-format.md); never "
+                                "edit a row"),
 )
 
 TRIAL_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRIAL_COLUMNS)
+#: trials.csv's header in each format version (docs/data-format.md, "Format versions"):
+#: 1 had no response_key, rt_s, onset_step_duration_s; 2 no responder, row_sha256
+_V2_COLUMNS = tuple(c for c in TRIAL_COLUMN_NAMES if c not in ("responder", "row_sha256"))
+FORMAT_COLUMNS: dict[int, tuple[str, ...]] = {
+    1: tuple(c for c in _V2_COLUMNS if c not in ("response_key", "rt_s", "onset_step_duration_s")),
+    2: _V2_COLUMNS,
+    3: TRIAL_COLUMN_NAMES,
+}
+#: who answers a session's presses (session.json's ``responder``, every row's column)
+RESPONDERS: tuple[str, ...] = ("model", "human")
 #: columns that depend on the wall clock, not on the seed
 WALL_CLOCK_PREFIX = "wall_"
+#: columns that differ between two runs of one seed besides the wall clock: the session's
+#: name and the hash chain (which seals the wall clock and the name too)
+RUN_COLUMNS: tuple[str, ...] = ("session", "row_sha256")
+
+
+def seed_columns(columns) -> list[str]:
+    """The columns of ``columns`` that the seed determines: two sessions run with one seed
+    (or a session and its resumed twin) are equal in these."""
+    return [c for c in columns if not c.startswith(WALL_CLOCK_PREFIX) and c not in RUN_COLUMNS]
 
 
 def trial_column(name: str) -> Column:

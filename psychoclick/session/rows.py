@@ -18,11 +18,14 @@ def _num(x):
 
 
 def trial_row(study: Study, participant: Participant, draw: TrialDraw, result, response: bool,
-              p: float | None, session: str, *, level: float | None = None, procedure: str = "",
-              wall_time_utc: str = "", response_key: str = "", rt_s: float | None = None) -> dict:
-    """One row of trials.csv (docs/data-format.md). ``response_key`` and ``rt_s`` (seconds)
-    are what a person answered with (:class:`psychoclick.session.responders.Response`);
-    the participant model has neither, and its rows leave them empty."""
+              p: float | None, session: str, *, responder: str, level: float | None = None,
+              procedure: str = "", wall_time_utc: str = "", response_key: str = "",
+              rt_s: float | None = None) -> dict:
+    """One row of trials.csv (docs/data-format.md), all but its ``row_sha256`` (the writer
+    seals it). ``session`` and ``responder`` are session.json's. ``response_key`` and
+    ``rt_s`` (seconds) are what a person answered with
+    (:class:`psychoclick.session.responders.Response`); the participant model has neither,
+    and its rows leave them empty."""
     spec, ev, f = draw.spec, result.events, result.features
     catch = spec.condition.catch
     row = {
@@ -36,6 +39,7 @@ def trial_row(study: Study, participant: Participant, draw: TrialDraw, result, r
         "response": "yes" if response else "no",
         "response_key": response_key,
         "rt_s": _num(rt_s),
+        "responder": responder,
         "correct": (not response) if catch else response,
         "stimulus_parameter": study.stimulus_parameter or "",
         "stimulus_level": _num(level if level is not None
@@ -59,7 +63,7 @@ def trial_row(study: Study, participant: Participant, draw: TrialDraw, result, r
     row["p_yes"] = "" if p is None else p
     row["seed"] = draw.device_seed
     row["wall_time_utc"] = wall_time_utc
-    if list(row) != list(TRIAL_COLUMN_NAMES):  # the format is the contract
+    if list(row) != list(TRIAL_COLUMN_NAMES[:-1]):  # the format is the contract
         raise AssertionError(f"trial row columns {list(row)} differ from the data format")
     return row
 

@@ -24,16 +24,13 @@ columns). A session directory is never overwritten. Ctrl-C marks it aborted, kee
 
 from __future__ import annotations
 
-import platform
+import errno
+import hashlib
 import shutil
-import sys
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 from typing import TYPE_CHECKING
-
-import pandas as pd
 
 from psychoclick.device.backend import DeviceBackend, TrialResult
 from psychoclick.device.force import n_samples
@@ -42,37 +39,43 @@ from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
 from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
 from psychoclick.participant.model import Participant
 from psychoclick.physics.plate import save_plate
+from psychoclick.record import chain
+from psychoclick.record.chain import CHAIN_COLUMN
+from psychoclick.record.files import SMALL_FILE_BYTES, Confined
 from psychoclick.record.format import (
+    FORMAT_VERSION,
     PLATE_FILE,
     PROTOCOL_FILE,
     SESSION_FILE,
     TRACE_PARTS_DIR,
-    TRIALS_FILE,
 )
-from psychoclick.session.lifecycle import (
-    finalize,
-    open_live_recording,
-    recompute_traces,
+from psychoclick.record.trials import read_trials, typed
+from psychoclick.session.lifecycle import finalize, open_live_recording, recompute_traces
+from psychoclick.session.lock import SessionLock
+from psychoclick.session.meta import (
+    read_meta,
+    run_entry,
+    seed_problem,
     write_meta,
 )
-from psychoclick.session.lock import SessionLock
 from psychoclick.session.responders import Response, as_response
 from psychoclick.session.rows import success_table, summary_stats, trial_row
 from psychoclick.session.store import (
+    HEADER_LINE,
+    Record,
     TrialWriter,
     csv_value,
-    inside,
+    drop_torn_row,
     new_session_dir,
     parse_part_name,
     part_name,
     publish_session_dir,
-    read_done,
-    rows_count,
+    read_record,
     trace_table,
     utc_now,
-    write_part_atomic,
+    write_part,
 )
-from psychoclick.session.verify import read_meta, sha256_file, verify
+from psychoclick.session.verify import verify
 
 if TYPE_CHECKING:
     from psychoclick.viewer.recording import SessionRecorder
@@ -85,19 +88,12 @@ CHUNK = 16
 #: the longest presses a large population draws hold 1.7x the median batch's samples, so a
 #: longer session would peak higher only because it drew a longer batch (issue 15)
 BATCH_SAMPLES = 2**18
+#: kept free in every session directory: a full disk would otherwise leave no room to
+#: write the aborted status (session.json is a few kB); removed to make that room
+RESERVE_FILE = ".reserve"
+RESERVE_BYTES = 64 << 10
 
 Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], Response | bool | str]
-
-
-def _versions() -> dict[str, str]:
-    out = {"python": sys.version.split()[0]}
-    for pkg in ("psychoclick", "numpy", "scipy", "pandas", "numba", "rerun-sdk", "pydantic",
-                "statsmodels", "pyarrow"):
-        try:
-            out[pkg] = metadata.version(pkg)
-        except metadata.PackageNotFoundError:
-            out[pkg] = "not installed"
-    return out
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -111,21 +107,21 @@ class SessionSummary:
     n_practice: int | None = None
 
 
-def _record_protocol(source: ResolvedProtocol, seed: int, session_dir: Path) -> ResolvedProtocol:
+def _record_protocol(source: ResolvedProtocol, seed: int, root: Confined) -> ResolvedProtocol:
     """Write the resolved protocol (and a copy of its plate) into the session and load it
     back: the session runs what its record says, and the record must say what the source
     meant (same trial specs, design and population), or nothing runs."""
     plate_file = None
     if source.model.device.plate:
-        save_plate(source.plate, session_dir / PLATE_FILE)
+        save_plate(source.plate, root.where(PLATE_FILE))
         plate_file = PLATE_FILE
-    (session_dir / PROTOCOL_FILE).write_text(source.to_yaml(seed=seed, plate_file=plate_file))
-    record = load_protocol(session_dir / PROTOCOL_FILE)
+    root.write_atomic(PROTOCOL_FILE, source.to_yaml(seed=seed, plate_file=plate_file))
+    record = load_protocol(root.where(PROTOCOL_FILE))
     same = (dict(record.conditions) == dict(source.conditions) and record.design == source.design
             and record.population == source.population and record.plate == source.plate
             and record.finger == source.finger)
     if not same:
-        raise SessionError(f"{session_dir / PROTOCOL_FILE}: the resolved protocol does not "
+        raise SessionError(f"{root.where(PROTOCOL_FILE)}: the resolved protocol does not "
                            f"reproduce {source.path} (a psychoclick bug; please report it)")
     return record
 
@@ -145,6 +141,11 @@ def check_participants(ids: Sequence[str] | None, known: Sequence[str]) -> list[
     return ids
 
 
+def responder_of(responder: Responder | None) -> str:
+    """The record's name for who answers: the participant model, or a person."""
+    return "model" if responder is None else "human"
+
+
 def run_session(
     protocol_path: str | Path | ResolvedProtocol | None,
     *,
@@ -152,72 +153,140 @@ def run_session(
     seed: int | None = None,
     participant_ids: list[str] | None = None,
     responder: Responder | None = None,
-    responder_name: str = "model",
     resume: str | Path | None = None,
     rerun: bool = True,
     progress: bool | None = None,
     on_trial: Callable[[int, int], None] | None = None,
     device_url: str | None = None,
 ) -> SessionSummary:
-    """Run (or resume) a session. ``responder`` answers each press (None: the participant
-    model); it may return True/False, or "undo" to re-ask the previous trial, or raise
-    KeyboardInterrupt to stop (the session is then aborted, and resumable). ``protocol_path``
-    may be a protocol already loaded (the CLI validates it first and runs that object).
+    """Run (or resume) a session. ``responder`` answers each press for a person (None: the
+    participant model answers, and the record says so: session.json's and every row's
+    ``responder`` is ``model``, else ``human``); it may return True/False, or "undo" to
+    re-ask the previous trial, or raise KeyboardInterrupt to stop (the session is then
+    aborted, and resumable). ``protocol_path`` may be a protocol already loaded (the CLI
+    validates it first and runs that object).
 
     One writer at a time: the session directory is locked for as long as this runs
     (:class:`~psychoclick.session.lock.SessionLock`). A resume first checks that it resumes
-    what it thinks: the record's sha256, and the PROTOCOL, ``seed`` and participants if
-    given; it then repairs what can be repaired (a torn row, unmerged or missing traces, a
-    missing recording)."""
+    what it thinks: the record verifies (every kept row against the hash chain, the hashed
+    files, session.json against protocol.yaml), and the PROTOCOL, ``seed``, participants
+    and responder agree with it; its only repairs are the trials never recorded (a torn
+    last row, a trial not yet run) and the derived files (traces from their parts or from
+    the trials' seeds, the recording). A disk that fills, turns read-only or refuses a
+    write mid-run is one SessionError line, the session aborted with every recorded trial
+    kept."""
     opts = dict(responder=responder, rerun=rerun, progress=progress, on_trial=on_trial,
                 device_url=device_url)
     if resume is not None:
-        session_dir = Path(resume)
-        if not session_dir.is_dir():
-            raise SessionError(f"{session_dir}: not a session directory")
-        with SessionLock(session_dir):
-            resolved, meta = _check_resume(session_dir, protocol_path, seed, participant_ids)
-            return _run(session_dir, resolved, meta, **opts)
+        with Confined(resume) as root, SessionLock(root.path):
+            resolved, meta, record = _check_resume(root, protocol_path, seed, participant_ids,
+                                                   responder)
+            return _guarded(root, meta, lambda: _run(root, resolved, meta, record, **opts))
     if protocol_path is None:
         raise SessionError("give a protocol file (or --resume SESSION_DIR)")
     source = protocol_path if isinstance(protocol_path, ResolvedProtocol) else load_protocol(protocol_path)
     seed = source.model.seed if seed is None else int(seed)
-    if not 0 <= seed < 2**63:
-        raise SessionError(f"--seed must be in [0, 2^63) (got {seed})")
+    if (why := seed_problem(seed)) is not None:
+        raise SessionError(f"--seed {why}")
     ids = check_participants(participant_ids, source.participant_ids)
+    url = device_url or source.device_url
+    if url not in (None, "simulated"):
+        from psychoclick.device.backends import backend_name
+
+        backend_name(url)  # a URL run cannot use is refused before a directory exists
     staging, final = new_session_dir(Path(out), source.name)
-    with SessionLock(staging):
+    try:
+        with SessionLock(staging), Confined(staging) as root:
+            resolved = _record_protocol(source, seed, root)
+            started = utc_now()
+            first = run_entry("start", started)
+            meta = {"format_version": FORMAT_VERSION, "session": final.name,
+                    "protocol_name": resolved.name, "protocol_file": str(source.path),
+                    "source_sha256": source.sha256, "protocol_sha256": resolved.sha256,
+                    "seed": seed, "versions": first["versions"], "platform": first["platform"],
+                    "runs": [first], "started_utc": started, "ended_utc": None,
+                    "status": "running", "responder": responder_of(responder),
+                    "participant_ids": ids, "device": url or "simulated",
+                    "trials_chain": {"rows": 0, "head_sha256": chain.genesis(HEADER_LINE).hex()}}
+            write_meta(root, meta)
+            _reserve(root)
+    except OSError as exc:
+        shutil.rmtree(staging, ignore_errors=True)  # nothing was recorded yet
+        raise SessionError(f"{final.parent}: cannot create the session ({_fault(exc)}); "
+                           f"nothing was recorded") from None
+    except BaseException:
+        shutil.rmtree(staging, ignore_errors=True)
+        raise
+    session_dir = publish_session_dir(staging, final)
+    with Confined(session_dir) as root, SessionLock(session_dir):
+        return _guarded(root, meta, lambda: _run(root, resolved, meta, None, **opts))
+
+
+def _fault(exc: OSError) -> str:
+    """An I/O error as one clause: its reason and file."""
+    where = f": {exc.filename}" if exc.filename else ""
+    return f"{exc.strerror or exc}{where}"
+
+
+def _reserve(root: Confined) -> None:
+    if not root.is_file(RESERVE_FILE):
+        root.write_atomic(RESERVE_FILE, bytes(RESERVE_BYTES))
+
+
+def _guarded(root: Confined, meta: dict, run: Callable[[], SessionSummary]) -> SessionSummary:
+    """``run()``, with every I/O fault (a full disk, a read-only or vanished file system, a
+    refused permission, an I/O error) turned into one SessionError line, the session
+    marked aborted with every recorded trial kept (a row is recorded once its fsync
+    returned), and the command to resume it."""
+    try:
+        return run()
+    except OSError as exc:
+        state = ("session aborted with every recorded trial kept"
+                 if _abort_after_fault(root, meta) else
+                 "session.json could not be written either: the session reads as interrupted, "
+                 "with every recorded trial kept")
+        raise SessionError(f"{root.path}: {_fault(exc)}; {state}. When the disk is writable "
+                           f"again, resume with: psychoclick run --resume {root.path}") from None
+
+
+def _abort_after_fault(root: Confined, meta: dict) -> bool:
+    """Mark the session aborted after an I/O fault; on a full disk the reserve file makes
+    the room. False if even that cannot be written."""
+    meta["status"] = "aborted"
+    meta["ended_utc"] = utc_now()
+    for attempt in range(2):
         try:
-            resolved = _record_protocol(source, seed, staging)
-            meta = {"session": final.name, "protocol_name": resolved.name,
-                    "protocol_file": str(source.path), "source_sha256": source.sha256,
-                    "protocol_sha256": resolved.sha256, "seed": seed,
-                    "versions": _versions(), "platform": platform.platform(),
-                    "started_utc": utc_now(), "ended_utc": None, "status": "running",
-                    "responder": responder_name, "participant_ids": ids,
-                    "device": device_url or resolved.device_url or "simulated"}
-            write_meta(staging, meta)
-            session_dir = publish_session_dir(staging, final)
-        except BaseException:
-            shutil.rmtree(staging, ignore_errors=True)  # nothing was recorded yet
-            raise
-        return _run(session_dir, resolved, meta, **opts)
+            write_meta(root, meta)
+            return True
+        except OSError as exc:
+            if attempt or exc.errno not in (errno.ENOSPC, errno.EDQUOT):
+                return False
+            try:
+                root.unlink(RESERVE_FILE, missing_ok=True)
+            except OSError:
+                return False
+    return False
 
 
-def _check_resume(session_dir: Path, protocol_path, seed, participant_ids
-                  ) -> tuple[ResolvedProtocol, dict]:
-    """The record and session.json of a session to resume, once they prove to be what the
-    caller means to resume (one SessionError line otherwise)."""
-    meta = read_meta(session_dir)
-    record = session_dir / PROTOCOL_FILE
-    if not record.is_file():
-        raise SessionError(f"{session_dir}: no {PROTOCOL_FILE}; nothing to resume")
-    if sha256_file(record) != meta["protocol_sha256"]:
-        raise SessionError(f"{record}: changed since the session started (its sha256 differs from "
-                           f"{SESSION_FILE}); refusing to resume into a different protocol")
+def _check_resume(root: Confined, protocol_path, seed, participant_ids, responder
+                  ) -> tuple[ResolvedProtocol, dict, Record]:
+    """The record, session.json and trials of a session to resume, once they prove to be
+    what the caller means to resume and unchanged since they were written (one SessionError
+    line otherwise)."""
+    session_dir = root.path
+    meta = read_meta(root)
+    version = meta.get("format_version")
+    if version != FORMAT_VERSION:
+        raise SessionError(f"{session_dir}: written by an older psychoclick (data format "
+                           f"{version or '1 or 2'}; this one writes {FORMAT_VERSION}); it "
+                           f"cannot be resumed")
+    check = verify(session_dir, meta=meta)
+    if check.damage:
+        raise SessionError(f"{session_dir}: {check.damage[0]}; refusing to resume (psychoclick "
+                           f"never re-hashes a changed record: restore it from a backup)")
     if protocol_path is not None:
         given = Path(protocol_path)
-        sha = sha256_file(given) if given.is_file() else None
+        sha = hashlib.sha256(given.read_bytes()).hexdigest() if given.is_file() else None
         if sha not in (meta.get("source_sha256"), meta["protocol_sha256"]):
             raise SessionError(f"{given}: not the protocol this session was started with "
                                f"({meta.get('protocol_file', PROTOCOL_FILE)}); omit PROTOCOL to "
@@ -229,17 +298,34 @@ def _check_resume(session_dir: Path, protocol_path, seed, participant_ids
     if participant_ids and list(participant_ids) != stored:
         raise SessionError(f"--participants: this session runs {stored}; omit --participants "
                            f"to resume it")
-    if meta["status"] == "complete" and verify(session_dir).ok:
+    who = responder_of(responder)
+    if who != meta["responder"]:
+        answered = {"model": "the participant model", "human": "a person"}
+        raise SessionError(f"{session_dir}: its trials are answered by "
+                           f"{answered[meta['responder']]} ({SESSION_FILE}: responder "
+                           f"{meta['responder']}); its remaining trials cannot be answered by "
+                           f"{answered[who]}")
+    if meta["status"] == "complete" and check.ok:
         raise SessionError(f"{session_dir}: the session is already complete (and verifies)")
-    resolved = load_protocol(record)
-    meta.setdefault("resumed_utc", []).append(utc_now())
-    return resolved, meta
+    if root.kind(PROTOCOL_FILE) != "a regular file" or (
+            root.exists(PLATE_FILE) and root.kind(PLATE_FILE) != "a regular file"):
+        raise SessionError(f"{session_dir}: {PROTOCOL_FILE} and {PLATE_FILE} must be regular "
+                           f"files")
+    root.read_bytes(PROTOCOL_FILE, max_bytes=SMALL_FILE_BYTES)  # bounded, no FIFO
+    resolved = load_protocol(root.where(PROTOCOL_FILE))
+    started = utc_now()
+    meta.setdefault("resumed_utc", []).append(started)
+    meta.setdefault("runs", []).append(run_entry("resume", started))
+    if check.problems and any("torn" in p for p in check.problems):
+        drop_torn_row(root)
+    return resolved, meta, read_record(root)
 
 
-def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder, rerun,
-         progress, on_trial, device_url) -> SessionSummary:
+def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record | None, *,
+         responder, rerun, progress, on_trial, device_url) -> SessionSummary:
     from psychoclick.progress import progress_bar
 
+    session_dir = root.path
     study = resolved.study(seed=meta["seed"])
     ids = check_participants(meta.get("participant_ids"), study.participant_ids)
     meta["participant_ids"] = ids
@@ -250,28 +336,31 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
     device.reset(seed=meta["seed"])
     people = participants(study, ids)
     plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
-    meta["n_trials_planned"] = len(plan) if not study.adaptive else None
-    meta["status"] = "running"
-    write_meta(session_dir, meta)
-
-    columns, done = read_done(session_dir)
-    check = verify(session_dir, meta=meta)
-    if any("duplicate" in p or "header" in p for p in check.problems):
-        raise SessionError(f"{session_dir}: cannot resume: {'; '.join(check.problems)}")
-    _drop_unrecorded_parts(session_dir, done)
-    if check.missing_traces:
+    planned = len(plan) if not study.adaptive else None
+    if record is not None and meta.get("n_trials_planned", planned) != planned:
+        raise SessionError(f"{session_dir}: {SESSION_FILE} plans {meta['n_trials_planned']} "
+                           f"trials, its protocol {planned}; refusing to resume")
+    meta["n_trials_planned"] = planned
+    done = record.done if record is not None else set()
+    missing = verify(session_dir, meta=meta).missing_traces if record is not None else ()
+    _reserve(root)
+    _drop_unrecorded_parts(root, done)
+    if missing:
         if not getattr(device, "reproducible", False):
-            raise SessionError(f"{session_dir}: {len(check.missing_traces)} recorded trial(s) have "
+            raise SessionError(f"{session_dir}: {len(missing)} recorded trial(s) have "
                                f"no traces, and {meta['device']} cannot recompute them (a real "
-                               f"press): {list(check.missing_traces[:10])}")
-        recompute_traces(session_dir, check.missing_traces, _redo(study, device, people, session_dir))
+                               f"press): {list(missing[:10])}")
+        recompute_traces(root, missing, _redo(study, device, people, root, meta))
     todo = [(p, d) for p, d in plan if (p.id, d.planned.trial_index) not in done]
-    writer = TrialWriter(session_dir / TRIALS_FILE, columns)
+    writer = TrialWriter(root, record)
+    meta["status"] = "running"
+    meta["trials_chain"] = writer.chain_record()
+    write_meta(root, meta)
     # live recording only where no stored trial can be taken back or is stored already
-    live = rerun and responder is None and not done and not check.missing_traces
-    recorder = open_live_recording(session_dir, meta) if live else None
-    run = _Run(study=study, device=device, writer=writer, session_dir=session_dir,
-               recorder=recorder)
+    live = rerun and responder is None and not done and not missing
+    recorder = open_live_recording(root, meta) if live else None
+    run = _Run(study=study, device=device, writer=writer, root=root, session=meta["session"],
+               responder=responder_of(responder), recorder=recorder)
     table: dict = {}
     n_practice = None
     try:
@@ -288,18 +377,16 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
                 run.model(todo, advance, on_trial)
             else:
                 run.interactive(todo, responder, advance)
-        writer.close()
-        trials = finalize(session_dir, meta, rerun=rerun, recorder=recorder)
+        trials = typed(finalize(root, meta, writer, rerun=rerun, recorder=recorder))
         recorder = None  # finalize closed it
-        typed = _typed(trials)
-        table = summary_stats(success_table(typed))
-        n_practice = int(typed["is_practice"].astype(bool).sum())
+        table = summary_stats(success_table(trials))
+        n_practice = int(trials["is_practice"].sum())
     except KeyboardInterrupt:
-        _abort(session_dir, meta)
+        _abort(root, meta, writer)
     except DeviceError as exc:
         # the trial in flight is not recorded (its row is written after its traces, both
         # after the trial ended); every finished trial is kept, and --resume re-runs it
-        _abort(session_dir, meta)
+        _abort(root, meta, writer)
         raise DeviceError(f"{exc}; session aborted with every finished trial kept. Resume "
                           f"with: psychoclick run --resume {session_dir}") from None
     finally:
@@ -308,7 +395,7 @@ def _run(session_dir: Path, resolved: ResolvedProtocol, meta: dict, *, responder
         if recorder is not None:  # stopped early: the partial recording is not the session's
             recorder.rec.disconnect()
     return SessionSummary(path=session_dir, status=meta["status"],
-                          n_trials=len(plan) or rows_count(session_dir / TRIALS_FILE), table=table,
+                          n_trials=len(plan) or writer.rows, table=table,
                           n_practice=n_practice)
 
 
@@ -329,28 +416,29 @@ def batches(lengths: Sequence[int], *, max_trials: int, max_samples: int) -> lis
     return spans
 
 
-def _abort(session_dir: Path, meta: dict) -> None:
+def _abort(root: Confined, meta: dict, writer: TrialWriter) -> None:
     meta["status"] = "aborted"
     meta["ended_utc"] = utc_now()
-    write_meta(session_dir, meta)
+    meta["trials_chain"] = writer.chain_record()
+    write_meta(root, meta)
 
 
-def _drop_unrecorded_parts(session_dir: Path, done: set[tuple[str, int]]) -> None:
-    """Trace parts of a trial in flight when the session stopped (no row): not recorded."""
-    part_dir = session_dir / TRACE_PARTS_DIR
-    part_dir.mkdir(exist_ok=True)
-    for part in part_dir.iterdir():
-        if parse_part_name(part.name) not in done:
-            part.unlink()
+def _drop_unrecorded_parts(root: Confined, done: set[tuple[str, int]]) -> None:
+    """Trace parts of a trial in flight when the session stopped (no row): not recorded.
+    ``traces/`` must be a real directory: a link there is refused, never emptied."""
+    with root.subdir(TRACE_PARTS_DIR, create=True) as parts:
+        for name in parts.names():
+            if parse_part_name(name) not in done:
+                parts.unlink(name)
 
 
-def _redo(study, device, people, session_dir: Path):
+def _redo(study, device, people, root: Confined, meta: dict):
     """``redo(pid, trial_index)`` -> (result, row): the trial recomputed from its seed."""
     from psychoclick.device.trial_spec import apply_level
     from psychoclick.experiment.adaptive_trials import draw_trial
 
     by_id = {p.id: p for p in people}
-    rows = pd.read_csv(session_dir / TRIALS_FILE, keep_default_na=False, dtype=str)
+    rows = read_trials(root, as_text=True)
     recorded = {(r["participant"], int(r["trial_index"])): r for r in rows.to_dict("records")}
 
     def redo(pid: str, index: int):
@@ -367,16 +455,10 @@ def _redo(study, device, people, session_dir: Path):
         result = device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
         yes, p = answer(person, draw, result)
         extra = {"level": level, "procedure": row["procedure"]} if study.adaptive else {}
-        return result, trial_row(study, person, draw, result, yes, p, session_dir.name, **extra)
+        return result, trial_row(study, person, draw, result, yes, p, meta["session"],
+                                 responder=meta["responder"], **extra)
 
     return redo
-
-
-def _typed(trials: pd.DataFrame) -> pd.DataFrame:
-    t = trials.copy()
-    for c in ("is_practice", "correct", "is_catch"):
-        t[c] = t[c].astype(str).str.lower() == "true"
-    return t
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -386,20 +468,25 @@ class _Run:
     study: Study
     device: DeviceBackend
     writer: TrialWriter
-    session_dir: Path
+    root: Confined
+    #: session.json's name and responder, which every row states
+    session: str
+    responder: str
     recorder: SessionRecorder | None = None
 
-    def _part(self, pid: str, trial_index: int) -> Path:
-        return inside(self.session_dir, self.session_dir / TRACE_PARTS_DIR / part_name(pid, trial_index))
+    def _remove_part(self, pid: str, trial_index: int) -> None:
+        with self.root.subdir(TRACE_PARTS_DIR) as parts:
+            parts.unlink(part_name(pid, trial_index), missing_ok=True)
 
     def record(self, person, draw, result, yes, p, **extra) -> None:
         """Traces first, then the row: a row in trials.csv always has its traces; then
         the recording's rows, from what was stored (the row as trials.csv holds it)."""
         traces = trace_table(result, person.id, draw.planned.trial_index)
-        write_part_atomic(traces, self._part(person.id, draw.planned.trial_index))
-        row = trial_row(self.study, person, draw, result, yes, p, self.session_dir.name,
-                        wall_time_utc=utc_now(), **extra)
-        self.writer.write(row)
+        with self.root.subdir(TRACE_PARTS_DIR, create=True) as parts:
+            write_part(parts, traces, person.id, draw.planned.trial_index)
+        row = trial_row(self.study, person, draw, result, yes, p, self.session,
+                        responder=self.responder, wall_time_utc=utc_now(), **extra)
+        row[CHAIN_COLUMN] = self.writer.write(row)
         if self.recorder is not None:
             from psychoclick.viewer.recording import trace_columns
 
@@ -444,7 +531,7 @@ class _Run:
                     continue
                 self.writer.drop_last()
                 last_person, last_draw = history.pop()
-                self._part(last_person.id, last_draw.planned.trial_index).unlink(missing_ok=True)
+                self._remove_part(last_person.id, last_draw.planned.trial_index)
                 i -= 1
                 advance(-1)
                 continue
@@ -456,10 +543,9 @@ class _Run:
             i += 1
 
     def _done_rows(self, pid: str) -> list[dict]:
-        path = self.session_dir / TRIALS_FILE
-        if not path.exists() or rows_count(path) == 0:
+        if self.writer.rows == 0:
             return []
-        df = pd.read_csv(path, keep_default_na=False, dtype=str)
+        df = read_trials(self.root, as_text=True)
         return df[df["participant"] == pid].to_dict("records")
 
     def adaptive(self, people, responder, advance, on_trial) -> None:
@@ -488,7 +574,7 @@ class _Run:
                         if done:
                             self.writer.drop_last()
                             last = done.pop()
-                            self._part(person.id, int(last["trial_index"])).unlink(missing_ok=True)
+                            self._remove_part(person.id, int(last["trial_index"]))
                         gen = adaptive_trials(study.adaptive, study, person, done)
                         trial, _ = next(gen)
                         continue

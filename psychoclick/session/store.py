@@ -1,8 +1,12 @@
 """The session store: how a session directory is written, crash-safe (docs/data-format.md).
 
+* every file is opened inside the session directory, never through a link, and must be a
+  regular file (:class:`~psychoclick.record.files.Confined`);
 * every state change of ``session.json`` is atomic (temp file, fsync, rename);
-* ``trials.csv`` rows are appended, flushed and fsync'ed one by one, so a kill loses at
-  most the row being written (a torn last line, dropped on resume);
+* ``trials.csv`` rows are appended, each sealed by the record's hash chain
+  (:mod:`psychoclick.record.chain`) and fsync'ed in one write, so a kill loses at most the
+  row being written (a torn last line, never recorded: dropped on resume), and no row is
+  ever re-hashed once written;
 * a trial's traces go to their own Arrow file in ``traces/`` (temp name, then rename)
   *before* its row, so a row always has its traces; they are merged into
   ``traces.parquet`` (zstd, byte-stream-split floats, row groups of whole trials) when the
@@ -15,18 +19,19 @@ from __future__ import annotations
 
 import csv
 import datetime as dt
-import functools
 import io
 import os
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass
 from pathlib import Path
-from typing import NamedTuple
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
+from psychoclick.record import chain
+from psychoclick.record.files import TRIALS_FILE_BYTES, Confined
 from psychoclick.record.format import (
     SETPOINT_COLUMNS,
     TRACE_AFTER_S,
@@ -34,10 +39,12 @@ from psychoclick.record.format import (
     TRACE_FLOATS,
     TRACE_PARTS_DIR,
     TRACES_FILE,
+    TRIAL_COLUMN_NAMES,
     TRIALS_FILE,
     VELOCITY_COLUMNS,
     VOLTAGE_COLUMNS,
 )
+from psychoclick.record.traces import trial_runs
 
 #: traces.parquet's row groups hold whole consecutive trials, closed once they reach this many
 #: rows (about 3 of the paper's trials). Not one per trial: a ParquetWriter keeps every row
@@ -52,49 +59,6 @@ def utc_now() -> str:
     return dt.datetime.now(dt.UTC).strftime("%Y-%m-%dT%H:%M:%S.%fZ")
 
 
-def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` so that a reader sees the old or the new file, never a
-    part of either (a kill at any instant included)."""
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w") as fh:
-        fh.write(text)
-        fh.flush()
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-
-
-class TrialWriter:
-    """Appends rows to trials.csv, each flushed and fsync'ed (crash safety)."""
-
-    def __init__(self, path: Path, columns: list[str] | None):
-        self.path = path
-        self.columns = columns
-        self._fh = open(path, "a", newline="")  # noqa: SIM115 - closed in close()
-
-    def write(self, row: dict) -> None:
-        if self.columns is None:
-            self.columns = list(row)
-            self._emit(self.columns)
-        self._emit([csv_value(row.get(c, "")) for c in self.columns])
-
-    def _emit(self, values: list) -> None:
-        buf = io.StringIO()
-        csv.writer(buf, lineterminator="\n").writerow(values)
-        self._fh.write(buf.getvalue())
-        self._fh.flush()
-        os.fsync(self._fh.fileno())
-
-    def drop_last(self) -> None:
-        """Remove the last row (undo), rewriting the file atomically."""
-        self._fh.close()
-        lines = self.path.read_text().splitlines(keepends=True)
-        write_atomic(self.path, "".join(lines[:-1]))
-        self._fh = open(self.path, "a", newline="")  # noqa: SIM115
-
-    def close(self) -> None:
-        self._fh.close()
-
-
 def csv_value(v):
     """How trials.csv writes a value (booleans True/False, floats by repr)."""
     if isinstance(v, bool | np.bool_):
@@ -102,6 +66,125 @@ def csv_value(v):
     if isinstance(v, float | np.floating):
         return repr(float(v))
     return v
+
+def csv_line(values: list) -> bytes:
+    """One CSV line (no newline) of the values as trials.csv writes them. A cell holding a
+    line break would split the row for the hash chain's line reader: a bug, refused."""
+    cells = [csv_value(v) for v in values]
+    for c in cells:
+        if isinstance(c, str) and ("\n" in c or "\r" in c):
+            raise SessionError(f"{TRIALS_FILE}: a cell holds a line break ({c[:40]!r})")
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="").writerow(cells)
+    return buf.getvalue().encode("utf-8")
+
+
+HEADER_LINE = csv_line(list(TRIAL_COLUMN_NAMES)) + b"\n"
+
+
+@dataclass(frozen=True, kw_only=True)
+class Record:
+    """trials.csv as found: its chain check, and the (participant, trial_index) of the rows
+    that verify, in order."""
+
+    check: chain.ChainCheck
+    keys: tuple[tuple[str, int], ...]
+    rows: tuple[dict[str, str], ...]
+
+    @property
+    def done(self) -> set[tuple[str, int]]:
+        return set(self.keys)
+
+
+def parse_rows(data: bytes, n_rows: int) -> tuple[list[str] | None, list[dict[str, str]]]:
+    """(header, the first ``n_rows`` rows as column -> text) of trials.csv's bytes."""
+    reader = csv.reader(io.StringIO(data.decode("utf-8", errors="replace")))
+    header = next(reader, None)
+    if header is None:
+        return None, []
+    rows = []
+    for r in reader:
+        if len(rows) >= n_rows:
+            break
+        rows.append(dict(zip(header, r, strict=False)))
+    return header, rows
+
+
+def read_record(root: Confined) -> Record:
+    """trials.csv of a session, its chain checked (no repair; :func:`drop_torn_row` drops a
+    torn last line)."""
+    if not root.exists(TRIALS_FILE):
+        return Record(check=chain.check(b""), keys=(), rows=())
+    data = root.read_bytes(TRIALS_FILE, max_bytes=TRIALS_FILE_BYTES)
+    check = chain.check(data)
+    _, rows = parse_rows(data, check.rows)
+    keys = []
+    for r in rows:
+        try:
+            keys.append((r["participant"], int(r["trial_index"])))
+        except (KeyError, ValueError):
+            keys.append((r.get("participant", ""), -1))
+    return Record(check=check, keys=tuple(keys), rows=tuple(rows))
+
+
+def drop_torn_row(root: Confined) -> None:
+    """A last line without its newline was cut while written: it was never recorded (its
+    hash never reached the disk whole), and is dropped."""
+    data = root.read_bytes(TRIALS_FILE, max_bytes=TRIALS_FILE_BYTES)
+    if data and not data.endswith(b"\n"):
+        root.write_atomic(TRIALS_FILE, data[: data.rfind(b"\n") + 1])
+
+
+class TrialWriter:
+    """Appends rows to trials.csv, each sealed by the hash chain and fsync'ed with it.
+
+    ``record``: the verified rows already there (None or empty: a new file, its header
+    written first). The columns are the data format's, in order."""
+
+    def __init__(self, root: Confined, record: Record | None = None):
+        self.root = root
+        heads = list(record.check.heads) if record is not None else []
+        self._fh = root.open_append(TRIALS_FILE)
+        if not heads:
+            self._emit(HEADER_LINE)
+            heads = [chain.genesis(HEADER_LINE)]
+        self._heads = heads
+
+    @property
+    def rows(self) -> int:
+        return len(self._heads) - 1
+
+    def chain_record(self) -> dict:
+        """What session.json keeps of the chain now (:func:`psychoclick.record.chain.record`)."""
+        return {"rows": self.rows, "head_sha256": self._heads[-1].hex()}
+
+    def write(self, row: dict) -> str:
+        """Append ``row`` (every column but ``row_sha256``); returns its ``row_sha256``."""
+        values = [row.get(c, "") for c in TRIAL_COLUMN_NAMES[:-1]]
+        line, digest = chain.sealed_line(self._heads[-1], csv_line(values) + b",")
+        self._emit(line)
+        self._heads.append(digest)
+        return digest.hex()
+
+    def _emit(self, line: bytes) -> None:
+        view = memoryview(line)
+        while view:
+            view = view[self._fh.write(view):]
+        os.fsync(self._fh.fileno())
+
+    def drop_last(self) -> None:
+        """Remove the row this writer wrote last (an undo), rewriting the file atomically."""
+        if len(self._heads) < 2:
+            raise SessionError(f"{TRIALS_FILE}: no row of this run to take back")
+        self._fh.close()
+        data = self.root.read_bytes(TRIALS_FILE, max_bytes=TRIALS_FILE_BYTES)
+        cut = data[:-1].rfind(b"\n") + 1
+        self.root.write_atomic(TRIALS_FILE, data[:cut])
+        self._heads.pop()
+        self._fh = self.root.open_append(TRIALS_FILE)
+
+    def close(self) -> None:
+        self._fh.close()
 
 
 def trace_table(result, participant: str, trial_index: int) -> pa.Table:
@@ -132,19 +215,23 @@ def trace_table(result, participant: str, trial_index: int) -> pa.Table:
     return pa.Table.from_arrays(arrays, names=names)
 
 
-def write_part_atomic(table: pa.Table, path: Path) -> None:
-    """Per-trial parts are Arrow IPC files, uncompressed: quick to write while the session
-    runs; :func:`merge_traces` compresses them once at the end."""
+def write_part(parts: Confined, table: pa.Table, pid: str, trial_index: int) -> None:
+    """A trial's traces as its part file in ``traces/``: an Arrow IPC file, uncompressed
+    (quick to write while the session runs; :func:`merge_traces` compresses them once at
+    the end), written to a temporary name and renamed."""
     import pyarrow.feather as feather
 
-    tmp = path.with_name(path.name + ".tmp")
-    feather.write_feather(table, tmp, compression="uncompressed")
-    os.replace(tmp, path)
+    name = part_name(pid, trial_index)
+    with parts.open_new(f"{name}.tmp") as fh:
+        feather.write_feather(table, fh, compression="uncompressed")
+        fh.flush()
+        os.fsync(fh.fileno())
+    parts.replace(f"{name}.tmp", name)
 
 
 def part_name(pid: str, trial_index: int) -> str:
     """The file name of a trial's trace part. ``pid`` follows the identifier rule (no path
-    separator, no dot), which :func:`inside` enforces again where the file is written."""
+    separator, no dot), and :class:`Confined` takes one path component only."""
     return f"{pid}_{int(trial_index):05d}.arrow"
 
 
@@ -158,59 +245,72 @@ def parse_part_name(name: str) -> tuple[str, int] | None:
     return pid, int(idx)
 
 
-def inside(directory: Path, path: Path) -> Path:
-    """``path`` resolved, if it lies inside ``directory``; a SessionError otherwise (a
-    participant id that is a path must never make the session write elsewhere)."""
-    resolved = Path(path).resolve()
-    if not resolved.is_relative_to(Path(directory).resolve()):
-        raise SessionError(f"{path}: refusing to write outside the session directory {directory}")
-    return resolved
+def part_keys(root: Confined) -> set[tuple[str, int]]:
+    """(participant, trial_index) of the trace parts in ``traces/`` (none if absent)."""
+    if not root.exists(TRACE_PARTS_DIR):
+        return set()
+    with root.subdir(TRACE_PARTS_DIR) as parts:
+        return {k for k in map(parse_part_name, parts.names()) if k is not None}
 
 
-def merge_traces(session_dir: Path) -> Path | None:
+def merge_traces(root: Confined) -> bool:
     """traces/*.arrow (and a traces.parquet a killed merge or a repair left) ->
     traces.parquet (zstd, byte-stream-split floats: ~2x smaller), ordered by participant
     and trial, in row groups of whole trials (:func:`whole_trial_groups`). It streams: one
     row group in memory at a time, whatever the session's length. Written to a temporary
     name and renamed, then the parts removed: a kill at any instant leaves either the parts
-    or the merged file holding every trace, and running it again finishes the job."""
+    or the merged file holding every trace, and running it again finishes the job. Returns
+    whether traces.parquet exists."""
     import heapq
 
     import pyarrow.feather as feather
 
-    part_dir = session_dir / TRACE_PARTS_DIR
-    parts = {parse_part_name(p.name): p for p in sorted(part_dir.glob("*.arrow"))} \
-        if part_dir.is_dir() else {}
-    parts.pop(None, None)
-    out = session_dir / TRACES_FILE
-    if parts:
-        def from_parts():
-            for key in sorted(parts):
-                table = feather.read_table(parts[key])
-                yield key, table.set_column(0, "participant", table["participant"].cast(pa.string()))
+    has_parts = root.exists(TRACE_PARTS_DIR)
+    if has_parts:
+        with root.subdir(TRACE_PARTS_DIR) as parts:
+            names = {parse_part_name(n): n for n in parts.names()}
+            names.pop(None, None)
+            if names:
+                _merge(root, parts, names, feather, heapq)
+            for n in parts.names():
+                parts.unlink(n)
+        root.rmdir(TRACE_PARTS_DIR)
+    return root.is_file(TRACES_FILE)
 
-        sources = [from_parts()]
-        if out.exists():
-            sources.append(_merged_trials(out, skip=set(parts)))
-        tmp = out.with_name(out.name + ".tmp")
-        writer = None
-        try:
+
+def _merge(root: Confined, parts: Confined, names: dict, feather, heapq) -> None:
+    def from_parts():
+        for key in sorted(names):
+            with parts.open_read(names[key], max_bytes=None) as fh:
+                table = feather.read_table(fh)
+            yield key, table.set_column(0, "participant", table["participant"].cast(pa.string()))
+
+    sources = [from_parts()]
+    merged = root.open_read(TRACES_FILE, max_bytes=None) if root.exists(TRACES_FILE) else None
+    if merged is not None:
+        sources.append(_merged_trials(merged, skip=set(names)))
+    tmp = f"{TRACES_FILE}.tmp"
+    writer = None
+    try:
+        with root.open_new(tmp) as out:
             trials = (table for _, table in heapq.merge(*sources, key=lambda kv: kv[0]))
             for table in whole_trial_groups(trials, ROW_GROUP_ROWS):
                 if writer is None:
-                    writer = pq.ParquetWriter(tmp, table.schema, compression="zstd",
+                    writer = pq.ParquetWriter(out, table.schema, compression="zstd",
                                               use_dictionary=["participant"],
                                               use_byte_stream_split=["t_s", *TRACE_FLOATS])
                 writer.write_table(table, row_group_size=max(table.num_rows, 1))
-        finally:
             if writer is not None:
                 writer.close()
-        os.replace(tmp, out)
-    if part_dir.is_dir():
-        for p in part_dir.iterdir():
-            p.unlink()
-        part_dir.rmdir()
-    return out if out.exists() else None
+                writer = None
+            out.flush()
+            os.fsync(out.fileno())
+    finally:
+        if writer is not None:
+            writer.close()
+        if merged is not None:
+            merged.close()
+    root.replace(tmp, TRACES_FILE)
 
 
 def whole_trial_groups(trials: Iterable[pa.Table], rows: int) -> Iterator[pa.Table]:
@@ -230,9 +330,9 @@ def whole_trial_groups(trials: Iterable[pa.Table], rows: int) -> Iterator[pa.Tab
         yield pa.concat_tables(pending)
 
 
-def _merged_trials(path: Path, skip: set):
+def _merged_trials(source, skip: set):
     """(key, table) of each trial of a merged traces file, in its order, but ``skip``."""
-    pf = pq.ParquetFile(path)
+    pf = pq.ParquetFile(source)
     for g in range(pf.num_row_groups):
         table = pf.read_row_group(g)
         for key, start, stop in trial_runs(table):
@@ -243,19 +343,28 @@ def _merged_trials(path: Path, skip: set):
 def new_session_dir(out: Path, name: str) -> tuple[Path, Path]:
     """(a hidden staging directory to write the session's first files into, the session's
     final path). :func:`publish_session_dir` renames the one to the other, so that a
-    session directory never exists without its protocol.yaml and session.json."""
+    session directory never exists without its protocol.yaml and session.json. A directory
+    that cannot be written (read-only, no permission, full) is one SessionError line, with
+    nothing created."""
     stamp = dt.datetime.now(dt.UTC).strftime("%Y%m%dT%H%M%SZ")
-    out.mkdir(parents=True, exist_ok=True)
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise SessionError(f"{out}: cannot create the sessions directory ({exc.strerror})"
+                           ) from None
     for k in range(1000):
         final = out / (f"{name}-{stamp}" if k == 0 else f"{name}-{stamp}-{k}")
         staging = out / f".{final.name}.creating"
-        if final.exists():
+        if final.exists() or final.is_symlink():
             continue
         try:
             staging.mkdir()
             return staging, final
         except FileExistsError:
             continue
+        except OSError as exc:
+            raise SessionError(f"{out}: cannot create a session directory there "
+                               f"({exc.strerror})") from None
     raise SessionError(f"{out}: cannot create a new session directory for {name!r}")
 
 
@@ -267,112 +376,3 @@ def publish_session_dir(staging: Path, final: Path) -> Path:
         raise SessionError(f"{final}: exists already; a session directory is never overwritten") from None
     os.replace(staging, final)
     return final
-
-
-def read_done(session_dir: Path) -> tuple[list[str] | None, set[tuple[str, int]]]:
-    """Columns and completed (participant, trial_index) of trials.csv, dropping a torn line."""
-    path = session_dir / TRIALS_FILE
-    if not path.exists():
-        return None, set()
-    text = path.read_text()
-    if text and not text.endswith("\n"):
-        # the process died while writing the last row: it was not recorded
-        text = text[: text.rfind("\n") + 1]
-        write_atomic(path, text)
-    rows = list(csv.reader(io.StringIO(text)))
-    if not rows:
-        return None, set()
-    header = rows[0]
-    ip, it = header.index("participant"), header.index("trial_index")
-    return header, {(r[ip], int(r[it])) for r in rows[1:] if len(r) == len(header)}
-
-
-def rows_count(path: Path) -> int:
-    return max(len(path.read_text().splitlines()) - 1, 0) if path.exists() else 0
-
-
-
-
-class TracePiece(NamedTuple):
-    """Where (part of) one trial's samples lie in a traces.parquet: ``length`` rows from
-    ``start`` of row group ``row_group``, and their first and last ``t_s``."""
-
-    row_group: int
-    start: int
-    length: int
-    t_first_s: float
-    t_last_s: float
-
-
-def trace_index(path: Path) -> dict[tuple[str, int], list[TracePiece]]:
-    """(participant, trial_index) -> its pieces in a traces.parquet, in file order.
-
-    :func:`merge_traces` writes row groups of several whole trials: each is read, its key
-    and time columns only (a few percent of the file), one row group at a time, and its
-    trials are the runs of equal keys. A row group whose footer statistics pin one trial
-    (min = max of both key columns: the one-group-per-trial files psychoclick wrote before)
-    is indexed from the footer alone."""
-    names = pq.read_schema(path).names
-    for needed in ("participant", "trial_index", "t_s"):
-        if needed not in names:
-            raise SessionError(f"{path}: no '{needed}' column (docs/data-format.md)")
-    pf = pq.ParquetFile(path, read_dictionary=["participant"])  # its runs from the codes
-    cols = [names.index(c) for c in ("participant", "trial_index", "t_s")]
-    index: dict[tuple[str, int], list[TracePiece]] = {}
-    for g in range(pf.num_row_groups):
-        meta = pf.metadata.row_group(g)
-        if meta.num_rows == 0:
-            continue
-        stats = [meta.column(c).statistics for c in cols]
-        if all(s is not None and s.has_min_max for s in stats) and \
-                stats[0].min == stats[0].max and stats[1].min == stats[1].max:
-            pid = stats[0].min
-            key = (pid.decode() if isinstance(pid, bytes) else str(pid), int(stats[1].min))
-            index.setdefault(key, []).append(
-                TracePiece(g, 0, meta.num_rows, float(stats[2].min), float(stats[2].max)))
-            continue
-        table = pf.read_row_group(g, columns=["participant", "trial_index", "t_s"])
-        t = table["t_s"].to_numpy()
-        for key, start, stop in trial_runs(table):
-            index.setdefault(key, []).append(TracePiece(
-                g, start, stop - start, float(t[start:stop].min()), float(t[start:stop].max())))
-    return index
-
-
-def trial_runs(table: pa.Table) -> list[tuple[tuple[str, int], int, int]]:
-    """((participant, trial_index), start, stop) of each run of rows of one trial in a
-    traces table, in order; computed on arrays (a row group holds ~10^5 rows)."""
-    import pyarrow.compute as pc
-
-    if table.num_rows == 0:
-        return []
-    pids = table["participant"].combine_chunks()
-    # codes as read (ParquetFile(read_dictionary=...)), else encoded here
-    codes = pids if pa.types.is_dictionary(pids.type) else pc.dictionary_encode(pids)
-    who = codes.indices.to_numpy(zero_copy_only=False)
-    # an Array's to_numpy, not the ChunkedArray's: that one took 30 ms per 32k int32 values
-    idx = table["trial_index"].combine_chunks().to_numpy(zero_copy_only=False)
-    cut = np.flatnonzero((who[1:] != who[:-1]) | (idx[1:] != idx[:-1])) + 1
-    starts = [0, *cut.tolist()]
-    stops = [*cut.tolist(), table.num_rows]
-    names = codes.dictionary.to_pylist()
-    return [((str(names[who[a]]), int(idx[a])), a, b) for a, b in zip(starts, stops, strict=True)]
-
-
-def row_group_reader(pf: pq.ParquetFile, columns: list[str] | None = None
-                     ) -> Callable[[int], pa.Table]:
-    """``read(g)``: row group ``g`` of an open traces.parquet (``columns`` of it), keeping the
-    last one read: a group holds several trials, and readers go through them in file order,
-    so each group is decoded once (and one group is in memory at a time)."""
-    @functools.lru_cache(maxsize=1)
-    def read(g: int) -> pa.Table:
-        return pf.read_row_group(g, columns=columns)
-
-    return read
-
-
-def read_trace(read: Callable[[int], pa.Table], pieces: list[TracePiece]) -> pa.Table:
-    """One trial's rows of a traces.parquet, from its :func:`trace_index` pieces, with
-    ``read`` = :func:`row_group_reader` of the open file."""
-    tables = [read(p.row_group).slice(p.start, p.length) for p in pieces]
-    return tables[0] if len(tables) == 1 else pa.concat_tables(tables)

@@ -21,7 +21,7 @@ def simulate_study(study: Study, device: SimulatedDevice, *, session: str = "") 
     rows = []
     for (person, d), r in zip(draws, results, strict=True):
         yes, p = answer(person, d, r)
-        rows.append(trial_row(study, person, d, r, yes, p, session))
+        rows.append(trial_row(study, person, d, r, yes, p, session, responder="model"))
     return pd.DataFrame(rows)
 
 

@@ -13,6 +13,7 @@ import pytest
 from device.emulation import EmulatorProcess
 
 from psychoclick.errors import DeviceError
+from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
 from psychoclick.session.verify import verify
 
@@ -42,7 +43,7 @@ def reference(protocol, tmp_path_factory):
 
 def _rows(session):
     df = pd.read_csv(session / "trials.csv", keep_default_na=False)
-    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+    return df[seed_columns(df.columns)]
 
 
 def _same(session, reference):

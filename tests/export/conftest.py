@@ -47,8 +47,7 @@ def human_session_dir(tmp_path_factory) -> Path:
     protocol = tmp / "exp_small.yaml"
     protocol.write_text(SMALL)
     return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False,
-                       participant_ids=["P01"], responder=scripted_person,
-                       responder_name="human").path
+                       participant_ids=["P01"], responder=scripted_person).path
 
 
 @pytest.fixture(scope="session")

@@ -7,6 +7,7 @@ import pytest
 from support import interrupt_after
 
 from psychoclick.experiment.protocol import validate_file
+from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -42,7 +43,7 @@ def protocol(tmp_path):
 
 def _trials(p: Path) -> pd.DataFrame:
     df = pd.read_csv(p / "trials.csv", keep_default_na=False)
-    return df.drop(columns=["wall_time_utc", "session"])
+    return df[seed_columns(df.columns)]
 
 
 def test_shipped_adaptive_protocol_is_valid():

@@ -282,13 +282,13 @@ def test_an_interrupted_session_keeps_the_answers_and_the_resume_adds_to_them(tm
     f = tmp_path / "tiny.yaml"
     f.write_text(TINY)
     s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
-                    responder=Scripted("YnuN", stop_after=4), responder_name="human")
+                    responder=Scripted("YnuN", stop_after=4))
     assert s.status == "aborted"
     first = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
     # n at trial 1 was taken back (u) and answered N: rt_s is that of the new answer
     assert list(first.response_key) == ["Y", "N"] and list(first.rt_s) == ["0.625", "1.0"]
     done = run_session(None, resume=s.path, rerun=False, progress=False,
-                       responder=Scripted("nyY"), responder_name="human")
+                       responder=Scripted("nyY"))
     assert done.status == "complete"
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
     assert rows.iloc[:2].drop(columns="wall_time_utc").equals(first.drop(columns="wall_time_utc"))
@@ -315,7 +315,7 @@ def test_an_adaptive_session_records_the_keys_and_follows_them(tmp_path):
     f = tmp_path / "a.yaml"
     f.write_text(ADAPTIVE)
     s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
-                    responder=Scripted("yyun" + "n" * 10), responder_name="human")
+                    responder=Scripted("yyun" + "n" * 10))
     assert s.status == "complete"
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
     assert list(rows.response_key) == ["y", "n", "n", "n"]

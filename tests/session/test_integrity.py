@@ -12,10 +12,12 @@ import pytest
 from support import interrupt_after
 
 from psychoclick.errors import SessionError
-from psychoclick.session import lifecycle
+from psychoclick.record.files import Confined
+from psychoclick.record.format import seed_columns
+from psychoclick.session import lifecycle, runner
 from psychoclick.session.lock import SessionLock, SessionLockedError
 from psychoclick.session.runner import run_session
-from psychoclick.session.store import inside, parse_part_name, part_name
+from psychoclick.session.store import parse_part_name, part_name
 from psychoclick.session.verify import verify
 
 SMALL = """name: small
@@ -43,7 +45,7 @@ def _cli(*args, timeout=120):
 
 def _trials(session: Path) -> pd.DataFrame:
     df = pd.read_csv(session / "trials.csv", keep_default_na=False)
-    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+    return df[seed_columns(df.columns)]
 
 
 def _aborted(protocol, out, after=8):
@@ -205,10 +207,31 @@ def test_a_missing_trace_whose_row_was_altered_is_not_invented(protocol, tmp_pat
     rows.loc[4, "peak_force_n"] = "9.99"
     rows.to_csv(session / "trials.csv", index=False)
     (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).unlink()
-    # the record and session.json are intact: only the row lies
-    with pytest.raises(SessionError, match="cannot be recomputed"):
+    # protocol.yaml and session.json are intact: only the row lies, and its hash says so
+    with pytest.raises(SessionError, match="line 6 .*does not match the record's hash chain"):
         run_session(None, resume=session, rerun=False, progress=False)
     assert not (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).exists()
+
+
+def test_a_recomputed_trace_that_differs_from_its_row_is_not_kept(protocol, tmp_path,
+                                                                  monkeypatch):
+    """A trial recomputed from its seed must reproduce its (chained) row, else its trace is
+    not invented: the repair stops and names the trial."""
+    session = _aborted(protocol, tmp_path / "s", after=10)
+    rows = pd.read_csv(session / "trials.csv", keep_default_na=False, dtype=str)
+    victim = rows.iloc[4]
+    part = session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))
+    part.unlink()
+    real = runner._redo
+
+    def drifted(*a, **k):
+        redo = real(*a, **k)
+        return lambda pid, index: (lambda r: (r[0], {**r[1], "peak_force_n": 9.99}))(redo(pid, index))
+
+    monkeypatch.setattr(runner, "_redo", drifted)
+    with pytest.raises(SessionError, match="cannot be recomputed"):
+        run_session(None, resume=session, rerun=False, progress=False)
+    assert not part.exists()
 
 
 def test_resume_refuses_a_swapped_protocol_another_protocol_or_seed(protocol, tmp_path):
@@ -226,7 +249,7 @@ def test_resume_refuses_a_swapped_protocol_another_protocol_or_seed(protocol, tm
     record.write_text(record.read_text().replace("repetitions: 2", "repetitions: 3"))
     before = (session2 / "trials.csv").read_bytes()
     r = _cli("run", "--resume", session2, "--no-rerun")
-    assert r.returncode == 1 and "changed since the session started" in r.stderr
+    assert r.returncode == 1 and "changed after the session started" in r.stderr
     assert (session2 / "trials.csv").read_bytes() == before
     assert len(r.stderr.strip().splitlines()) == 1
 
@@ -266,10 +289,11 @@ def test_a_failed_start_leaves_no_session_directory(protocol, tmp_path, monkeypa
 def test_trace_parts_stay_inside_the_session(tmp_path):
     assert parse_part_name(part_name("P_01", 7)) == ("P_01", 7)
     assert parse_part_name("junk.arrow") is None
-    with pytest.raises(SessionError, match="outside the session"):
-        inside(tmp_path, tmp_path / "traces" / part_name("../../ESCAPED", 0))
-    with pytest.raises(SessionError, match="outside the session"):
-        inside(tmp_path, tmp_path / "traces" / part_name("/abs/P01", 0))
+    with Confined(tmp_path) as root:  # a name is one component: no way out of the directory
+        for hostile in ("../../ESCAPED", "/abs/P01"):
+            with pytest.raises(SessionError, match="not a file name inside the session"):
+                root.write_atomic(part_name(hostile, 0), b"x")
+    assert list(tmp_path.iterdir()) == []
 
 
 def test_an_interactive_session_is_recorded_from_its_files(protocol, tmp_path):
@@ -285,8 +309,8 @@ def test_an_interactive_session_is_recorded_from_its_files(protocol, tmp_path):
             return "undo"
         return draw.planned.trial_index % 2 == 0
 
-    s = run_session(protocol, out=tmp_path / "s", responder=responder, responder_name="test",
-                    rerun=True, progress=False)
+    s = run_session(protocol, out=tmp_path / "s", responder=responder, rerun=True,
+                    progress=False)
     assert s.status == "complete" and undone and verify(s.path).ok
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False)
     recorded = []

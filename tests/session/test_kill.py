@@ -15,6 +15,7 @@ import pandas as pd
 import pytest
 from support import FUZZ
 
+from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
 from psychoclick.session.verify import verify
 
@@ -44,7 +45,7 @@ def _rows(session: Path) -> pd.DataFrame:
     from io import StringIO
 
     df = pd.read_csv(StringIO(text), keep_default_na=False)
-    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+    return df[seed_columns(df.columns)]
 
 
 def _kill_after(cmd, seconds: float) -> str:

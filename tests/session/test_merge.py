@@ -7,9 +7,11 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.parquet as pq
 
-from psychoclick.session import store
+from psychoclick.record.files import Confined
 from psychoclick.record.format import TRACE_PARTS_DIR, TRACES_FILE
-from psychoclick.session.store import merge_traces, part_name, trial_runs, whole_trial_groups
+from psychoclick.record.traces import trial_runs
+from psychoclick.session import store
+from psychoclick.session.store import merge_traces, whole_trial_groups
 
 
 def _part(pid: str, index: int, n: int) -> pa.Table:
@@ -34,8 +36,10 @@ def test_merged_row_groups_hold_whole_trials(tmp_path: Path, monkeypatch) -> Non
     parts_dir.mkdir()
     trials = [("P01", i, 7 + 3 * i) for i in range(5)] + [("P02", i, 12) for i in range(4)]
     for pid, i, n in trials:
-        store.write_part_atomic(_part(pid, i, n), parts_dir / part_name(pid, i))
-    merge_traces(tmp_path)
+        with Confined(parts_dir) as parts:
+            store.write_part(parts, _part(pid, i, n), pid, i)
+    with Confined(tmp_path) as root:
+        merge_traces(root)
     pf = pq.ParquetFile(tmp_path / TRACES_FILE)
     groups = [pf.read_row_group(g) for g in range(pf.num_row_groups)]
     keys = [[key for key, _, _ in trial_runs(g)] for g in groups]

@@ -12,6 +12,7 @@ import pandas as pd
 import pytest
 from support import interrupt_after
 
+from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
 
 SMALL = """name: small
@@ -36,7 +37,7 @@ def protocol(tmp_path):
 
 def _trials(session: Path) -> pd.DataFrame:
     df = pd.read_csv(session / "trials.csv", keep_default_na=False)
-    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+    return df[seed_columns(df.columns)]
 
 
 def test_session_files_and_contents(protocol, tmp_path):

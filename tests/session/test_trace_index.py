@@ -1,4 +1,4 @@
-"""The index of a traces.parquet (psychoclick.session.store.trace_index): by reading the key
+"""The index of a traces.parquet (psychoclick.record.traces.trace_index): by reading the key
 columns of the row groups of whole trials the runner writes (or of any other layout), from
 the footer alone for the one-row-group-per-trial files psychoclick wrote before."""
 
@@ -10,7 +10,7 @@ import pyarrow.parquet as pq
 import pytest
 
 from psychoclick.errors import SessionError
-from psychoclick.session.store import read_trace, row_group_reader, trace_index
+from psychoclick.record.traces import read_trace, row_group_reader, trace_index
 
 
 def _trial(pid: str, index: int, n: int, t0: float = 0.0) -> pa.Table:
