@@ -96,11 +96,15 @@ class AdaptiveDesign:
 
 def read_design(path: Path) -> AdaptiveDesign | None:
     """``design.adaptive`` of a session's protocol.yaml, or None when it has none."""
-    if not path.is_file():
+    from analysis.io import read_input
+    from psychoclick.record.files import SMALL_FILE_BYTES
+
+    if not (path.exists() or path.is_symlink()):
         return None
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8")) or {}
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        text = read_input(path, max_bytes=SMALL_FILE_BYTES).decode("utf-8")
+        document = yaml.safe_load(text) or {}
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
         raise ReportError(f"{path}: not a readable YAML file ({cut(exc, 200)})") from None
     design = document.get("design") if isinstance(document, Mapping) else None
     block = design.get("adaptive") if isinstance(design, Mapping) else None

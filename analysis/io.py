@@ -16,6 +16,8 @@ what is wrong. Every value a message shows is cut (:mod:`analysis.text`).
 
 from __future__ import annotations
 
+import hashlib
+import io
 import json
 import re
 import warnings
@@ -38,8 +40,9 @@ from analysis.integrity import (
     trial_keys,
     trials_path,
 )
-from analysis.provenance import sha256_file
 from analysis.text import cut, shown
+from psychoclick.errors import PsychoclickError
+from psychoclick.record.files import SMALL_FILE_BYTES, TRIALS_FILE_BYTES
 
 # Names of psychoclick.record.format, copied (analysis imports nothing of psychoclick;
 # tests/analysis/test_integrity.py checks that they agree).
@@ -241,13 +244,14 @@ def _load_source(
     directory = trials_csv.parent
     if not directory.exists():
         raise ReportError(f"{directory}: session directory does not exist")
-    if not trials_csv.is_file():
+    if not _present(trials_csv):
         raise ReportError(f"{trials_csv}: file not found (every session directory needs one)")
 
-    raw = _read_trials_csv(trials_csv)
+    data = read_input(trials_csv, max_bytes=TRIALS_FILE_BYTES)
+    raw = _read_trials_csv(trials_csv, data)
     protocol = _read_protocol(directory / PROTOCOL_FILE)
     session_json = _read_session_json(directory / SESSION_FILE)
-    digest = sha256_file(trials_csv)
+    digest = hashlib.sha256(data).hexdigest()  # of the bytes analysed
     problems = session_problems(session_json, trials_csv, n_rows=len(raw), trials_sha256=digest)
     frame, counts, catch_sources = _clean_trials(raw, trials_csv, protocol, directory.name)
     frame.insert(0, "source", index)
@@ -272,11 +276,11 @@ def _load_source(
     return source, frame, protocol, trial_keys(raw, directory.name)
 
 
-def _read_trials_csv(path: Path) -> pd.DataFrame:
+def _read_trials_csv(path: Path, data: bytes) -> pd.DataFrame:
     try:
         # Everything as text: ids like "007" must not become 7, and flags are parsed below.
         raw = pd.read_csv(
-            path,
+            io.BytesIO(data),
             dtype=str,
             keep_default_na=False,
             usecols=lambda column: column.strip() in _USED_COLUMNS,
@@ -477,12 +481,32 @@ def _first_reference(protocols: Sequence[_Protocol]) -> Reference | None:
     return first
 
 
-def _read_protocol(path: Path) -> _Protocol | None:
-    if not path.is_file():
-        return None
+def read_input(path: Path, *, max_bytes: int) -> bytes:
+    """A session file's bytes, read as untrusted input (psychoclick.record.files): inside its
+    directory, not a link, a regular file (a FIFO or a device never blocks the report), at
+    most ``max_bytes``; every refusal a ReportError line."""
+    from psychoclick.record.files import read_file
+
     try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError) as exc:
+        return read_file(path, max_bytes=max_bytes)
+    except PsychoclickError as exc:
+        raise ReportError(str(exc)) from None
+    except OSError as exc:
+        raise ReportError(f"{path}: cannot read ({exc.strerror})") from None
+
+
+def _present(path: Path) -> bool:
+    """An entry of that name exists (a link or a FIFO too: refused when read, never skipped)."""
+    return path.exists() or path.is_symlink()
+
+
+def _read_protocol(path: Path) -> _Protocol | None:
+    if not _present(path):
+        return None
+    data = read_input(path, max_bytes=SMALL_FILE_BYTES)
+    try:
+        document = yaml.safe_load(data.decode("utf-8"))
+    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
         raise ReportError(f"{path}: not a readable YAML file ({cut(exc, 200)})") from None
     if document is None:
         document = {}
@@ -503,7 +527,7 @@ def _read_protocol(path: Path) -> _Protocol | None:
     name = document.get("name")
     return _Protocol(
         path=path,
-        sha256=sha256_file(path),
+        sha256=hashlib.sha256(data).hexdigest(),
         name=str(name) if name is not None else None,
         seed=document.get("seed"),
         catch=catch,
@@ -555,10 +579,10 @@ def _parse_reference(block: Any, path: Path) -> Reference | None:
 
 
 def _read_session_json(path: Path) -> dict[str, Any] | None:
-    if not path.is_file():
+    if not _present(path):
         return None
     try:
-        document = json.loads(path.read_text(encoding="utf-8"))
+        document = json.loads(read_input(path, max_bytes=SMALL_FILE_BYTES).decode("utf-8"))
     except (json.JSONDecodeError, UnicodeDecodeError, RecursionError) as exc:
         raise ReportError(f"{path}: not a readable JSON file ({cut(exc, 200)})") from None
     if not isinstance(document, dict):

@@ -2,23 +2,12 @@
 
 from __future__ import annotations
 
-import hashlib
 import platform
 import sys
 from importlib import metadata
-from pathlib import Path
 
 # The packages whose versions can change a number in the report.
 _VERSIONED_PACKAGES = ("psychoclick", "numpy", "scipy", "pandas", "statsmodels", "matplotlib")
-
-
-def sha256_file(path: Path, *, chunk_bytes: int = 1 << 20) -> str:
-    """Hex SHA-256 of a file's bytes, read in chunks so large files do not fill memory."""
-    digest = hashlib.sha256()
-    with path.open("rb") as handle:
-        while chunk := handle.read(chunk_bytes):
-            digest.update(chunk)
-    return digest.hexdigest()
 
 
 def software_versions() -> dict[str, str]:

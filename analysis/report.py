@@ -12,7 +12,7 @@ from __future__ import annotations
 import warnings
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 
@@ -22,7 +22,7 @@ import pandas as pd
 from analysis import render, sections
 from analysis.adaptive import analyse_adaptive, read_design
 from analysis.adaptive_figures import track_figure
-from analysis.errors import ReportError
+from analysis.errors import ReportError, ReportWarning
 from analysis.figures import figure13, figure13_order, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
 from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
@@ -33,6 +33,8 @@ from analysis.sdt import sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
 from analysis.text import cut, shown
+from psychoclick.errors import PsychoclickError
+from psychoclick.record.staging import staged_directory
 
 FORMATS = ("html", "md")
 SCHEMA = "psychoclick-report/1"
@@ -115,10 +117,33 @@ def report(
         design = "adaptive" if len(adaptive_sources) == len(dataset.sources) else "mixed"
 
     try:
-        out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise ReportError(f"{out}: cannot create the report directory ({exc.strerror})") from None
+        with staged_directory(out, "report", replaceable=_is_report,
+                              on_cleaned=_said_cleaned) as stage:
+            written = _write(stage, dataset, data_warnings, design, adaptive, formats,
+                             bootstrap=bootstrap, seed=seed, sigmoid=sigmoid)
+    except (OSError, PsychoclickError) as exc:
+        reason = exc.strerror if isinstance(exc, OSError) else exc
+        raise ReportError(f"{out}: cannot write the report ({reason}); nothing was "
+                          f"changed there") from None
+    # the files as they are now: in ``out``, which the staging directory became
+    files = {name: out / path.relative_to(stage) for name, path in written.files.items()}
+    return replace(written, out_dir=out, files=files)
 
+
+def _is_report(path: Path) -> bool:
+    """A directory an earlier report wrote (its stats.json), which a new report replaces."""
+    return (path / "stats.json").is_file()
+
+
+def _said_cleaned(names: list[str]) -> None:
+    warnings.warn(f"removed what killed reports left: {', '.join(names)}", ReportWarning,
+                  stacklevel=4)
+
+
+def _write(out: Path, dataset, data_warnings, design: str, adaptive, formats, *,
+           bootstrap: int, seed: int, sigmoid: Sigmoid) -> ReportResult:
+    """Analyse ``dataset`` and write every file of the report into ``out`` (the staging
+    directory)."""
     jitter_seed, effect_seed, psychometric_seed = np.random.SeedSequence(seed).spawn(3)
     stats, tables, parametric = _analyse(
         dataset,

@@ -12,16 +12,16 @@ file is never in memory.
 from __future__ import annotations
 
 import csv
-import json
+import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import pyarrow as pa
-import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
-from psychoclick.record.format import SESSION_FILE, TRACES_FILE, TRIALS_FILE
-from psychoclick.session.store import read_trace, row_group_reader, trace_index
+from psychoclick.record.traces import open_traces
+from psychoclick.record.trials import trials_bytes
+from psychoclick.session.meta import read_meta
 from psychoclick.session.verify import verify
 
 
@@ -61,14 +61,14 @@ def load_session(path: str | Path) -> Session:
         more = f" (and {len(check.problems) - 1} more: psychoclick verify {path})" \
             if len(check.problems) > 1 else ""
         raise SessionError(f"{path}: does not verify: {check.problems[0]}{more}")
-    meta = json.loads((path / SESSION_FILE).read_text(encoding="utf-8"))
+    meta = read_meta(path)
     if meta["status"] != "complete":
         raise SessionError(f"{path}: the session is {meta['status']}, not complete "
                            f"(finish it with: psychoclick run --resume {path})")
-    with open(path / TRIALS_FILE, newline="", encoding="utf-8") as fh:
-        reader = csv.DictReader(fh)
-        rows = tuple(reader)
-        header = tuple(reader.fieldnames or ())
+    text = trials_bytes(path).decode("utf-8")
+    reader = csv.DictReader(io.StringIO(text, newline=""))
+    rows = tuple(reader)
+    header = tuple(reader.fieldnames or ())
     return Session(path=path, meta=meta, header=header, rows=rows)
 
 
@@ -76,14 +76,12 @@ class TraceReader:
     """The traces of one session, one trial at a time (see the module docstring)."""
 
     def __init__(self, session: Session):
-        self._index = trace_index(session.path / TRACES_FILE)
-        self._read = row_group_reader(pq.ParquetFile(session.path / TRACES_FILE))
+        self._traces = open_traces(session.path)
 
     def trial(self, participant: str, trial_index: int) -> pa.Table:
         """Every sample of one trial, in time order."""
-        pieces = self._index.get((participant, trial_index))
-        if not pieces:
-            raise SessionError(f"{TRACES_FILE}: no trace for participant {participant} "
-                               f"trial {trial_index}")
-        table = read_trace(self._read, pieces)
+        table = self._traces.read(participant, trial_index)
         return table.take(pa.compute.sort_indices(table, [("t_s", "ascending")]))
+
+    def close(self) -> None:
+        self._traces.close()

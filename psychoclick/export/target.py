@@ -8,15 +8,13 @@ atomic; an export that fails removes its staging directory and leaves ``--out`` 
 
 from __future__ import annotations
 
-import os
-import shutil
-import tempfile
 from collections.abc import Iterator
 from contextlib import contextmanager
 from pathlib import Path
 
 from psychoclick.errors import OutputPathError
 from psychoclick.outputs import check_out_dir, inside
+from psychoclick.record.staging import staged_directory
 
 
 def check_export_dir(out: str | Path) -> Path:
@@ -30,19 +28,19 @@ def check_export_dir(out: str | Path) -> Path:
 
 @contextmanager
 def staged(out: str | Path) -> Iterator[Path]:
-    """Yields the staging directory; on a normal exit it becomes ``out``."""
+    """Yields the staging directory; on a normal exit it becomes ``out``
+    (:func:`psychoclick.record.staging.staged_directory`: what a killed export left is
+    removed first, and said)."""
+    import sys
+
     out = check_export_dir(out)
-    out.absolute().parent.mkdir(parents=True, exist_ok=True)
-    stage = Path(tempfile.mkdtemp(prefix=f".{out.name}.export-", dir=out.absolute().parent))
-    try:
+
+    def said(names: list[str]) -> None:
+        print(f"psychoclick export: removed what killed exports left: {', '.join(names)}",
+              file=sys.stderr)
+
+    with staged_directory(out, "export", on_cleaned=said) as stage:
         yield stage
-        check_export_dir(out)  # nobody filled it meanwhile
-        if out.is_dir():
-            out.rmdir()
-        os.rename(stage, out)
-    finally:
-        if stage.exists():
-            shutil.rmtree(stage)
 
 
 def output_file(stage: Path, relative: str) -> Path:

@@ -71,7 +71,6 @@ from psychoclick.record.format import (
     SETPOINT_COLUMNS,
     TRACE_COLUMN_NAMES,
     TRACES_FILE,
-    TRIALS_FILE,
     VELOCITY_COLUMNS,
     VOLTAGE_COLUMNS,
 )
@@ -531,31 +530,30 @@ def log_session(
 
 def session_trials(session_dir: Path) -> pd.DataFrame:
     """trials.csv as text, as the runner wrote it (what the recording of the files logs)."""
-    return pd.read_csv(Path(session_dir) / TRIALS_FILE, dtype=str, keep_default_na=False)
+    from psychoclick.record.trials import read_trials
+
+    return read_trials(session_dir, as_text=True)
 
 
 def stored_trials(session_dir: Path, trials: pd.DataFrame
                   ) -> Iterable[tuple[dict, dict[str, np.ndarray] | None]]:
     """(row, trace columns or None) of each row of ``trials``, in order, one trial read
     from the session's traces.parquet at a time."""
-    import pyarrow.parquet as pq
-
-    from psychoclick.session.store import read_trace, row_group_reader, trace_index
+    from psychoclick.record.traces import open_traces
 
     path = Path(session_dir) / TRACES_FILE
-    index = trace_index(path)
-    missing = [c for c in SAMPLE_COLUMNS if c not in pq.read_schema(path).names]
-    if missing:
-        raise RecordingInputError(f"'{path}' is missing columns {missing} required by "
-                                  f"docs/data-format.md")
-    read = row_group_reader(pq.ParquetFile(path), list(SAMPLE_COLUMNS))
-    for row in trials.to_dict("records"):
-        pieces = index.get((str(row["participant"]), int(row["trial_index"])))
-        if not pieces:
-            yield row, None
-            continue
-        table = read_trace(read, pieces)
-        yield row, {c: table[c].to_numpy() for c in SAMPLE_COLUMNS}
+    with open_traces(session_dir, list(SAMPLE_COLUMNS)) as traces:
+        missing = [c for c in SAMPLE_COLUMNS if c not in traces.schema_names]
+        if missing:
+            raise RecordingInputError(f"'{path}' is missing columns {missing} required by "
+                                      f"docs/data-format.md")
+        for row in trials.to_dict("records"):
+            key = (str(row["participant"]), int(row["trial_index"]))
+            if key not in traces.index:
+                yield row, None
+                continue
+            table = traces.read(*key)
+            yield row, {c: table[c].to_numpy() for c in SAMPLE_COLUMNS}
 
 
 def write_session_recording(

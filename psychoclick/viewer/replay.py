@@ -33,6 +33,7 @@ from pathlib import Path
 from typing import Any
 
 import pandas as pd
+import pyarrow as pa
 import rerun as rr
 
 from psychoclick.errors import PsychoclickError, SessionError
@@ -43,7 +44,7 @@ from psychoclick.record.format import (
     TRACES_FILE,
     TRIALS_FILE,
 )
-from psychoclick.session.store import TracePiece, trace_index
+from psychoclick.record.traces import TracePiece, open_traces
 from psychoclick.viewer.decimation import RecordingOptions
 from psychoclick.viewer.display import display_problem, has_display
 from psychoclick.viewer.inputs import normalize_trials
@@ -159,11 +160,16 @@ class Replay:
 
 def read_trials(session_dir: Path) -> pd.DataFrame:
     """``trials.csv`` of a session, with the contract's text columns as text."""
+    import io
+
+    from psychoclick.record.trials import trials_bytes
+
     path = Path(session_dir) / TRIALS_FILE
-    if not path.is_file():
+    if not (Path(session_dir) / TRIALS_FILE).exists():
         raise SessionError(f"'{TRIALS_FILE}' not found in {session_dir}")
+    data = trials_bytes(session_dir)  # confined: no link, no FIFO, bounded
     try:
-        trials = pd.read_csv(path, dtype={c: str for c in _TEXT_COLUMNS})
+        trials = pd.read_csv(io.BytesIO(data), dtype={c: str for c in _TEXT_COLUMNS})
     except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
         raise SessionError(f"cannot read {path}: {exc}") from exc
     for column in _TEXT_COLUMNS:
@@ -174,13 +180,20 @@ def read_trials(session_dir: Path) -> pd.DataFrame:
 
 def read_session_meta(session_dir: Path) -> dict[str, Any]:
     """``session.json`` of a session, or ``{}`` if the session has none."""
+    from psychoclick.record.files import SMALL_FILE_BYTES, Confined
+
     path = Path(session_dir) / SESSION_FILE
-    if not path.is_file():
-        return {}
+    with Confined(session_dir) as root:
+        if not root.exists(SESSION_FILE):
+            return {}
+        text = root.read_text(SESSION_FILE, max_bytes=SMALL_FILE_BYTES)
     try:
-        return json.loads(path.read_text(encoding="utf-8"))
-    except (json.JSONDecodeError, UnicodeDecodeError) as exc:
+        meta = json.loads(text)
+    except (json.JSONDecodeError, RecursionError) as exc:
         raise SessionError(f"cannot read {path}: {exc}") from exc
+    if not isinstance(meta, dict):
+        raise SessionError(f"cannot read {path}: not a JSON object")
+    return meta
 
 
 def select_trials(
@@ -245,21 +258,22 @@ def build_replay(
     chosen = select_trials(all_trials, trial_indices=trials, participants=participants)
     selected = bool(trials) or bool(participants)
     traces_path = session_dir / TRACES_FILE
-    if not traces_path.is_file():
+    if not traces_path.exists() and not traces_path.is_symlink():
         raise SessionError(f"'{TRACES_FILE}' not found in {session_dir}")
     try:
-        # The whole session's time axis from the file's footer, so that a selection keeps
+        # The whole session's time axis from the file's index, so that a selection keeps
         # its session_time and trial numbers; then only the selected trials' samples.
-        extents = _extents(trace_index(traces_path))
-        traces = None
-        if selected:
-            filters = [
-                ("participant", "in", sorted(set(chosen["participant"]))),
-                ("trial_index", "in", sorted({int(i) for i in chosen["trial_index"]})),
-            ]
-            traces = pd.read_parquet(traces_path, columns=list(TRACE_COLUMN_NAMES), filters=filters)
-            traces = _only(traces, chosen)
-    except (OSError, ValueError) as exc:  # pyarrow raises ArrowInvalid (a ValueError)
+        with open_traces(session_dir) as trace_file:
+            extents = _extents(trace_file.index)
+            traces = None
+            if selected:
+                keys = sorted({(str(p), int(i)) for p, i in
+                               zip(chosen["participant"], chosen["trial_index"], strict=True)})
+                tables = [trace_file.read(*k) for k in keys if k in trace_file.index]
+                traces = (pa.concat_tables(tables).select(list(TRACE_COLUMN_NAMES)).to_pandas()
+                          if tables else pd.DataFrame(columns=list(TRACE_COLUMN_NAMES)))
+                traces = _only(traces, chosen)
+    except (OSError, ValueError, KeyError) as exc:  # pyarrow raises ArrowInvalid (a ValueError)
         raise SessionError(f"cannot read {traces_path}: {exc}") from exc
     return Replay(
         session_dir=session_dir,

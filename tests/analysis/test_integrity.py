@@ -327,7 +327,12 @@ def test_a_bad_session_json(
 # ------------------------------------------------------------- analysis and psychoclick
 
 
-def test_analysis_imports_nothing_of_psychoclick() -> None:
+#: what analysis/ may import of psychoclick: the base layer that reads a session's record
+#: (untrusted files, the format) and its errors; nothing that simulates or runs
+BASE = ("psychoclick.record", "psychoclick.errors")
+
+
+def test_analysis_imports_only_psychoclicks_base_layer() -> None:
     for path in sorted((ROOT / "analysis").glob("*.py")):
         tree = ast.parse(path.read_text(encoding="utf-8"))
         for node in ast.walk(tree):
@@ -336,7 +341,9 @@ def test_analysis_imports_nothing_of_psychoclick() -> None:
                 names = [alias.name for alias in node.names]
             elif isinstance(node, ast.ImportFrom):
                 names = [node.module or ""]
-            assert not [n for n in names if n.split(".")[0] == "psychoclick"], path
+            upward = [n for n in names if n.split(".")[0] == "psychoclick"
+                      and not n.startswith(BASE)]
+            assert not upward, (path, upward)
 
 
 def test_the_copied_names_are_psychoclicks() -> None:
