@@ -33,7 +33,7 @@ from analysis.sdt import sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
 from analysis.text import cut, shown
-from psychoclick.errors import PsychoclickError
+from psychoclick.errors import OutputPathError
 from psychoclick.record.staging import staged_directory
 
 FORMATS = ("html", "md")
@@ -121,9 +121,10 @@ def report(
                               on_cleaned=_said_cleaned) as stage:
             written = _write(stage, dataset, data_warnings, design, adaptive, formats,
                              bootstrap=bootstrap, seed=seed, sigmoid=sigmoid)
-    except (OSError, PsychoclickError) as exc:
-        reason = exc.strerror if isinstance(exc, OSError) else exc
-        raise ReportError(f"{out}: cannot write the report ({reason}); nothing was "
+    except OutputPathError as exc:
+        raise ReportError(str(exc)) from None
+    except OSError as exc:
+        raise ReportError(f"{out}: cannot write the report ({exc.strerror}); nothing was "
                           f"changed there") from None
     # the files as they are now: in ``out``, which the staging directory became
     files = {name: out / path.relative_to(stage) for name, path in written.files.items()}

@@ -8,4 +8,4 @@ schema, the command line and session.json's checks share it at no cost.
 """
 
 SEED_LIMIT = 2**63
-SEED_RULE = "an integer in [0, 2^63)"
+SEED_RULE = "an integer in [0, 2**63)"

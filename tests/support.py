@@ -34,7 +34,8 @@ def interrupt_after(count: int):
 
 class FuzzTally:
     """What the fuzz tests tried and how each case ended, printed as one table at the end of
-    the run (tests/conftest.py): cases tried, one-line errors, tracebacks, hangs, data lost."""
+    the run (tests/conftest.py): cases tried, one-line errors, tracebacks, hangs, data lost,
+    and edits of a record that a command passed as valid ("blessed")."""
 
     OUTCOMES = ("one-line error", "traceback", "hang")
 
@@ -43,7 +44,7 @@ class FuzzTally:
 
     def _row(self, kind: str) -> dict[str, int]:
         return self.rows.setdefault(kind, {"tried": 0, **dict.fromkeys(self.OUTCOMES, 0),
-                                           "data lost": 0})
+                                           "data lost": 0, "blessed edits": 0})
 
     def tried(self, kind: str, outcome: str | None = None) -> None:
         row = self._row(kind)
@@ -61,17 +62,20 @@ class FuzzTally:
     def lost(self, n: int, kind: str) -> None:
         self._row(kind)["data lost"] += n
 
+    def blessed(self, n: int, kind: str) -> None:
+        self._row(kind)["blessed edits"] += n
+
     def merge(self, rows: dict[str, dict[str, int]]) -> None:
         """Add another process's counts (a pytest-xdist worker's, tests/conftest.py)."""
         for kind, row in rows.items():
             mine = self._row(kind)
             for column, count in row.items():
-                mine[column] += count
+                mine[column] = mine.get(column, 0) + count
 
     def table(self) -> list[str]:
         if not self.rows:
             return []
-        cols = ["tried", *self.OUTCOMES, "data lost"]
+        cols = ["tried", *self.OUTCOMES, "data lost", "blessed edits"]
         width = max(len(k) for k in self.rows) + 2
         lines = ["fuzz: " + "case".ljust(width) + "".join(c.rjust(16) for c in cols)]
         total = dict.fromkeys(cols, 0)

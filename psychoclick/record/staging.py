@@ -76,7 +76,11 @@ def staged_directory(out: str | Path, kind: str, *,
     if out.exists() and not out.is_dir():
         raise OutputPathError(f"{out}: exists and is not a directory")
     parent = out.absolute().parent
-    parent.mkdir(parents=True, exist_ok=True)
+    try:
+        parent.mkdir(parents=True, exist_ok=True)
+    except OSError as exc:
+        raise OutputPathError(f"{out}: cannot create the {kind} directory "
+                              f"({exc.strerror}: {exc.filename})") from None
     cleaned = clean_leftovers(out, kind)
     if cleaned and on_cleaned is not None:
         on_cleaned(cleaned)

@@ -177,6 +177,22 @@ def write_meta(root: Confined, meta: Mapping) -> None:
     root.write_atomic(SESSION_FILE, json.dumps(meta, indent=2) + "\n")
 
 
+def rewrite_meta_in_place(root: Confined, meta: Mapping) -> None:
+    """session.json rewritten in its own blocks, for when no new file can be made (a full
+    disk, a directory that turned read-only): not atomic, so only the last resort of an
+    abort after an I/O fault."""
+    import os
+
+    data = (json.dumps(meta, indent=2) + "\n").encode("utf-8")
+    fd = os.open(SESSION_FILE, os.O_RDWR | os.O_NOFOLLOW | os.O_CLOEXEC, dir_fd=root.fileno())
+    try:
+        os.pwrite(fd, data, 0)
+        os.ftruncate(fd, len(data))
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
 def format_version(meta: Mapping, header: list[str] | None) -> int:
     """The data format a session was written in: session.json's ``format_version``, else 2
     if trials.csv has ``response_key`` (psychoclick before the hash chain), else 1."""

@@ -24,7 +24,6 @@ columns). A session directory is never overwritten. Ctrl-C marks it aborted, kee
 
 from __future__ import annotations
 
-import errno
 import hashlib
 import shutil
 from collections.abc import Callable, Sequence
@@ -54,6 +53,7 @@ from psychoclick.session.lifecycle import finalize, open_live_recording, recompu
 from psychoclick.session.lock import SessionLock
 from psychoclick.session.meta import (
     read_meta,
+    rewrite_meta_in_place,
     run_entry,
     seed_problem,
     write_meta,
@@ -88,11 +88,6 @@ CHUNK = 16
 #: the longest presses a large population draws hold 1.7x the median batch's samples, so a
 #: longer session would peak higher only because it drew a longer batch (issue 15)
 BATCH_SAMPLES = 2**18
-#: kept free in every session directory: a full disk would otherwise leave no room to
-#: write the aborted status (session.json is a few kB); removed to make that room
-RESERVE_FILE = ".reserve"
-RESERVE_BYTES = 64 << 10
-
 Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], Response | bool | str]
 
 
@@ -209,7 +204,6 @@ def run_session(
                     "participant_ids": ids, "device": url or "simulated",
                     "trials_chain": {"rows": 0, "head_sha256": chain.genesis(HEADER_LINE).hex()}}
             write_meta(root, meta)
-            _reserve(root)
     except OSError as exc:
         shutil.rmtree(staging, ignore_errors=True)  # nothing was recorded yet
         raise SessionError(f"{final.parent}: cannot create the session ({_fault(exc)}); "
@@ -226,11 +220,6 @@ def _fault(exc: OSError) -> str:
     """An I/O error as one clause: its reason and file."""
     where = f": {exc.filename}" if exc.filename else ""
     return f"{exc.strerror or exc}{where}"
-
-
-def _reserve(root: Confined) -> None:
-    if not root.is_file(RESERVE_FILE):
-        root.write_atomic(RESERVE_FILE, bytes(RESERVE_BYTES))
 
 
 def _guarded(root: Confined, meta: dict, run: Callable[[], SessionSummary]) -> SessionSummary:
@@ -250,22 +239,22 @@ def _guarded(root: Confined, meta: dict, run: Callable[[], SessionSummary]) -> S
 
 
 def _abort_after_fault(root: Confined, meta: dict) -> bool:
-    """Mark the session aborted after an I/O fault; on a full disk the reserve file makes
-    the room. False if even that cannot be written."""
+    """Mark the session aborted after an I/O fault: atomically if the directory still takes
+    a new file, else by rewriting session.json in place (a full disk has its blocks, a
+    directory made read-only still lets its files be written). False if neither can (a
+    read-only file system): the session then reads as interrupted, which resumes the same."""
     meta["status"] = "aborted"
     meta["ended_utc"] = utc_now()
-    for attempt in range(2):
-        try:
-            write_meta(root, meta)
-            return True
-        except OSError as exc:
-            if attempt or exc.errno not in (errno.ENOSPC, errno.EDQUOT):
-                return False
-            try:
-                root.unlink(RESERVE_FILE, missing_ok=True)
-            except OSError:
-                return False
-    return False
+    try:
+        write_meta(root, meta)
+        return True
+    except OSError:
+        pass
+    try:
+        rewrite_meta_in_place(root, meta)
+        return True
+    except OSError:
+        return False
 
 
 def _check_resume(root: Confined, protocol_path, seed, participant_ids, responder
@@ -343,7 +332,6 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     meta["n_trials_planned"] = planned
     done = record.done if record is not None else set()
     missing = verify(session_dir, meta=meta).missing_traces if record is not None else ()
-    _reserve(root)
     _drop_unrecorded_parts(root, done)
     if missing:
         if not getattr(device, "reproducible", False):

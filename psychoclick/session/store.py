@@ -31,7 +31,7 @@ import pyarrow.parquet as pq
 
 from psychoclick.errors import SessionError
 from psychoclick.record import chain
-from psychoclick.record.files import TRIALS_FILE_BYTES, Confined
+from psychoclick.record.files import TRIALS_FILE_BYTES, Confined, UnsafeFileError
 from psychoclick.record.format import (
     SETPOINT_COLUMNS,
     TRACE_AFTER_S,
@@ -246,11 +246,21 @@ def parse_part_name(name: str) -> tuple[str, int] | None:
 
 
 def part_keys(root: Confined) -> set[tuple[str, int]]:
-    """(participant, trial_index) of the trace parts in ``traces/`` (none if absent)."""
+    """(participant, trial_index) of the trace parts in ``traces/`` (none if absent); a
+    part that is not a regular file (a link planted there) is an UnsafeFileError."""
     if not root.exists(TRACE_PARTS_DIR):
         return set()
+    keys = set()
     with root.subdir(TRACE_PARTS_DIR) as parts:
-        return {k for k in map(parse_part_name, parts.names()) if k is not None}
+        for name in parts.names():
+            key = parse_part_name(name)
+            if key is None:
+                continue
+            if not parts.is_file(name):
+                raise UnsafeFileError(f"{parts.where(name)}: {parts.kind(name)}, not a regular "
+                                      f"file")
+            keys.add(key)
+    return keys
 
 
 def merge_traces(root: Confined) -> bool:

@@ -311,7 +311,7 @@ def test_out_pointing_at_a_file(
         (b"[1, 2]", "must hold a JSON object (got list)"),
         (b'{"status": "complete"}', "has no 'seed'"),
         (b'{"seed": -3, "status": "complete"}', "'seed' must be a non-negative integer"),
-        (b'{"seed": "' + HUGE.encode() + b'"}', "'seed' must be a non-negative integer"),
+        (b'{"seed": "' + HUGE.encode() + b'"}', "more than the 1048576 this file may hold"),
         (b"[" * 100_000, "not a readable JSON file"),
     ],
 )
