@@ -186,6 +186,18 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("protocol-17-procedures", staircase("      staircase:\n", _PROCS + "      staircase:\n"),
      ("at most 16 items",)),
     ("protocol-seed-too-large", paper("seed: 2020", f"seed: {2**64}"), ("less than or equal to",)),
+    # the one seed range: run refuses [2^63, 2^64), so validate does
+    ("protocol-seed-2-63", paper("seed: 2020", f"seed: {2**63}"),
+     (f"less than or equal to {2**63 - 1}",)),
+    # YAML 1.1 reads these otherwise than YAML 1.2 (and every other reader of the file)
+    ("protocol-seed-leading-zero", paper("seed: 2020", "seed: 017"),
+     ("ambiguous number '017': YAML 1.1 reads it as 15, YAML 1.2 as 17",)),
+    ("protocol-seed-sexagesimal", paper("seed: 2020", "seed: 1:30"),
+     ("ambiguous number '1:30': YAML 1.1 reads it as 90",)),
+    ("protocol-f1-sexagesimal-float", paper("f1_n: 0.4 ", "f1_n: 1:0.4 "),
+     ("ambiguous number '1:0.4'",)),
+    ("protocol-repetitions-underscore", paper("repetitions: 10", "repetitions: 1_0"),
+     ("ambiguous number '1_0'",)),
     ("protocol-negative-seed", paper("seed: 2020", "seed: -1"), ("greater than or equal to 0",)),
     ("protocol-float-seed", paper("seed: 2020", "seed: .nan"), ("valid integer",)),
     # ---- types ----

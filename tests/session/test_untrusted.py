@@ -435,3 +435,68 @@ def test_links_and_special_files_are_refused_never_followed(sessions, tmp_path, 
     lost = sum(1 for k, v in before.items() if digest_tree(outside).get(k) != v)
     FUZZ.lost(lost, "links and special files")
     assert digest_tree(outside) == before  # nothing outside the session touched
+
+
+# ---------------------------------------------------------------- who answered, and names
+
+
+def test_a_persons_session_resumes_as_a_persons_with_the_printed_line(tmp_path):
+    """The reproducer: a human session aborted, resumed with the line psychoclick prints:
+    every row is a person's, and the record says so; the model may not finish it, and
+    a person may not finish a model's session."""
+    import subprocess
+    import sys
+
+    import pandas as pd
+
+    from psychoclick.errors import SessionError
+
+    protocol = tmp_path / "small.yaml"
+    protocol.write_text(SMALL.replace("count: 3", "count: 1"))
+    run = [sys.executable, "-m", "psychoclick", "run", str(protocol), "--out", str(tmp_path),
+           "--participant", "human", "--no-rerun"]
+    first = subprocess.run(run, input="y\nn\ny\n", capture_output=True, text=True, timeout=300)
+    assert first.returncode == 130, first.stderr
+    printed = first.stderr.strip().splitlines()[-1].strip()
+    assert printed.startswith("psychoclick run --resume "), first.stderr
+    session = Path(printed.removeprefix("psychoclick run --resume "))
+    with pytest.raises(SessionError, match="answered by a person"):
+        run_session(None, resume=session, rerun=False, progress=False)  # the model: refused
+    code, _, err = cli("run", "--resume", session, "--participant", "model")
+    assert code == 1 and "a resume cannot change who answers" in err
+    argv = printed.split()[1:]
+    rest = subprocess.run([sys.executable, "-m", "psychoclick", *argv],
+                          input="y\n" * 20, capture_output=True, text=True, timeout=300)
+    assert rest.returncode == 0, rest.stderr
+    rows = pd.read_csv(session / "trials.csv", keep_default_na=False, dtype=str)
+    assert set(rows["responder"]) == {"human"} and (rows["p_yes"] == "").all()
+    assert (rows["response_key"] != "").all()
+    assert json.loads((session / "session.json").read_text())["responder"] == "human"
+    assert verify(session).ok
+
+
+def test_the_session_column_is_the_records_name_whatever_the_directory(sessions, tmp_path):
+    """A resume through a renamed directory, or a link to it, keeps one name in every row."""
+    import pandas as pd
+
+    renamed = _copy(sessions["aborted"], tmp_path / "renamed-session")
+    link = tmp_path / "via-link"
+    link.symlink_to(renamed, target_is_directory=True)
+    code, _, err = cli("run", "--resume", link, "--no-rerun")
+    assert code == 0, err
+    rows = pd.read_csv(renamed / "trials.csv", keep_default_na=False, dtype=str)
+    assert set(rows["session"]) == {sessions["aborted"].name}
+    assert verify(renamed).ok
+
+
+def test_a_resume_under_other_versions_says_so_and_records_them(sessions, tmp_path):
+    session = _copy(sessions["aborted"], tmp_path / "s")
+    meta = json.loads((session / "session.json").read_text())
+    meta["runs"][0]["versions"]["numpy"] = "1.0.0"
+    (session / "session.json").write_text(json.dumps(meta, indent=2))
+    code, _, err = cli("run", "--resume", session, "--no-rerun")
+    assert code == 0, err
+    assert "resuming under other versions than the session started with: numpy 1.0.0 ->" in err
+    runs = json.loads((session / "session.json").read_text())["runs"]
+    assert [r["kind"] for r in runs] == ["start", "resume"]
+    assert runs[1]["versions"]["numpy"] != "1.0.0"
