@@ -62,12 +62,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 def run(args: argparse.Namespace) -> int:
     import json
 
-    import numpy as np
-
+    from psychoclick.api import press
     from psychoclick.device.figures import events_dict, plot_press
-    from psychoclick.device.press_model import PressModel
-    from psychoclick.device.simulated import SimulatedDevice
-    from psychoclick.device.trial_spec import CONTROLLERS, PAPER_CONDITIONS, TrialSpec
     from psychoclick.outputs import make_out_dir, output_files
     from psychoclick.record.format import VELOCITY_COLUMNS, VOLTAGE_COLUMNS
 
@@ -76,23 +72,9 @@ def run(args: argparse.Namespace) -> int:
     # themselves)
     out = Path(args.out)
     trace, events, figure = output_files(out, "trace.csv", "events.json", "press.png")
-    kw = {"condition": PAPER_CONDITIONS[args.condition], "f1_n": args.f1_n,
-          "u_b_m_s": args.u_m_s, "u_l_m_s": args.u_m_s,
-          "controller": CONTROLLERS[args.controller]}
-    if args.f2_n is not None:
-        kw["f2_n"] = args.f2_n
-    spec = TrialSpec(**kw)
-    rng = np.random.default_rng(np.random.SeedSequence(args.seed))
-    model = PressModel()
-    typical = model.participant_typical(rng)
-    press = model.press(typical, rng)
-    if args.peak_force_n is not None:
-        from dataclasses import replace
-
-        press = replace(press, peak_force_n=args.peak_force_n)
-    with SimulatedDevice() as dev:
-        dev.reset(seed=args.seed)
-        r = dev.run_trial(spec, press, seed=args.seed)
+    one = press(condition=args.condition, f1_n=args.f1_n, f2_n=args.f2_n, u_m_s=args.u_m_s,
+                controller=args.controller, peak_force_n=args.peak_force_n, seed=args.seed)
+    r = one.result
     make_out_dir(out)
     # a session's trace columns without the session keys and the set-points (the figure
     # shows those)
@@ -100,7 +82,7 @@ def run(args: argparse.Namespace) -> int:
                "friction_coefficient", "lateral_force_n"]
     r.to_pandas()[columns].to_csv(trace, index=False)
     events.write_text(json.dumps(events_dict(r), indent=2) + "\n")
-    plot_press(r, figure, dev.tactile)
+    plot_press(r, figure, one.tactile)
     ev = r.events
     fmt = lambda x: "-" if x is None else f"{x * 1e3:.1f} ms"  # noqa: E731
     print(f"{args.condition} ({args.controller} controller): f1 at {fmt(ev.t_f1_s)}, f2 at {fmt(ev.t_f2_s)}, release at "
