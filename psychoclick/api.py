@@ -164,13 +164,15 @@ def run_session(protocol: str | Path | ResolvedProtocol | None = None, *,
         The device failed or broke its contract (the session is aborted, resumable).
     """
     from psychoclick.session.runner import run_session as run
+    from psychoclick.viewer.recording import RerunRecording
 
     source = None if protocol is None else (
         protocol if not isinstance(protocol, str | Path) else
         _protocol_path(protocol) if resume is not None else load_protocol(protocol))
     return run(source, out=out, seed=seed,
                participant_ids=list(participants) if participants else None,
-               responder=responder, resume=resume, rerun=rerun, progress=progress,
+               responder=responder, resume=resume,
+               recording=RerunRecording() if rerun else None, progress=progress,
                on_trial=on_trial, device_url=device)
 
 

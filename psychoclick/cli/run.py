@@ -49,6 +49,7 @@ def run(args: argparse.Namespace) -> int:
     from psychoclick.experiment.protocol import validate_file
     from psychoclick.session.responders import TerminalResponder
     from psychoclick.session.runner import run_session
+    from psychoclick.viewer.recording import RerunRecording
 
     who = args.participant or "model"
     if args.resume is not None:
@@ -75,7 +76,8 @@ def run(args: argparse.Namespace) -> int:
         # the protocol validated above is the one that runs (it is loaded once)
         summary = run_session(loaded if args.resume is None else args.protocol, out=args.out,
                               seed=args.seed, participant_ids=ids, responder=responder,
-                              resume=args.resume, rerun=not args.no_rerun,
+                              resume=args.resume,
+                              recording=None if args.no_rerun else RerunRecording(),
                               device_url=args.device)
     except ProtocolError as exc:
         print(str(exc), file=sys.stderr)

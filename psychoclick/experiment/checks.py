@@ -31,8 +31,8 @@ from psychoclick.experiment.schema import (
     ConditionModel,
     ProtocolModel,
 )
-from psychoclick.experiment.yaml_lines import Loc, format_loc, shown_path
 from psychoclick.physics.plate import PlateParameters
+from psychoclick.yaml_lines import Loc, format_loc, shown_path
 
 
 @dataclass(frozen=True, kw_only=True)

@@ -37,7 +37,6 @@ from psychoclick.experiment.checks import (
 from psychoclick.experiment.design import DesignSettings
 from psychoclick.experiment.schema import PARAMETER_BOUNDS, ConditionModel, ProtocolModel
 from psychoclick.experiment.study import Study
-from psychoclick.experiment.yaml_lines import Loc, load_yaml_with_lines, parse_value
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
     Population,
@@ -47,6 +46,7 @@ from psychoclick.participant.population import (
 from psychoclick.physics.controller import ControllerSettings
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.plate import PlateParameters, load_plate
+from psychoclick.yaml_lines import Loc, load_yaml_with_lines, parse_value
 
 #: the stimulus fields a condition may override (the rest of TrialSpec comes from the device)
 STIMULUS_FIELDS = ("f1_n", "f2_n", "release_n", "u_b_m_s", "u_l_m_s", "ellipse_phase_deg",

@@ -203,8 +203,8 @@ def population_from_dict(data: object, *, source: str = "<dict>") -> Population:
 
 def load_population(path: str | Path) -> Population:
     """Read a population file (YAML, bounded like every file psychoclick reads:
-    :mod:`psychoclick.experiment.yaml_lines`)."""
-    from psychoclick.experiment.yaml_lines import load_yaml_with_lines, shown_path
+    :mod:`psychoclick.yaml_lines`)."""
+    from psychoclick.yaml_lines import load_yaml_with_lines, shown_path
 
     path = Path(path)
     data, _ = load_yaml_with_lines(path, what="population", error=ParameterError)

@@ -180,9 +180,9 @@ def plate_from_dict(data: object, *, source: str = "<dict>") -> PlateParameters:
 
 def load_plate(path: str | Path) -> PlateParameters:
     """Read a plate file (YAML, the shape of :func:`save_plate`), bounded like every file
-    psychoclick reads (:mod:`psychoclick.experiment.yaml_lines`: size, nesting, aliases,
+    psychoclick reads (:mod:`psychoclick.yaml_lines`: size, nesting, aliases,
     duplicate keys)."""
-    from psychoclick.experiment.yaml_lines import load_yaml_with_lines, shown_path
+    from psychoclick.yaml_lines import load_yaml_with_lines, shown_path
 
     path = Path(path)
     data, _ = load_yaml_with_lines(path, what="plate", error=PlateFileError)

@@ -32,6 +32,7 @@ from psychoclick.record.format import (
 )
 from psychoclick.record.trials import read_trials
 from psychoclick.session.meta import write_meta
+from psychoclick.session.recording import Recording
 from psychoclick.session.store import (
     TrialWriter,
     csv_value,
@@ -47,21 +48,22 @@ PHYSICAL_COLUMNS: tuple[str, ...] = ("t_f1_s", "t_f2_s", "t_release_s", "flags",
                                      *(c.name for c in FEATURE_COLUMNS))
 
 
-def finalize(root: Confined, meta: dict, writer: TrialWriter, *, rerun: bool,
-             recorder=None) -> pd.DataFrame:
-    """Merge, record, hash, verify, then mark complete (module docstring). ``recorder``:
-    the live recording of the session's trials (:func:`open_live_recording`), closed here.
-    Returns the trials table (text). Raises SessionError (status left ``finalizing``) if the
-    files do not verify."""
+def finalize(root: Confined, meta: dict, writer: TrialWriter, *,
+             recording: Recording | None, live: bool) -> pd.DataFrame:
+    """Merge, record, hash, verify, then mark complete (module docstring). ``recording``:
+    where the recording goes (None: none); ``live``: it was fed the trials as they ran
+    (:func:`start_live_recording`), else it is written from the files now. Returns the
+    trials table (text). Raises SessionError (status left ``finalizing``) if the files do
+    not verify."""
     meta["status"] = "finalizing"
-    meta["recording"] = bool(rerun)
+    meta["recording"] = recording is not None
     meta["trials_chain"] = writer.chain_record()
     write_meta(root, meta)
     merge_traces(root)
     trials = read_trials(root, as_text=True)
-    if rerun:
-        write_recording_atomic(root, meta, recorder)
-    files = [TRIALS_FILE, TRACES_FILE] + ([RECORDING_FILE] if rerun else [])
+    if recording is not None:
+        write_recording_atomic(root, meta, recording, live=live)
+    files = [TRIALS_FILE, TRACES_FILE] + ([RECORDING_FILE] if recording is not None else [])
     meta["files"] = {name: sha256_file(root, name) for name in files if root.exists(name)}
     check = verify(root.path, meta={**meta, "status": "complete"})
     if not check.ok:
@@ -76,31 +78,23 @@ def finalize(root: Confined, meta: dict, writer: TrialWriter, *, rerun: bool,
 PARTIAL_RECORDING = f".{RECORDING_FILE}.partial.rrd"
 
 
-def open_live_recording(root: Confined, meta: Mapping):
-    """A :class:`~psychoclick.viewer.recording.SessionRecorder` logging into the session's
-    temporary recording file, for the runner to feed trial by trial."""
-    from psychoclick.viewer.recording import SessionRecorder, default_recording_id, open_recording
-
+def start_live_recording(root: Confined, meta: Mapping, recording: Recording) -> None:
+    """Open the recording into the session's temporary recording file, for the runner to
+    feed trial by trial."""
     root.unlink(PARTIAL_RECORDING, missing_ok=True)  # a link planted there is not written through
-    rec = open_recording(root.where(PARTIAL_RECORDING),
-                         default_recording_id(pd.DataFrame(), meta))
-    return SessionRecorder(rec, session_meta=meta)
+    recording.start(root.where(PARTIAL_RECORDING), meta)
 
 
-def write_recording_atomic(root: Confined, meta: Mapping, recorder=None) -> None:
-    """The rerun recording, completed in (or, without ``recorder``, written from the files
-    to) a temporary file and renamed: a kill mid-way never leaves a short recording under
-    the real name."""
-    from psychoclick.viewer.recording import close_recording, write_session_recording
-
-    if recorder is None:
-        root.unlink(PARTIAL_RECORDING, missing_ok=True)
-        write_session_recording(root.where(PARTIAL_RECORDING), root.path, session_meta=dict(meta))
+def write_recording_atomic(root: Confined, meta: Mapping, recording: Recording, *,
+                           live: bool) -> None:
+    """The recording, completed in (or, not ``live``, written from the files to) a
+    temporary file and renamed: a kill mid-way never leaves a short recording under the
+    real name."""
+    if live:
+        recording.finish(dict(meta))
     else:
-        try:
-            recorder.finish(dict(meta))
-        finally:
-            close_recording(recorder.rec)
+        root.unlink(PARTIAL_RECORDING, missing_ok=True)
+        recording.write_from_files(root.where(PARTIAL_RECORDING), root.path, dict(meta))
     if root.kind(PARTIAL_RECORDING) != "a regular file":
         raise SessionError(f"{root.where(PARTIAL_RECORDING)}: the recording was not written as "
                            f"a regular file")

@@ -29,7 +29,6 @@ import shutil
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
 
 from psychoclick.device.backend import DeviceBackend, TrialResult
 from psychoclick.device.force import n_samples
@@ -49,7 +48,7 @@ from psychoclick.record.format import (
     TRACE_PARTS_DIR,
 )
 from psychoclick.record.trials import read_trials, typed
-from psychoclick.session.lifecycle import finalize, open_live_recording, recompute_traces
+from psychoclick.session.lifecycle import finalize, recompute_traces, start_live_recording
 from psychoclick.session.lock import SessionLock
 from psychoclick.session.meta import (
     read_meta,
@@ -58,6 +57,7 @@ from psychoclick.session.meta import (
     seed_problem,
     write_meta,
 )
+from psychoclick.session.recording import Recording
 from psychoclick.session.responders import Response, as_response
 from psychoclick.session.rows import success_table, summary_stats, trial_row
 from psychoclick.session.store import (
@@ -76,9 +76,6 @@ from psychoclick.session.store import (
     write_part,
 )
 from psychoclick.session.verify import verify
-
-if TYPE_CHECKING:
-    from psychoclick.viewer.recording import SessionRecorder
 
 #: trials simulated per kernel call for the model responder (rows are still written one
 #: by one, each flushed as it is answered)
@@ -149,7 +146,7 @@ def run_session(
     participant_ids: list[str] | None = None,
     responder: Responder | None = None,
     resume: str | Path | None = None,
-    rerun: bool = True,
+    recording: Recording | None = None,
     progress: bool | None = None,
     on_trial: Callable[[int, int], None] | None = None,
     device_url: str | None = None,
@@ -159,7 +156,8 @@ def run_session(
     ``responder`` is ``model``, else ``human``); it may return True/False, or "undo" to
     re-ask the previous trial, or raise KeyboardInterrupt to stop (the session is then
     aborted, and resumable). ``protocol_path`` may be a protocol already loaded (the CLI
-    validates it first and runs that object).
+    validates it first and runs that object). ``recording``: where the session's recording
+    goes (:class:`~psychoclick.session.recording.Recording`; None: it has none).
 
     One writer at a time: the session directory is locked for as long as this runs
     (:class:`~psychoclick.session.lock.SessionLock`). A resume first checks that it resumes
@@ -170,8 +168,8 @@ def run_session(
     the trials' seeds, the recording). A disk that fills, turns read-only or refuses a
     write mid-run is one SessionError line, the session aborted with every recorded trial
     kept."""
-    opts = dict(responder=responder, rerun=rerun, progress=progress, on_trial=on_trial,
-                device_url=device_url)
+    opts = dict(responder=responder, recording=recording, progress=progress,
+                on_trial=on_trial, device_url=device_url)
     if resume is not None:
         with Confined(resume) as root, SessionLock(root.path):
             resolved, meta, record = _check_resume(root, protocol_path, seed, participant_ids,
@@ -311,7 +309,7 @@ def _check_resume(root: Confined, protocol_path, seed, participant_ids, responde
 
 
 def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record | None, *,
-         responder, rerun, progress, on_trial, device_url) -> SessionSummary:
+         responder, recording, progress, on_trial, device_url) -> SessionSummary:
     from psychoclick.progress import progress_bar
 
     session_dir = root.path
@@ -345,10 +343,11 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     meta["trials_chain"] = writer.chain_record()
     write_meta(root, meta)
     # live recording only where no stored trial can be taken back or is stored already
-    live = rerun and responder is None and not done and not missing
-    recorder = open_live_recording(root, meta) if live else None
+    live = recording is not None and responder is None and not done and not missing
+    if live:
+        start_live_recording(root, meta, recording)
     run = _Run(study=study, device=device, writer=writer, root=root, session=meta["session"],
-               responder=responder_of(responder), recorder=recorder)
+               responder=responder_of(responder), recording=recording if live else None)
     table: dict = {}
     n_practice = None
     try:
@@ -365,8 +364,8 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
                 run.model(todo, advance, on_trial)
             else:
                 run.interactive(todo, responder, advance)
-        trials = typed(finalize(root, meta, writer, rerun=rerun, recorder=recorder))
-        recorder = None  # finalize closed it
+        trials = typed(finalize(root, meta, writer, recording=recording, live=live))
+        live = False  # finalize closed it
         table = summary_stats(success_table(trials))
         n_practice = int(trials["is_practice"].sum())
     except KeyboardInterrupt:
@@ -380,8 +379,8 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     finally:
         writer.close()
         device.close()
-        if recorder is not None:  # stopped early: the partial recording is not the session's
-            recorder.rec.disconnect()
+        if live:  # stopped early: the partial recording is not the session's
+            recording.cancel()
     return SessionSummary(path=session_dir, status=meta["status"],
                           n_trials=len(plan) or writer.rows, table=table,
                           n_practice=n_practice)
@@ -460,7 +459,8 @@ class _Run:
     #: session.json's name and responder, which every row states
     session: str
     responder: str
-    recorder: SessionRecorder | None = None
+    #: fed each stored trial while the session runs (None: recorded later, or not at all)
+    recording: Recording | None = None
 
     def _remove_part(self, pid: str, trial_index: int) -> None:
         with self.root.subdir(TRACE_PARTS_DIR) as parts:
@@ -475,11 +475,8 @@ class _Run:
         row = trial_row(self.study, person, draw, result, yes, p, self.session,
                         responder=self.responder, wall_time_utc=utc_now(), **extra)
         row[CHAIN_COLUMN] = self.writer.write(row)
-        if self.recorder is not None:
-            from psychoclick.viewer.recording import trace_columns
-
-            self.recorder.add({k: str(csv_value(v)) for k, v in row.items()},
-                              trace_columns(traces))
+        if self.recording is not None:
+            self.recording.add({k: str(csv_value(v)) for k, v in row.items()}, traces)
 
     def model(self, todo, advance, on_trial) -> None:
         from psychoclick.device.simulated import SimulatedDevice

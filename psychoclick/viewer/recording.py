@@ -596,3 +596,35 @@ def trace_columns(table: Any) -> dict[str, np.ndarray]:
     `psychoclick.session.store.trace_table` builds it) as arrays."""
     return {c: table[c].to_numpy() for c in SAMPLE_COLUMNS}
 
+
+
+class RerunRecording:
+    """The rerun recording of a session, as the session runner feeds it
+    (:class:`psychoclick.session.recording.Recording`): live while the trials run, or from
+    the files."""
+
+    def __init__(self, options: RecordingOptions | None = None) -> None:
+        self.options = options
+        self._recorder: SessionRecorder | None = None
+
+    def start(self, path: Path, meta: Mapping[str, Any]) -> None:
+        rec = open_recording(path, default_recording_id(pd.DataFrame(), meta))
+        self._recorder = SessionRecorder(rec, session_meta=meta, options=self.options)
+
+    def add(self, row: Mapping[str, str], trace: Any) -> None:
+        self._recorder.add(dict(row), trace_columns(trace))
+
+    def finish(self, meta: Mapping[str, Any]) -> None:
+        recorder, self._recorder = self._recorder, None
+        try:
+            recorder.finish(dict(meta))
+        finally:
+            close_recording(recorder.rec)
+
+    def cancel(self) -> None:
+        if self._recorder is not None:
+            self._recorder.rec.disconnect()
+            self._recorder = None
+
+    def write_from_files(self, path: Path, session_dir: Path, meta: Mapping[str, Any]) -> None:
+        write_session_recording(path, session_dir, session_meta=dict(meta), options=self.options)

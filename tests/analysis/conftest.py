@@ -123,4 +123,4 @@ def adaptive_session(tmp_path_factory) -> Path:
     protocol.write_text(SMALL_ADAPTIVE)
     from psychoclick.session.runner import run_session
 
-    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False).path
+    return run_session(protocol, out=tmp / "sessions", progress=False).path

@@ -37,7 +37,7 @@ def protocol(tmp_path_factory):
 
 @pytest.fixture(scope="module")
 def reference(protocol, tmp_path_factory):
-    return run_session(protocol, out=tmp_path_factory.mktemp("ref"), rerun=False,
+    return run_session(protocol, out=tmp_path_factory.mktemp("ref"),
                        progress=False).path
 
 
@@ -87,7 +87,7 @@ def test_a_dead_device_aborts_keeps_trials_and_resume_finishes(protocol, referen
             emulator.kill()
 
     with pytest.raises(DeviceError) as exc:
-        run_session(protocol, out=tmp_path, rerun=False, progress=False, on_trial=kill_after_five,
+        run_session(protocol, out=tmp_path, progress=False, on_trial=kill_after_five,
                     device_url=emulator.url)
     assert "session aborted" in str(exc.value) and "\n" not in str(exc.value)
     (session,) = tmp_path.glob("wire-*")
@@ -96,7 +96,7 @@ def test_a_dead_device_aborts_keeps_trials_and_resume_finishes(protocol, referen
     assert kept >= 5
     again = EmulatorProcess("--speed", "max")
     try:
-        s = run_session(None, resume=session, rerun=False, progress=False, device_url=again.url)
+        s = run_session(None, resume=session, progress=False, device_url=again.url)
     finally:
         again.kill()
     assert s.status == "complete"

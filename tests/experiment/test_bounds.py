@@ -13,7 +13,8 @@ from pathlib import Path
 import pytest
 import yaml
 
-from psychoclick.experiment import schema, yaml_lines
+from psychoclick import yaml_lines
+from psychoclick.experiment import schema
 from psychoclick.experiment.checks import MAX_QUEST_GRID
 from psychoclick.experiment.protocol import validate_file
 from psychoclick.participant.population import PAPER_POPULATION_FILE, PRESS_BOUNDS

@@ -163,7 +163,7 @@ def test_f2_default_follows_each_conditions_f1_in_validate_run_and_record(tmp_pa
     assert specs["C1"].f2_n == pytest.approx(0.7)
     assert specs["C1_firm"].f2_n == pytest.approx(0.8)
     assert specs["C1_late"].f2_n == pytest.approx(1.1)
-    summary = run_session(f, out=tmp_path / "s", rerun=False, progress=False)
+    summary = run_session(f, out=tmp_path / "s", progress=False)
     assert summary.status == "complete"
     record = load_protocol(summary.path / "protocol.yaml")
     assert record.conditions["C1_firm"].f2_n == pytest.approx(0.8)
@@ -198,7 +198,7 @@ def test_a_level_of_f1_keeps_the_gap_and_adaptive_levels_use_the_same_rule():
 def test_the_protocol_is_read_once_per_load(tmp_path, monkeypatch):
     """One load reads the protocol and the population file once (it was 5 times)."""
     import psychoclick.experiment.protocol as protocol
-    import psychoclick.experiment.yaml_lines as yl
+    import psychoclick.yaml_lines as yl
 
     calls = {"yaml": 0, "population": 0}
     real_yaml, real_pop = yl.load_yaml_with_lines, protocol.load_population

@@ -9,7 +9,7 @@ import pytest
 
 from psychoclick.errors import ProtocolError
 from psychoclick.experiment.protocol import validate_file
-from psychoclick.experiment.yaml_lines import (
+from psychoclick.yaml_lines import (
     MAX_DEPTH,
     MAX_FILE_BYTES,
     MAX_NODES,

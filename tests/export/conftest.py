@@ -31,7 +31,7 @@ def session_dir(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("export")
     protocol = tmp / "exp_small.yaml"
     protocol.write_text(SMALL)
-    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False).path
+    return run_session(protocol, out=tmp / "sessions", progress=False).path
 
 
 def scripted_person(person, draw, result, i, n) -> Response:
@@ -46,7 +46,7 @@ def human_session_dir(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("export_human")
     protocol = tmp / "exp_small.yaml"
     protocol.write_text(SMALL)
-    return run_session(protocol, out=tmp / "sessions", rerun=False, progress=False,
+    return run_session(protocol, out=tmp / "sessions", progress=False,
                        participant_ids=["P01"], responder=scripted_person).path
 
 

@@ -84,7 +84,7 @@ def test_physio_files_hold_the_stored_samples(dataset, session_dir):
 
 def test_two_sessions_of_the_same_participants_get_a_ses_level(session_dir, tmp_path,
                                                                  bids_validator):
-    again = run_session(session_dir / "protocol.yaml", out=tmp_path / "s", rerun=False,
+    again = run_session(session_dir / "protocol.yaml", out=tmp_path / "s",
                         progress=False, seed=12).path
     out = tmp_path / "ds"
     assert cli.main(["export", str(session_dir), str(again), "--out", str(out)]) == 0

@@ -10,7 +10,7 @@ import pytest
 from rerun.chunk import RrdReader
 
 from psychoclick.session.runner import run_session
-from psychoclick.viewer.recording import EVENTS, FORCE
+from psychoclick.viewer.recording import EVENTS, FORCE, RerunRecording
 from psychoclick.viewer.slots import session_slots, trace_extents
 
 PROTOCOL = """name: tiny
@@ -31,7 +31,7 @@ def session(tmp_path_factory) -> Path:
     tmp = tmp_path_factory.mktemp("integ")
     f = tmp / "tiny.yaml"
     f.write_text(PROTOCOL)
-    return run_session(f, out=tmp / "out", rerun=True, progress=False).path
+    return run_session(f, out=tmp / "out", recording=RerunRecording(), progress=False).path
 
 
 def test_recording_of_a_real_session_matches_its_tables(session):
@@ -99,7 +99,7 @@ def test_constant_stimuli_session_gets_one_psychometric_function_per_participant
 
     f = tmp_path / "cs.yaml"
     f.write_text(PARAMETRIC)
-    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False)
+    s = run_session(f, out=tmp_path / "out", progress=False)
     trials = pd.read_csv(s.path / "trials.csv", keep_default_na=False)
     assert set(trials.condition) == {"C0", "C1@0.02", "C1@0.05", "C1@0.1", "C1@0.3"}
     assert main([str(s.path)]) == 0

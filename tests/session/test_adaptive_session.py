@@ -52,7 +52,7 @@ def test_shipped_adaptive_protocol_is_valid():
 
 
 def test_levels_follow_the_answers(protocol, tmp_path):
-    s = run_session(protocol, out=tmp_path, rerun=False, progress=False)
+    s = run_session(protocol, out=tmp_path, progress=False)
     df = _trials(s.path)
     st = df[df.procedure == "s1"]
     for _pid, g in st.groupby("participant"):
@@ -71,10 +71,10 @@ def test_levels_follow_the_answers(protocol, tmp_path):
 
 
 def test_adaptive_resume_equals_uninterrupted(protocol, tmp_path):
-    s = run_session(protocol, out=tmp_path / "a", rerun=False, progress=False, on_trial=interrupt_after(17))
+    s = run_session(protocol, out=tmp_path / "a", progress=False, on_trial=interrupt_after(17))
     assert s.status == "aborted"
-    r = run_session(None, resume=s.path, rerun=False, progress=False)
-    ref = run_session(protocol, out=tmp_path / "b", rerun=False, progress=False)
+    r = run_session(None, resume=s.path, progress=False)
+    ref = run_session(protocol, out=tmp_path / "b", progress=False)
     pd.testing.assert_frame_equal(_trials(r.path), _trials(ref.path))
     pd.testing.assert_frame_equal(pd.read_parquet(r.path / "traces.parquet"),
                                   pd.read_parquet(ref.path / "traces.parquet"))
@@ -98,7 +98,7 @@ def test_interleaved_staircases_per_condition(tmp_path):
     text = text.replace("      q1: {method: quest,", "      q1: {condition: C1_60, method: quest,")
     f = tmp_path / "multi.yaml"
     f.write_text(text)
-    s = run_session(f, out=tmp_path, rerun=False, progress=False)
+    s = run_session(f, out=tmp_path, progress=False)
     df = _trials(s.path)
     assert set(df[df.procedure == "q1"].condition) == {"C1_60"}
     assert set(df[df.procedure == "s1"].condition) == {"C1"}

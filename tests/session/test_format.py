@@ -44,7 +44,7 @@ def _expected(columns) -> list[tuple[str, str, str]]:
 def test_a_real_session_writes_exactly_the_format(tmp_path):
     f = tmp_path / "p.yaml"
     f.write_text(SMALL)
-    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False)
+    s = run_session(f, out=tmp_path / "out", progress=False)
     header = (s.path / fmt.TRIALS_FILE).read_text().splitlines()[0].split(",")
     assert header == list(fmt.TRIAL_COLUMN_NAMES)
     assert pq.read_schema(s.path / fmt.TRACES_FILE).names == list(fmt.TRACE_COLUMN_NAMES)

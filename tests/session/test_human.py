@@ -96,7 +96,7 @@ def test_responses_and_what_a_responder_may_return():
 def test_the_participant_model_records_no_key_and_no_response_time(tmp_path):
     f = tmp_path / "tiny.yaml"
     f.write_text(TINY)
-    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False)
+    s = run_session(f, out=tmp_path / "out", progress=False)
     df = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
     assert len(df) == N_TRIALS
     assert set(df.response_key) == {""} and set(df.rt_s) == {""}
@@ -281,13 +281,13 @@ class Scripted:
 def test_an_interrupted_session_keeps_the_answers_and_the_resume_adds_to_them(tmp_path):
     f = tmp_path / "tiny.yaml"
     f.write_text(TINY)
-    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
+    s = run_session(f, out=tmp_path / "out", progress=False,
                     responder=Scripted("YnuN", stop_after=4))
     assert s.status == "aborted"
     first = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
     # n at trial 1 was taken back (u) and answered N: rt_s is that of the new answer
     assert list(first.response_key) == ["Y", "N"] and list(first.rt_s) == ["0.625", "1.0"]
-    done = run_session(None, resume=s.path, rerun=False, progress=False,
+    done = run_session(None, resume=s.path, progress=False,
                        responder=Scripted("nyY"))
     assert done.status == "complete"
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)
@@ -314,7 +314,7 @@ design:
 def test_an_adaptive_session_records_the_keys_and_follows_them(tmp_path):
     f = tmp_path / "a.yaml"
     f.write_text(ADAPTIVE)
-    s = run_session(f, out=tmp_path / "out", rerun=False, progress=False,
+    s = run_session(f, out=tmp_path / "out", progress=False,
                     responder=Scripted("yyun" + "n" * 10))
     assert s.status == "complete"
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False, dtype=str)

@@ -19,6 +19,7 @@ from psychoclick.session.lock import SessionLock, SessionLockedError
 from psychoclick.session.runner import run_session
 from psychoclick.session.store import parse_part_name, part_name
 from psychoclick.session.verify import verify
+from psychoclick.viewer.recording import RerunRecording
 
 SMALL = """name: small
 seed: 11
@@ -49,14 +50,14 @@ def _trials(session: Path) -> pd.DataFrame:
 
 
 def _aborted(protocol, out, after=8):
-    s = run_session(protocol, out=out, rerun=False, progress=False, on_trial=interrupt_after(after))
+    s = run_session(protocol, out=out, progress=False, on_trial=interrupt_after(after))
     assert s.status == "aborted"
     return s.path
 
 
 @pytest.fixture
 def reference(protocol, tmp_path):
-    return run_session(protocol, out=tmp_path / "ref", rerun=False, progress=False).path
+    return run_session(protocol, out=tmp_path / "ref", progress=False).path
 
 
 def _same_as(session: Path, ref: Path) -> None:
@@ -123,13 +124,13 @@ def test_kill_during_finalize_then_resume_gives_the_same_files(protocol, tmp_pat
 
     monkeypatch.setattr(lifecycle, "merge_traces", dies)
     with pytest.raises(SystemExit):
-        run_session(protocol, out=tmp_path / "s", rerun=False, progress=False)
+        run_session(protocol, out=tmp_path / "s", progress=False)
     monkeypatch.setattr(lifecycle, "merge_traces", real)
     (session,) = (tmp_path / "s").glob("small-*")
     meta = json.loads((session / "session.json").read_text())
     assert meta["status"] == "finalizing"
     assert not verify(session).ok or meta["status"] != "complete"
-    s = run_session(None, resume=session, rerun=False, progress=False)
+    s = run_session(None, resume=session, progress=False)
     assert s.status == "complete"
     _same_as(session, reference)
 
@@ -143,14 +144,14 @@ def test_a_recording_killed_mid_write_never_stands_under_its_name(protocol, tmp_
     # the recording is logged while the trials run, and completed when they are done
     monkeypatch.setattr(recording.SessionRecorder, "finish", killed)
     with pytest.raises(SystemExit):
-        run_session(protocol, out=tmp_path / "s", rerun=True, progress=False)
+        run_session(protocol, out=tmp_path / "s", recording=RerunRecording(), progress=False)
     (session,) = (tmp_path / "s").glob("small-*")
     assert not (session / "recording.rrd").exists()
     assert (session / ".recording.rrd.partial.rrd").exists()
     assert json.loads((session / "session.json").read_text())["status"] == "finalizing"
     monkeypatch.undo()
     # the resume writes it from the files, one trial at a time
-    assert run_session(None, resume=session, rerun=True, progress=False).status == "complete"
+    assert run_session(None, resume=session, recording=RerunRecording(), progress=False).status == "complete"
     check = verify(session)
     assert check.ok and (session / "recording.rrd").stat().st_size > 100_000
 
@@ -162,7 +163,7 @@ def test_the_live_recording_is_the_recording_of_the_files(protocol, tmp_path):
 
     from psychoclick.viewer.recording import write_session_recording
 
-    session = run_session(protocol, out=tmp_path / "s", rerun=True, progress=False).path
+    session = run_session(protocol, out=tmp_path / "s", recording=RerunRecording(), progress=False).path
     meta = json.loads((session / "session.json").read_text())
     again = write_session_recording(tmp_path / "again.rrd", session, session_meta=meta)
 
@@ -188,15 +189,15 @@ def test_deleted_trace_parts_are_recomputed_from_their_seeds(protocol, tmp_path,
     for p in parts[:3]:
         p.unlink()
     assert len(verify(session).missing_traces) == 3
-    assert run_session(None, resume=session, rerun=False, progress=False).status == "complete"
+    assert run_session(None, resume=session, progress=False).status == "complete"
     _same_as(session, reference)
 
 
 def test_a_complete_session_without_its_traces_is_repaired(tmp_path, protocol, reference):
-    s = run_session(protocol, out=tmp_path / "s", rerun=False, progress=False).path
+    s = run_session(protocol, out=tmp_path / "s", progress=False).path
     (s / "traces.parquet").unlink()
     assert not verify(s).ok
-    assert run_session(None, resume=s, rerun=False, progress=False).status == "complete"
+    assert run_session(None, resume=s, progress=False).status == "complete"
     _same_as(s, reference)
 
 
@@ -209,7 +210,7 @@ def test_a_missing_trace_whose_row_was_altered_is_not_invented(protocol, tmp_pat
     (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).unlink()
     # protocol.yaml and session.json are intact: only the row lies, and its hash says so
     with pytest.raises(SessionError, match="line 6 .*does not match the record's hash chain"):
-        run_session(None, resume=session, rerun=False, progress=False)
+        run_session(None, resume=session, progress=False)
     assert not (session / "traces" / part_name(victim["participant"], int(victim["trial_index"]))).exists()
 
 
@@ -230,7 +231,7 @@ def test_a_recomputed_trace_that_differs_from_its_row_is_not_kept(protocol, tmp_
 
     monkeypatch.setattr(runner, "_redo", drifted)
     with pytest.raises(SessionError, match="cannot be recomputed"):
-        run_session(None, resume=session, rerun=False, progress=False)
+        run_session(None, resume=session, progress=False)
     assert not part.exists()
 
 
@@ -282,7 +283,7 @@ def test_a_failed_start_leaves_no_session_directory(protocol, tmp_path, monkeypa
 
     monkeypatch.setattr(runner, "write_meta", boom)
     with pytest.raises(SystemExit):
-        run_session(protocol, out=tmp_path / "o", rerun=False, progress=False)
+        run_session(protocol, out=tmp_path / "o", progress=False)
     assert list((tmp_path / "o").iterdir()) == []
 
 
@@ -309,7 +310,7 @@ def test_an_interactive_session_is_recorded_from_its_files(protocol, tmp_path):
             return "undo"
         return draw.planned.trial_index % 2 == 0
 
-    s = run_session(protocol, out=tmp_path / "s", responder=responder, rerun=True,
+    s = run_session(protocol, out=tmp_path / "s", responder=responder, recording=RerunRecording(),
                     progress=False)
     assert s.status == "complete" and undone and verify(s.path).ok
     rows = pd.read_csv(s.path / "trials.csv", keep_default_na=False)

@@ -71,7 +71,7 @@ def protocol(tmp_path_factory) -> Path:
 
 @pytest.fixture(scope="module")
 def reference(protocol, tmp_path_factory) -> Path:
-    return run_session(protocol, out=tmp_path_factory.mktemp("ref"), rerun=False,
+    return run_session(protocol, out=tmp_path_factory.mktemp("ref"),
                        progress=False).path
 
 
@@ -115,7 +115,7 @@ def _after(count: int, action) -> callable:
 
 
 def _resume_equals(session: Path, reference: Path) -> None:
-    s = run_session(None, resume=session, rerun=False, progress=False)
+    s = run_session(None, resume=session, progress=False)
     assert s.status == "complete" and verify(session).ok, verify(session).problems
     pd.testing.assert_frame_equal(_trials(session), _trials(reference))
 
@@ -129,7 +129,7 @@ def test_a_full_disk_is_one_line_the_session_aborted_and_resumable(protocol, ref
     disk = tmp_path / "disk"
     with tmpfs(disk, "2m"):
         with pytest.raises(SessionError) as caught:
-            run_session(protocol, out=disk, rerun=False, progress=False)
+            run_session(protocol, out=disk, progress=False)
         FUZZ.tried(KIND, "one-line error")
         message = str(caught.value)
         assert "\n" not in message and "No space left on device" in message, message
@@ -151,7 +151,7 @@ def test_a_read_only_out_creates_nothing(protocol, tmp_path):
     with tmpfs(disk, "1m"):
         _mount("-o", "remount,ro", str(disk))
         with pytest.raises(SessionError, match="Read-only file system") as caught:
-            run_session(protocol, out=disk / "sessions", rerun=False, progress=False)
+            run_session(protocol, out=disk / "sessions", progress=False)
         FUZZ.tried(KIND, "one-line error")
         assert "\n" not in str(caught.value)
         assert list(disk.iterdir()) == []
@@ -238,7 +238,7 @@ def test_an_injected_fault_mid_run_is_one_line_and_resumable(protocol, reference
         faults.armed = True
 
     with pytest.raises(SessionError) as caught:
-        run_session(protocol, out=out, rerun=False, progress=False, on_trial=_after(3, arm))
+        run_session(protocol, out=out, progress=False, on_trial=_after(3, arm))
     FUZZ.tried(KIND, "one-line error")
     message = str(caught.value)
     assert "\n" not in message and os.strerror(code) in message, message

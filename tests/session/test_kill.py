@@ -108,5 +108,5 @@ def test_kill_9_at_a_random_instant_then_resume(setup, tmp_path, fraction):
 
 def test_in_process_reference_equals_the_cli(setup, tmp_path):
     protocol, ref, _ = setup
-    s = run_session(protocol, out=tmp_path / "o", rerun=False, progress=False)
+    s = run_session(protocol, out=tmp_path / "o", progress=False)
     pd.testing.assert_frame_equal(_rows(s.path), _rows(ref))

@@ -41,7 +41,7 @@ def _trials(session: Path) -> pd.DataFrame:
 
 
 def test_session_files_and_contents(protocol, tmp_path):
-    s = run_session(protocol, out=tmp_path / "out", rerun=False, progress=False)
+    s = run_session(protocol, out=tmp_path / "out", progress=False)
     assert s.status == "complete" and s.n_trials == 3 * 7
     names = {p.name for p in s.path.iterdir()}
     assert {"protocol.yaml", "session.json", "trials.csv", "traces.parquet"} <= names
@@ -69,12 +69,12 @@ def test_session_files_and_contents(protocol, tmp_path):
 
 
 def test_same_seed_same_table_and_traces(protocol, tmp_path):
-    a = run_session(protocol, out=tmp_path / "a", rerun=False, progress=False)
-    b = run_session(protocol, out=tmp_path / "b", rerun=False, progress=False)
+    a = run_session(protocol, out=tmp_path / "a", progress=False)
+    b = run_session(protocol, out=tmp_path / "b", progress=False)
     pd.testing.assert_frame_equal(_trials(a.path), _trials(b.path))
     pd.testing.assert_frame_equal(pd.read_parquet(a.path / "traces.parquet"),
                                   pd.read_parquet(b.path / "traces.parquet"))
-    c = run_session(protocol, out=tmp_path / "c", seed=12, rerun=False, progress=False)
+    c = run_session(protocol, out=tmp_path / "c", seed=12, progress=False)
     assert not _trials(c.path).equals(_trials(a.path))
     df = _trials(a.path)
     orders = {p: tuple(g.sort_values("trial_index").condition) for p, g in df.groupby("participant")}
@@ -82,14 +82,14 @@ def test_same_seed_same_table_and_traces(protocol, tmp_path):
 
 
 def test_a_session_is_never_overwritten(protocol, tmp_path):
-    a = run_session(protocol, out=tmp_path, rerun=False, progress=False)
-    b = run_session(protocol, out=tmp_path, rerun=False, progress=False)
+    a = run_session(protocol, out=tmp_path, progress=False)
+    b = run_session(protocol, out=tmp_path, progress=False)
     assert a.path != b.path and a.path.exists() and b.path.exists()
 
 
 def test_participant_subset_gives_the_same_people(protocol, tmp_path):
-    full = _trials(run_session(protocol, out=tmp_path / "f", rerun=False, progress=False).path)
-    sub = _trials(run_session(protocol, out=tmp_path / "s", participant_ids=["P02"], rerun=False,
+    full = _trials(run_session(protocol, out=tmp_path / "f", progress=False).path)
+    sub = _trials(run_session(protocol, out=tmp_path / "s", participant_ids=["P02"],
                               progress=False).path)
     pd.testing.assert_frame_equal(full[full.participant == "P02"].reset_index(drop=True), sub)
 
@@ -97,13 +97,13 @@ def test_participant_subset_gives_the_same_people(protocol, tmp_path):
 def test_ctrl_c_aborts_keeps_data_and_resume_completes(protocol, tmp_path):
     from psychoclick.session.runner import run_session as run
 
-    s = run(protocol, out=tmp_path / "x", rerun=False, progress=False, on_trial=interrupt_after(5))
+    s = run(protocol, out=tmp_path / "x", progress=False, on_trial=interrupt_after(5))
     assert s.status == "aborted"
     assert json.loads((s.path / "session.json").read_text())["status"] == "aborted"
     assert len(pd.read_csv(s.path / "trials.csv")) == 5
-    r = run(None, resume=s.path, rerun=False, progress=False)
+    r = run(None, resume=s.path, progress=False)
     assert r.status == "complete" and r.path == s.path
-    ref = run(protocol, out=tmp_path / "ref", rerun=False, progress=False)
+    ref = run(protocol, out=tmp_path / "ref", progress=False)
     pd.testing.assert_frame_equal(_trials(r.path), _trials(ref.path))
 
 
@@ -137,7 +137,7 @@ def test_kill_9_loses_at_most_the_trial_in_flight_and_resume_equals_uninterrupte
     subprocess.run([sys.executable, "-m", "psychoclick.cli.main", "run", "--resume", str(session),
                     "--no-rerun"], check=True, capture_output=True)
     assert json.loads((session / "session.json").read_text())["status"] == "complete"
-    ref = run_session(protocol, out=tmp_path / "ref", rerun=False, progress=False)
+    ref = run_session(protocol, out=tmp_path / "ref", progress=False)
     resumed = _trials(session)
     assert len(resumed) >= before
     pd.testing.assert_frame_equal(resumed, _trials(ref.path))
@@ -146,11 +146,11 @@ def test_kill_9_loses_at_most_the_trial_in_flight_and_resume_equals_uninterrupte
 
 
 def test_resume_drops_a_torn_last_line(protocol, tmp_path):
-    s = run_session(protocol, out=tmp_path, rerun=False, progress=False, on_trial=interrupt_after(3))
+    s = run_session(protocol, out=tmp_path, progress=False, on_trial=interrupt_after(3))
     with open(s.path / "trials.csv", "a") as fh:
         fh.write("small-x,P01,99,0,C1,Fal")  # a row cut by kill -9
-    r = run_session(None, resume=s.path, rerun=False, progress=False)
-    ref = run_session(protocol, out=tmp_path / "ref", rerun=False, progress=False)
+    r = run_session(None, resume=s.path, progress=False)
+    ref = run_session(protocol, out=tmp_path / "ref", progress=False)
     pd.testing.assert_frame_equal(_trials(r.path), _trials(ref.path))
 
 

@@ -28,6 +28,7 @@ from support import FUZZ
 from psychoclick.cli.main import main
 from psychoclick.session.runner import run_session
 from psychoclick.session.verify import verify
+from psychoclick.viewer.recording import RerunRecording
 
 SMALL = """name: small
 seed: 11
@@ -100,7 +101,7 @@ def sessions(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("untrusted")
     protocol = tmp / "small.yaml"
     protocol.write_text(SMALL)
-    complete = run_session(protocol, out=tmp / "complete", rerun=True, progress=False).path
+    complete = run_session(protocol, out=tmp / "complete", recording=RerunRecording(), progress=False).path
     seen = {"n": 0}
 
     def stop(i, n):
@@ -108,7 +109,7 @@ def sessions(tmp_path_factory):
         if seen["n"] == 8:
             raise KeyboardInterrupt
 
-    aborted = run_session(protocol, out=tmp / "aborted", rerun=False, progress=False,
+    aborted = run_session(protocol, out=tmp / "aborted", progress=False,
                           on_trial=stop).path
     return {"complete": complete, "aborted": aborted}
 
@@ -461,7 +462,7 @@ def test_a_persons_session_resumes_as_a_persons_with_the_printed_line(tmp_path):
     assert printed.startswith("psychoclick run --resume "), first.stderr
     session = Path(printed.removeprefix("psychoclick run --resume "))
     with pytest.raises(SessionError, match="answered by a person"):
-        run_session(None, resume=session, rerun=False, progress=False)  # the model: refused
+        run_session(None, resume=session, progress=False)  # the model: refused
     code, _, err = cli("run", "--resume", session, "--participant", "model")
     assert code == 1 and "a resume cannot change who answers" in err
     argv = printed.split()[1:]
