@@ -23,7 +23,7 @@ from typing import Any
 import yaml
 
 from psychoclick.device.press_model import PressModel
-from psychoclick.device.trial_spec import F2_ABOVE_F1_N, Condition, TrialSpec, apply_level
+from psychoclick.device.trial_spec import Condition, TrialSpec, apply_level
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
 from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.checks import (
@@ -108,9 +108,9 @@ class ResolvedProtocol:
         ``plate_file``, ``device.plate`` names that copy of the plate."""
         d = self.model.model_dump(mode="json")
         d["seed"] = seed
-        d["stimulus"] = _stimulus_values(self.model, None)
+        d["stimulus"] = _explicit(_stimulus_values(self.model, None))
         for name, cm in self.model.conditions.items():
-            d["conditions"][name].update(_stimulus_values(self.model, cm))
+            d["conditions"][name].update(_explicit(_stimulus_values(self.model, cm)))
         d["participants"]["population"] = self.population.to_dict()
         d["press"] = None  # inlined into the population's press model
         d["device"]["plate"] = plate_file
@@ -126,14 +126,19 @@ class ResolvedProtocol:
 
 def _stimulus_values(model: ProtocolModel, cm: ConditionModel | None) -> dict[str, Any]:
     """The stimulus of one condition (or of the shared block, ``cm`` None): the condition's
-    own values over the shared ones. This is the one place a protocol's f2 default is
-    applied: an f2 that neither the condition nor the shared block gives is f1 + 0.3 N of
-    *this* condition's f1 (an explicit shared f2 stays what it says)."""
+    own values over the shared ones. An f2 that neither the condition nor the shared block
+    gives stays None, so that TrialSpec applies its one default: f1 + 0.3 N of *this*
+    condition's f1 (an explicit shared f2 stays what it says)."""
     kw = model.stimulus.model_dump()
     if cm is not None:
         kw.update({k: getattr(cm, k) for k in STIMULUS_FIELDS if getattr(cm, k) is not None})
+    return kw
+
+
+def _explicit(kw: dict[str, Any]) -> dict[str, Any]:
+    """The stimulus values with f2 written out: TrialSpec's default where none is given."""
     if kw["f2_n"] is None:
-        kw["f2_n"] = kw["f1_n"] + F2_ABOVE_F1_N
+        kw = {**kw, "f2_n": TrialSpec(f1_n=kw["f1_n"], release_n=0.0).f2_n}
     return kw
 
 

@@ -30,7 +30,12 @@ from pydantic import (
 )
 
 from psychoclick.device.press_model import PressModel
-from psychoclick.device.trial_spec import CONTROLLERS, STIMULUS_PARAMETERS
+from psychoclick.device.trial_spec import (
+    CONTROLLERS,
+    DEFAULT_CONTROLLER,
+    STIMULUS_PARAMETERS,
+    TrialSpec,
+)
 from psychoclick.names import default_participant_ids, identifier_problem
 from psychoclick.participant.population import PRESS_BOUNDS
 from psychoclick.physics.controller import SAMPLE_PERIOD_S
@@ -132,16 +137,22 @@ class _Strict(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
 
+#: the defaults of a protocol's stimulus and controller are the dataclasses' (one source:
+#: TrialSpec's fields and the paper's PI, CONTROLLERS["paper"], which TrialSpec and `press`
+#: default to as well); f2's default (f1 + 0.3 N of each condition) is TrialSpec's
+_SPEC = {f.name: f.default for f in fields(TrialSpec)}
+_PI = CONTROLLERS[DEFAULT_CONTROLLER]
+
+
 class ControllerModel(_Strict):
-    # A protocol without a controller section runs the paper's PI as published, like
-    # TrialSpec and `press` (one default: CONTROLLERS["paper"]).
-    response_time_s: Real = RESPONSE_TIME.field(2e-3)
-    voltage_limit_v: Real = VOLTAGE_LIMIT.field(150.0)
-    decoupling: Flag = CONTROLLERS["paper"].decoupling
-    load_compensation: Flag = CONTROLLERS["paper"].load_compensation
-    computation_delay: Flag = False
-    anti_windup: Flag = True
-    open_loop: Flag = False
+    # A protocol without a controller section runs the paper's PI as published
+    response_time_s: Real = RESPONSE_TIME.field(_PI.response_time_s)
+    voltage_limit_v: Real = VOLTAGE_LIMIT.field(_PI.voltage_limit_v)
+    decoupling: Flag = _PI.decoupling
+    load_compensation: Flag = _PI.load_compensation
+    computation_delay: Flag = _PI.computation_delay
+    anti_windup: Flag = _PI.anti_windup
+    open_loop: Flag = _SPEC["open_loop"]
 
 
 def _dataclass_model(name: str, cls, bounds: Mapping[str, Bound]) -> type[BaseModel]:
@@ -161,7 +172,7 @@ PressModelModel = _dataclass_model("PressModelModel", PressModel,
 class DeviceModel(_Strict):
     plate: Annotated[str, Field(max_length=MAX_PATH_CHARS)] | None = Field(
         None, description="plate file, relative to the protocol; none: the paper's")
-    drive_frequency_hz: Real = _stimulus("drive_frequency_hz", 34_200.0)
+    drive_frequency_hz: Real = _stimulus("drive_frequency_hz", _SPEC["drive_frequency_hz"])
     fidelity: Literal["averaged", "carrier"] = "averaged"
     controller: ControllerModel = ControllerModel()
     finger: FingerModel = FingerModel()  # type: ignore[valid-type]
@@ -215,13 +226,13 @@ class ParticipantsModel(_Strict):
 
 
 class StimulusModel(_Strict):
-    f1_n: Real = _stimulus("f1_n", 0.4)
-    f2_n: Real | None = _stimulus("f2_n", None)  # default f1 + 0.3 N
-    release_n: Real = _stimulus("release_n", 0.2)
-    u_b_m_s: Real = _stimulus("u_b_m_s", 0.3)
-    u_l_m_s: Real = _stimulus("u_l_m_s", 0.3)
-    ellipse_phase_deg: Real = _stimulus("ellipse_phase_deg", 90.0)
-    inversion_delay_s: Real = _stimulus("inversion_delay_s", 0.0)
+    f1_n: Real = _stimulus("f1_n", _SPEC["f1_n"])
+    f2_n: Real | None = _stimulus("f2_n", _SPEC["f2_n"])  # None: TrialSpec's f1 + 0.3 N
+    release_n: Real = _stimulus("release_n", _SPEC["release_n"])
+    u_b_m_s: Real = _stimulus("u_b_m_s", _SPEC["u_b_m_s"])
+    u_l_m_s: Real = _stimulus("u_l_m_s", _SPEC["u_l_m_s"])
+    ellipse_phase_deg: Real = _stimulus("ellipse_phase_deg", _SPEC["ellipse_phase_deg"])
+    inversion_delay_s: Real = _stimulus("inversion_delay_s", _SPEC["inversion_delay_s"])
 
 
 Threshold = Literal["f1", "f2", "never"]
