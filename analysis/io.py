@@ -17,7 +17,6 @@ what is wrong. Every value a message shows is cut (:mod:`analysis.text`).
 from __future__ import annotations
 
 import hashlib
-import io
 import json
 import re
 import warnings
@@ -277,21 +276,17 @@ def _load_source(
 
 
 def _read_trials_csv(path: Path, data: bytes) -> pd.DataFrame:
+    from psychoclick.record.trials import TrialsFormatError, parse_trials
+
     try:
         # Everything as text: ids like "007" must not become 7, and flags are parsed below.
-        raw = pd.read_csv(
-            io.BytesIO(data),
-            dtype=str,
-            keep_default_na=False,
-            usecols=lambda column: column.strip() in _USED_COLUMNS,
-        )
-    except pd.errors.EmptyDataError:
-        raise ReportError(f"{path}: file is empty (no header, no trials)") from None
-    except (pd.errors.ParserError, UnicodeDecodeError) as exc:
+        raw = parse_trials(data, as_text=True, where=str(path))
+    except TrialsFormatError as exc:
+        if exc.kind == "empty":
+            raise ReportError(f"{path}: file is empty (no header, no trials)") from None
         raise ReportError(f"{path}: not a readable CSV file ({cut(exc, 200)})") from None
     raw.columns = [c.strip() for c in raw.columns]
-    # A row cut short (the runner appends as trials end) leaves NaN in its missing fields.
-    raw = raw.fillna("")
+    raw = raw[[c for c in raw.columns if c in _USED_COLUMNS]]
     missing = [c for c in REQUIRED_COLUMNS if c not in raw.columns]
     if missing:
         raise ReportError(

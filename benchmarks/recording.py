@@ -27,6 +27,7 @@ from scipy.signal import lfilter
 from psychoclick.record.format import (
     RECORDING_FILE,
     SETPOINT_COLUMNS,
+    TRIAL_COLUMN_NAMES,
     VELOCITY_COLUMNS,
     VOLTAGE_COLUMNS,
 )
@@ -125,6 +126,8 @@ def synthetic_session(
         )
         trial_rows.append(
             {
+                # every column of the data format (psychoclick.record.format), these set
+                **dict.fromkeys(TRIAL_COLUMN_NAMES, ""),
                 "session": session,
                 "participant": participant,
                 "trial_index": index,

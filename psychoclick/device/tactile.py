@@ -38,6 +38,7 @@ import numba as nb
 import numpy as np
 
 from psychoclick.errors import require
+from psychoclick.record.format import FEATURE_COLUMNS as FORMAT_FEATURES
 
 PRE_S = 1e-3
 WINDOW_S = 10e-3
@@ -203,10 +204,9 @@ def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | Non
     )
 
 
-#: columns of :func:`window_features`' output (the float fields of TactileFeatures)
-FEATURE_COLUMNS = ("lateral_step_n", "lateral_step_duration_s", "lateral_step_rate_n_s",
-                   "friction_drop", "max_friction_drop", "onset_step_n",
-                   "onset_step_duration_s")
+#: columns of :func:`window_features`' output: the data format's features but the time of
+#: the change at f2, which the events give (psychoclick.record.format.FEATURE_COLUMNS)
+FEATURE_COLUMNS = tuple(c.name for c in FORMAT_FEATURES if c.name != "t_stimulus_s")
 
 
 @nb.njit(cache=True)

@@ -114,6 +114,10 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
 )
 
 TRIAL_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRIAL_COLUMNS)
+#: the row values the press alone determines (its seed, spec and press): what a trial
+#: recomputed from its seed must reproduce exactly (a resume's trace repair)
+PHYSICAL_COLUMNS: tuple[str, ...] = ("t_f1_s", "t_f2_s", "t_release_s", "flags", "peak_force_n",
+                                     *(c.name for c in FEATURE_COLUMNS))
 #: trials.csv's header in each format version (docs/data-format.md, "Format versions"):
 #: 1 had no response_key, rt_s, onset_step_duration_s; 2 no responder, row_sha256
 _V2_COLUMNS = tuple(c for c in TRIAL_COLUMN_NAMES if c not in ("responder", "row_sha256"))

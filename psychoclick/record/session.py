@@ -25,6 +25,7 @@ from psychoclick.record.format import (
     FORMAT_VERSION,
     SESSION_FILE,
     TRIAL_COLUMN_NAMES,
+    TRIALS_FILE,
 )
 from psychoclick.record.traces import TraceFile, open_traces
 from psychoclick.record.trials import read_trials, typed
@@ -53,10 +54,11 @@ def version_of(meta: dict, header: list[str]) -> int:
 
 
 def current_columns(trials: pd.DataFrame, meta: dict, version: int) -> pd.DataFrame:
-    """A text table of an older format with the current format's columns, in order: those
-    its version lacked are empty, ``responder`` is session.json's (every session of formats
-    1 and 2 had one responder)."""
-    if version == FORMAT_VERSION:
+    """A text table with the current format's columns, in order: those its version lacked
+    (or a table written by other software lacks) are empty, ``responder`` is session.json's
+    (every session of formats 1 and 2 had one responder); columns the format does not know
+    follow."""
+    if list(trials.columns[:len(TRIAL_COLUMN_NAMES)]) == list(TRIAL_COLUMN_NAMES):
         return trials
     out = trials.copy()
     for c in TRIAL_COLUMN_NAMES:
@@ -108,19 +110,14 @@ def read_record(path: str | Path, *, as_text: bool = False) -> SessionRecord:
     A SessionError line for a file that is missing, a link, special, too large or not the
     data format."""
     path = Path(path)
-    directory = path.parent if path.name.endswith(".csv") else path
+    directory, name = (path.parent, path.name) if path.suffix == ".csv" else (path, TRIALS_FILE)
     with Confined(directory) as root:
         meta = session_json(root)
-        text = read_trials(root, as_text=True)
+        text = read_trials(root, as_text=True, name=name)
     version = version_of(meta, list(text.columns))
-    known = FORMAT_COLUMNS.get(version)
-    if known is None:
+    if version not in FORMAT_COLUMNS:
         raise SessionError(f"{directory}: data format {version}, which this psychoclick does "
                            f"not know (it reads 1 to {FORMAT_VERSION}); update psychoclick")
-    missing = [c for c in known if c not in text.columns]
-    if missing and meta:
-        raise SessionError(f"{directory}: trials.csv lacks the column(s) {missing[:5]} of data "
-                           f"format {version}")
     text = current_columns(text, meta, version)
     return SessionRecord(path=directory, meta=meta, format_version=version,
                          trials=text if as_text else typed(text))

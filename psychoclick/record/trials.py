@@ -19,28 +19,49 @@ from psychoclick.record.files import TRIALS_FILE_BYTES, Confined
 from psychoclick.record.format import TRIALS_FILE, columns_of_kind
 
 
-def trials_bytes(session_dir: str | Path | Confined) -> bytes:
-    """trials.csv's bytes, read confined and bounded."""
+def trials_bytes(session_dir: str | Path | Confined, name: str = TRIALS_FILE) -> bytes:
+    """trials.csv's bytes (or those of the table ``name`` in that directory), read confined
+    and bounded."""
     if isinstance(session_dir, Confined):
-        return session_dir.read_bytes(TRIALS_FILE, max_bytes=TRIALS_FILE_BYTES)
+        return session_dir.read_bytes(name, max_bytes=TRIALS_FILE_BYTES)
     with Confined(session_dir) as root:
-        return root.read_bytes(TRIALS_FILE, max_bytes=TRIALS_FILE_BYTES)
+        return root.read_bytes(name, max_bytes=TRIALS_FILE_BYTES)
 
 
-def read_trials(session_dir: str | Path | Confined, *, as_text: bool = False) -> pd.DataFrame:
+def read_trials(session_dir: str | Path | Confined, *, as_text: bool = False,
+                name: str = TRIALS_FILE) -> pd.DataFrame:
     """trials.csv as a DataFrame: every cell as text (``as_text``), or typed (booleans as
-    bool, integers as Int64, floats as float64 with NaN for an empty cell, text as str)."""
-    data = trials_bytes(session_dir)
+    bool, integers as Int64, floats as float64 with NaN for an empty cell, text as str).
+    ``name``: another table of the data format in that directory (a trials.csv exported
+    under another name)."""
+    return parse_trials(trials_bytes(session_dir, name), as_text=as_text, where=name)
+
+
+class TrialsFormatError(SessionError):
+    """A trials table that is not CSV text (``kind``: "empty", "encoding" or "csv")."""
+
+    def __init__(self, message: str, kind: str):
+        super().__init__(message)
+        self.kind = kind
+
+
+def parse_trials(data: bytes, *, as_text: bool = False, where: str = TRIALS_FILE
+                 ) -> pd.DataFrame:
+    """The bytes of a trials table as a DataFrame (:func:`read_trials`): the one parser of
+    trials.csv, for psychoclick's readers and analysis/ alike."""
     try:
         text = data.decode("utf-8")
     except UnicodeDecodeError as exc:
-        raise SessionError(f"{TRIALS_FILE}: not UTF-8 text (byte {exc.start})") from None
+        raise TrialsFormatError(f"{where}: not UTF-8 text (byte {exc.start})", "encoding") from None
     if not text.strip():
-        raise SessionError(f"{TRIALS_FILE}: empty")
+        raise TrialsFormatError(f"{where}: empty", "empty")
     try:
         frame = pd.read_csv(io.StringIO(text), dtype=str, keep_default_na=False)
     except (pd.errors.ParserError, ValueError) as exc:
-        raise SessionError(f"{TRIALS_FILE}: not a readable CSV table ({str(exc)[:120]})") from None
+        raise TrialsFormatError(f"{where}: not a readable CSV table ({str(exc)[:120]})",
+                                "csv") from None
+    # a row cut short (a torn last line) leaves NaN in its missing fields
+    frame = frame.fillna("")
     return frame if as_text else typed(frame)
 
 

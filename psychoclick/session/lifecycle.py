@@ -24,7 +24,7 @@ import pandas as pd
 from psychoclick.errors import SessionError
 from psychoclick.record.files import Confined
 from psychoclick.record.format import (
-    FEATURE_COLUMNS,
+    PHYSICAL_COLUMNS,
     RECORDING_FILE,
     TRACE_PARTS_DIR,
     TRACES_FILE,
@@ -42,10 +42,6 @@ from psychoclick.session.store import (
     write_part,
 )
 from psychoclick.session.verify import sha256_file, verify
-
-#: the row values a recomputed trial must reproduce exactly (they depend only on the seed)
-PHYSICAL_COLUMNS: tuple[str, ...] = ("t_f1_s", "t_f2_s", "t_release_s", "flags", "peak_force_n",
-                                     *(c.name for c in FEATURE_COLUMNS))
 
 
 def finalize(root: Confined, meta: dict, writer: TrialWriter, *,

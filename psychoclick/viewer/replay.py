@@ -80,9 +80,6 @@ VIEWER_FLUSH_TIMEOUT_S = 120.0
 
 # Text columns of trials.csv: read as text whatever they look like ("001" is a participant
 # id, not the number 1), with empty cells as "".
-_TEXT_COLUMNS = ("session", "participant", "condition", "response", "flags", "stimulus_parameter")
-
-
 class ReplayError(PsychoclickError, ValueError):
     """The replay selection names trials or participants the session does not have."""
 
@@ -160,22 +157,13 @@ class Replay:
 
 def read_trials(session_dir: Path) -> pd.DataFrame:
     """``trials.csv`` of a session, with the contract's text columns as text."""
-    import io
+    from psychoclick.record.session import read_record
 
-    from psychoclick.record.trials import trials_bytes
-
-    path = Path(session_dir) / TRIALS_FILE
     if not (Path(session_dir) / TRIALS_FILE).exists():
         raise SessionError(f"'{TRIALS_FILE}' not found in {session_dir}")
-    data = trials_bytes(session_dir)  # confined: no link, no FIFO, bounded
-    try:
-        trials = pd.read_csv(io.BytesIO(data), dtype={c: str for c in _TEXT_COLUMNS})
-    except (pd.errors.ParserError, pd.errors.EmptyDataError, UnicodeDecodeError) as exc:
-        raise SessionError(f"cannot read {path}: {exc}") from exc
-    for column in _TEXT_COLUMNS:
-        if column in trials.columns:
-            trials[column] = trials[column].fillna("")
-    return normalize_trials(trials)
+    # the one reader: confined (no link, no FIFO, bounded), every column typed by the data
+    # format, an older format brought to the current columns
+    return normalize_trials(read_record(session_dir).trials)
 
 
 def read_session_meta(session_dir: Path) -> dict[str, Any]:
