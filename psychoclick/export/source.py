@@ -11,8 +11,6 @@ file is never in memory.
 
 from __future__ import annotations
 
-import csv
-import io
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -20,7 +18,7 @@ import pyarrow as pa
 
 from psychoclick.errors import SessionError
 from psychoclick.record.traces import open_traces
-from psychoclick.record.trials import trials_bytes
+from psychoclick.record.trials import read_trials
 from psychoclick.session.meta import read_meta
 from psychoclick.session.verify import verify
 
@@ -65,11 +63,9 @@ def load_session(path: str | Path) -> Session:
     if meta["status"] != "complete":
         raise SessionError(f"{path}: the session is {meta['status']}, not complete "
                            f"(finish it with: psychoclick run --resume {path})")
-    text = trials_bytes(path).decode("utf-8")
-    reader = csv.DictReader(io.StringIO(text, newline=""))
-    rows = tuple(reader)
-    header = tuple(reader.fieldnames or ())
-    return Session(path=path, meta=meta, header=header, rows=rows)
+    frame = read_trials(path, as_text=True)  # every cell as written
+    return Session(path=path, meta=meta, header=tuple(frame.columns),
+                   rows=tuple(frame.to_dict("records")))
 
 
 class TraceReader:
