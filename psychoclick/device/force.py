@@ -257,7 +257,10 @@ def sensor_reading(force_n: np.ndarray, press: PressProfile, noise_n: float, see
     :func:`psychoclick.seedtree.child_normals`, which is tested equal to numpy's)."""
     from psychoclick.seedtree import child_normals
 
-    edges = (0, *segment_bounds(press, release_n, noise_n, sample_period_s))
+    # a trace cut before the press's end (the emulator's max_samples) has the first values
+    # of each segment: a generator's stream does not depend on how much of it is drawn
+    edges = [min(e, force_n.size) for e in (0, *segment_bounds(press, release_n, noise_n,
+                                                                sample_period_s))]
     noise = np.empty(force_n.size)
     seeds = np.array([seed], dtype=np.uint64)
     for s in range(3):

@@ -24,7 +24,7 @@ from psychoclick.device.backend import (
 )
 from psychoclick.device.force import (
     force_ranges,
-    force_trace,
+    force_samples,
     n_samples,
     read_bounds,
     sensor_reading,
@@ -83,14 +83,20 @@ class SimulatedDevice:
     def __exit__(self, *exc) -> None:
         self.close()
 
-    def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None
-                  ) -> TrialResult:
-        return self.run_batch([spec], [press], [seed])[0]
+    def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None,
+                  max_samples: int | None = None) -> TrialResult:
+        return self.run_batch([spec], [press], [seed], max_samples=max_samples)[0]
 
     def run_batch(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],
-                  seeds: Sequence[int | None]) -> list[TrialResult]:
+                  seeds: Sequence[int | None], *, max_samples: int | None = None
+                  ) -> list[TrialResult]:
         """Many trials in one kernel call per controller setting; identical to one at a time
-        (the kernel is causal and per-trial, so padding the shorter trials changes nothing)."""
+        (the kernel is causal and per-trial, so padding the shorter trials changes nothing).
+
+        max_samples: simulate each press only up to that many samples (the emulator's cut
+        at a CONFIGURE's max_samples: an hour's hold costs no more than the cut). Every
+        stage is causal, so a cut trial's traces are the first samples of the whole one,
+        and its events those among them."""
         if self._closed:
             raise DeviceError("the device is closed: call reset() before running trials")
         if not (len(specs) == len(presses) == len(seeds)):
@@ -103,13 +109,14 @@ class SimulatedDevice:
             groups.setdefault((s.controller, s.fidelity, s.open_loop), []).append(i)
         # trials of similar length share a chunk (little padding), and each chunk is prepared
         # just before it runs: its arrays are still in cache when the kernels read them
-        lengths = [n_samples(p, self.sample_period_s) for p in presses]
+        lengths = [_cut(n_samples(p, self.sample_period_s), max_samples) for p in presses]
         groups = {key: sorted(idx, key=lambda i: lengths[i]) for key, idx in groups.items()}
         chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
                   for k in range(0, len(idx), self.CHUNK)]
         def run_chunk(chunk) -> None:
             (settings, fidelity, open_loop), idx = chunk
-            prepared = {i: self._prepare(specs[i], presses[i], seeds[i]) for i in idx}
+            prepared = {i: self._prepare(specs[i], presses[i], seeds[i], lengths[i])
+                        for i in idx}
             n_max = max(prepared[i]["n"] for i in idx)
             cmd = np.empty((len(idx), n_max, 4))
             en = np.empty((len(idx), n_max, 2), dtype=bool)
@@ -275,8 +282,9 @@ class SimulatedDevice:
         return click.detect_events_batch(meas, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
                                          release_n=rel[rows])
 
-    def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int) -> dict:
-        f_true = force_trace(press, sample_period_s=self.sample_period_s)
+    def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int, n: int) -> dict:
+        """The inputs of one trial's first ``n`` samples (the whole press, or its cut)."""
+        f_true = force_samples(press, 0, n, self.sample_period_s)
         f_meas = sensor_reading(f_true, press, self.press_model.sensor_noise_n, seed,
                                 spec.release_n, self.sample_period_s)
         ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n, release_n=spec.release_n)
@@ -317,6 +325,10 @@ class FeatureArrays:
         return TactileFeatures(**{c: float(v) for c, v in zip(FEATURE_COLUMNS, self.features[j],
                                                               strict=True)},
                                t_stimulus_s=None if k2 < 0 else k2 * sample_period_s)
+
+
+def _cut(n: int, max_samples: int | None) -> int:
+    return n if max_samples is None else min(n, max_samples)
 
 
 def _offsets(counts: np.ndarray) -> np.ndarray:

@@ -279,3 +279,21 @@ def test_sensor_reading_is_the_segmented_numpy_noise():
     bounds = segment_bounds(PRESS, 0.2, 0.005)
     ref = f + SensorNoise(seed=123456789, noise_n=0.005, bounds=bounds).full()
     np.testing.assert_array_equal(sensor_reading(f, PRESS, 0.005, 123456789, 0.2), ref)
+
+
+@pytest.mark.parametrize("max_samples", [1, 2, 2582, 2600, 11_659, 11_660, 13_641, 10**6])
+def test_a_press_cut_at_max_samples_is_the_first_samples_of_the_whole(max_samples):
+    """The emulator's cut (issue 23): every stage is causal, so the first samples of a
+    trial do not depend on how long it goes on."""
+    dev = SimulatedDevice()
+    whole = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
+    cut = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3, max_samples=max_samples)
+    k = min(max_samples, whole.force_n.size)
+    assert cut.force_n.size == k
+    for name in ("force_true_n", "force_n", "state", "setpoints_m_s", "u_m_s", "v_v"):
+        assert np.array_equal(getattr(cut, name), getattr(whole, name)[:k]), name
+    # the events are those among the first k samples
+    for name in ("t_f1_s", "t_f2_s", "t_release_s"):
+        t = getattr(whole.events, name)
+        assert getattr(cut.events, name) == (t if t is not None and t < k * 1e-4 - 1e-12
+                                             else None)
