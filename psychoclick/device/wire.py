@@ -30,6 +30,8 @@ PROTOCOL_MINOR = 0
 MAX_FRAME_BYTES = 4096
 #: tail_samples / max_samples of CONFIGURE: no limit (the emulator: until the press is over)
 NO_LIMIT = 0xFFFFFFFF
+#: the device's cap on a trial's samples (60 s at 10 kHz): what max_samples NO_LIMIT means
+DEVICE_MAX_SAMPLES = 600_000
 HEADER = struct.Struct("<BBH")
 CRC = struct.Struct("<I")
 END, ESC, ESC_END, ESC_ESC = b"\xc0", b"\xdb", b"\xdb\xdc", b"\xdb\xdd"
@@ -91,11 +93,15 @@ def encode_frame(msg_type: int, seq: int, payload: bytes) -> bytes:
     return END + body.replace(ESC, ESC_ESC).replace(END, ESC_END) + END
 
 
-def decode_frame(body: bytes) -> tuple[int, int, bytes]:
-    """(type, seq, payload) of one frame (SLIP-decoded, END bytes stripped)."""
+def decode_frame(body: bytes, max_bytes: int = MAX_FRAME_BYTES) -> tuple[int, int, bytes]:
+    """(type, seq, payload) of one frame (SLIP-decoded, END bytes stripped). A body over
+    ``max_bytes`` (at most :data:`MAX_FRAME_BYTES`) is refused before its CRC is computed."""
     if len(body) < HEADER.size + CRC.size:
         raise FrameError(f"a frame of {len(body)} byte(s) is shorter than its header and CRC",
                          E_BAD_LENGTH)
+    if len(body) > min(max_bytes, MAX_FRAME_BYTES):
+        raise FrameError(f"a frame of {len(body)} bytes: frame bodies must be at most "
+                         f"{min(max_bytes, MAX_FRAME_BYTES)} bytes", E_BAD_LENGTH)
     (crc,) = CRC.unpack_from(body, len(body) - CRC.size)
     if zlib.crc32(memoryview(body)[:-CRC.size]) != crc:
         raise FrameError(f"CRC mismatch in a {len(body)}-byte frame (corrupted bytes on the "
@@ -142,6 +148,15 @@ def seq_gap(expected: int, got: int) -> int:
     return (got - expected) & 0xFFFF
 
 
+def printable(text: str, limit: int = 200) -> str:
+    """A peer's text (firmware id, ERROR text) as one line of at most ``limit`` characters:
+    anything not printable escaped, so a message that quotes it stays one line."""
+    text = text[:limit]
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)
+
+
 # -------------------------------------------------------------------------- messages
 
 
@@ -156,11 +171,14 @@ class Message:
         return self._FORMAT.pack(*astuple(self))
 
     @classmethod
-    def unpack(cls, payload: bytes):
-        if len(payload) != cls._FORMAT.size:
-            raise FrameError(f"{cls.__name__} has {len(payload)} payload bytes, not "
-                             f"{cls._FORMAT.size}", E_BAD_LENGTH)
-        return cls(**dict(zip(_names(cls), cls._FORMAT.unpack(payload), strict=True)))
+    def unpack(cls, payload: bytes, *, newer: bool = False):
+        """The message of a payload; ``newer``: the peer speaks a newer minor version, whose
+        payloads may carry fields after ours (ignored)."""
+        n = cls._FORMAT.size
+        if len(payload) < n or (len(payload) > n and not newer):
+            raise FrameError(f"{cls.__name__} has {len(payload)} payload bytes, not {n}",
+                             E_BAD_LENGTH)
+        return cls(**dict(zip(_names(cls), cls._FORMAT.unpack_from(payload), strict=True)))
 
 
 def _names(cls) -> list[str]:
@@ -176,6 +194,17 @@ class Hello(Message):
     major: int = PROTOCOL_MAJOR
     minor: int = PROTOCOL_MINOR
     reserved: int = 0
+
+    @classmethod
+    def unpack(cls, payload: bytes, *, newer: bool = False) -> Hello:
+        """A HELLO of 4 bytes or more (a newer minor appends fields: ignored); bytes 0-1 are
+        the version in every version, so a HELLO of another major needs only those."""
+        if len(payload) < 2 or (payload[0] == PROTOCOL_MAJOR and len(payload) < cls._FORMAT.size):
+            raise FrameError(f"Hello has {len(payload)} payload bytes, not "
+                             f"{cls._FORMAT.size} or more", E_BAD_LENGTH)
+        if len(payload) < cls._FORMAT.size:
+            return cls(major=payload[0], minor=payload[1])
+        return cls(**dict(zip(_names(cls), cls._FORMAT.unpack_from(payload), strict=True)))
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -201,7 +230,9 @@ class HelloInfo:
         return head + (self._PLATE.pack(*self.plate) if self.plate is not None else b"")
 
     @classmethod
-    def unpack(cls, payload: bytes) -> HelloInfo:
+    def unpack(cls, payload: bytes, *, newer: bool = False) -> HelloInfo:
+        """The hello of a device of our major; a newer minor may append fields after the
+        plate (or after byte 48 without one), which are ignored."""
         if len(payload) < 2:
             raise FrameError("HelloInfo is shorter than its version", E_BAD_LENGTH)
         if payload[0] != PROTOCOL_MAJOR:
@@ -211,13 +242,15 @@ class HelloInfo:
                               f"(update psychoclick or the firmware)")
         n = cls._FORMAT.size
         has_plate = len(payload) >= n and payload[n - 4]
-        if len(payload) != n + (cls._PLATE.size if has_plate else 0):
-            raise FrameError(f"HelloInfo has {len(payload)} payload bytes", E_BAD_LENGTH)
+        size = n + (cls._PLATE.size if has_plate else 0)
+        if len(payload) < size or (len(payload) > size and payload[1] <= PROTOCOL_MINOR):
+            raise FrameError(f"HelloInfo has {len(payload)} payload bytes, not {size}",
+                             E_BAD_LENGTH)
         major, minor, mfb, caps, rate, fw, _ = cls._FORMAT.unpack_from(payload)
         plate = cls._PLATE.unpack_from(payload, n) if has_plate else None
+        firmware = printable(fw.rstrip(b"\0").decode(errors="replace"))
         return cls(major=major, minor=minor, max_frame_bytes=mfb, capabilities=caps,
-                   sample_rate_hz=rate, firmware_id=fw.rstrip(b"\0").decode(errors="replace"),
-                   plate=plate)
+                   sample_rate_hz=rate, firmware_id=firmware, plate=plate)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -339,7 +372,7 @@ class Samples:
                             np.ascontiguousarray(self.values, dtype="<f4"))
 
     @classmethod
-    def unpack(cls, payload: bytes) -> Samples:
+    def unpack(cls, payload: bytes, *, newer: bool = False) -> Samples:
         n = cls._FORMAT.size
         if len(payload) < n:
             raise FrameError("Samples is shorter than its header", E_BAD_LENGTH)
@@ -402,12 +435,12 @@ class Error:
         return self._FORMAT.pack(self.code, self.ref_seq, self.ref_type) + self.text.encode()[:200]
 
     @classmethod
-    def unpack(cls, payload: bytes) -> Error:
+    def unpack(cls, payload: bytes, *, newer: bool = False) -> Error:
         if len(payload) < cls._FORMAT.size:
             raise FrameError("Error is shorter than its header", E_BAD_LENGTH)
         code, ref_seq, ref_type = cls._FORMAT.unpack_from(payload)
         return cls(code=code, ref_seq=ref_seq, ref_type=ref_type,
-                   text=payload[cls._FORMAT.size:].decode(errors="replace"))
+                   text=printable(payload[cls._FORMAT.size:].decode(errors="replace")))
 
     @property
     def name(self) -> str:
@@ -453,9 +486,10 @@ def max_samples_per_frame(channels: int, max_frame_bytes: int = MAX_FRAME_BYTES)
     return max(room // (4 * record_width(channels)), 0)
 
 
-def decode_message(msg_type: int, payload: bytes):
-    """The message object of a frame's type and payload."""
+def decode_message(msg_type: int, payload: bytes, *, newer: bool = False):
+    """The message object of a frame's type and payload (``newer``: from a peer of a newer
+    minor version, whose fixed payloads may be longer)."""
     cls = MESSAGES.get(msg_type)
     if cls is None:
         raise FrameError(f"unknown message type {msg_type:#04x}", E_UNKNOWN_TYPE)
-    return cls.unpack(payload)
+    return cls.unpack(payload, newer=newer)

@@ -1,10 +1,12 @@
 """Emulators for the device tests: ``psychoclick emulate`` as a process on 127.0.0.1 (never
-another address), its URL read from its first stdout line, killed at the end; or its TCP
-server in a thread of the test process."""
+another address), its URL read from its first stdout line, killed at the end; its TCP
+server in a thread of the test process; or one emulator session on a socket pair
+(:class:`Pair`), the host's link on the other end."""
 
 from __future__ import annotations
 
 import select
+import socket
 import subprocess
 import sys
 import threading
@@ -80,3 +82,63 @@ def thread_emulator(**faults: int):
     finally:
         stop.set()
         thread.join(timeout=30)
+
+
+class Pair:
+    """An emulator session in a thread on one end of a socket pair; the host's link on the
+    other (the same code as the emulate command, without a process)."""
+
+    def __init__(self, speed="max"):
+        from psychoclick.device.emulator import Connection, DeviceSession, EmulatorSettings
+        from psychoclick.device.serial_backend import Link
+
+        host, dev = socket.socketpair()
+        self.dev_sock = dev
+        self.session = DeviceSession(Connection(sock=dev), EmulatorSettings(speed=speed))
+        self.thread = threading.Thread(target=self.session.serve, daemon=True)
+        self.thread.start()
+        host.settimeout(0)
+        self.host = host
+        self.link = Link(SocketPort(host), timeout_s=5.0)
+
+    def close(self):
+        self.host.close()
+        self.thread.join(timeout=10)
+        self.dev_sock.close()
+
+
+class SocketPort:
+    """The pyserial port interface the link uses, on a plain socket."""
+
+    def __init__(self, sock):
+        self.sock = sock
+
+    def fileno(self):
+        return self.sock.fileno()
+
+    def write(self, data):
+        self.sock.sendall(data)
+
+    def read(self, n):
+        return self.sock.recv(n)
+
+    def reset_input_buffer(self):
+        pass
+
+    def close(self):
+        self.sock.close()
+
+
+def errors_until_ack(link, seq):
+    """The ERRORs the device sends until it acknowledges frame ``seq`` (or refuses it)."""
+    from psychoclick.device import wire
+
+    out = []
+    while True:
+        m = link.receive()
+        if isinstance(m, wire.Ack) and m.acked_seq == seq:
+            return out
+        if isinstance(m, wire.Error):
+            out.append(m)
+            if m.ref_seq == seq:
+                return out

@@ -3,8 +3,6 @@ pyserial's loop://, and the emulator's answers, in-process over a socket pair.""
 
 from __future__ import annotations
 
-import socket
-import threading
 import zlib
 
 import numpy as np
@@ -12,8 +10,10 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from device.emulation import Pair, errors_until_ack
+
 from psychoclick.device import wire
-from psychoclick.device.emulator import Connection, DeviceSession, EmulatorSettings, parse_faults
+from psychoclick.device.emulator import parse_faults
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.serial_backend import Link, SerialDevice, configure_message, open_port
 from psychoclick.device.trial_spec import C1, TrialSpec
@@ -129,65 +129,11 @@ def test_fault_flags_parse():
 # ------------------------------------------------------- the emulator's protocol, in-process
 
 
-class Pair:
-    """An emulator session in a thread on one end of a socket pair; the host's link on the
-    other (the same code as the emulate command, without a process)."""
-
-    def __init__(self, speed="max"):
-        host, dev = socket.socketpair()
-        self.dev_sock = dev
-        self.thread = threading.Thread(target=DeviceSession(
-            Connection(sock=dev), EmulatorSettings(speed=speed)).serve, daemon=True)
-        self.thread.start()
-        host.settimeout(0)
-        self.host = host
-        self.link = Link(_SocketPort(host), timeout_s=5.0)
-
-    def close(self):
-        self.host.close()
-        self.thread.join(timeout=10)
-        self.dev_sock.close()
-
-
-class _SocketPort:
-    """The pyserial port interface the link uses, on a plain socket."""
-
-    def __init__(self, sock):
-        self.sock = sock
-
-    def fileno(self):
-        return self.sock.fileno()
-
-    def write(self, data):
-        self.sock.sendall(data)
-
-    def read(self, n):
-        return self.sock.recv(n)
-
-    def reset_input_buffer(self):
-        pass
-
-    def close(self):
-        self.sock.close()
-
-
 @pytest.fixture
 def pair():
     p = Pair()
     yield p
     p.close()
-
-
-def _errors_until_ack(link, seq):
-    out = []
-    while True:
-        m = link.receive()
-        if isinstance(m, wire.Ack) and m.acked_seq == seq:
-            return out
-        if isinstance(m, wire.Error):
-            out.append(m)
-            if m.ref_seq == seq:
-                return out
 
 
 def test_the_emulator_refuses_commands_out_of_order(pair):
@@ -197,22 +143,23 @@ def test_the_emulator_refuses_commands_out_of_order(pair):
     assert (err.name, err.ref_seq, err.text) == ("bad_state", seq, "send HELLO first")
     hello = link.handshake()
     assert hello.capabilities & wire.CAP_SIMULATION and hello.sample_rate_hz == 10_000
-    [err] = _errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
+    [err] = errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
     assert err.name == "bad_state" and "CONFIGURE" in err.text
-    [err] = _errors_until_ack(link, link.send(wire.Ack(acked_seq=0, acked_type=1)))
+    [err] = errors_until_ack(link, link.send(wire.Ack(acked_seq=0, acked_type=1)))
     assert err.name == "unknown_type"
     spec = TrialSpec(condition=C1)
     bad = configure_message(spec, FingerLoad(), sample_period_s=1e-4, channels=7, decimation=1,
                             samples_per_frame=25, tail_samples=0, max_samples=10)
     from dataclasses import replace
 
-    [err] = _errors_until_ack(link, link.send(replace(bad, f2_n=0.1)))
-    assert err.name == "bad_value" and "'f2_n' must be greater than 'f1_n'" in err.text
-    [err] = _errors_until_ack(link, link.send(replace(bad, debounce_samples=3)))
+    [err] = errors_until_ack(link, link.send(replace(bad, f2_n=0.1)))
+    assert (err.name, err.text) == ("bad_value", "'f2_n' must be in ('f1_n', 100] N (got "
+                                                 "f1_n=0.4, f2_n=0.1)")
+    [err] = errors_until_ack(link, link.send(replace(bad, debounce_samples=3)))
     assert err.name == "unsupported"
     # a host frame lost on the way: the device reports the gap
     link.tx_seq += 1
-    [err] = _errors_until_ack(link, link.send(wire.Ping(token=1)))
+    [err] = errors_until_ack(link, link.send(wire.Ping(token=1)))
     assert err.name == "sequence_gap"
 
 
@@ -235,7 +182,7 @@ def test_a_live_setpoint_applies_from_the_next_sample(realtime_pair):
     sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
                         release_rate_n_s=10.0)
     for m in (cfg, sim, wire.Arm(trial_id=1)):
-        assert _errors_until_ack(link, link.send(m)) == []
+        assert errors_until_ack(link, link.send(m)) == []
     blocks, applied, sent = [], None, False
     while True:
         m = link.receive()
@@ -263,7 +210,7 @@ def _run(link, cfg, seed=1):
     sim = wire.SimTrial(seed=seed, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
                         release_rate_n_s=10.0)
     for m in (cfg, sim, wire.Arm(trial_id=1)):
-        assert _errors_until_ack(link, link.send(m)) == []
+        assert errors_until_ack(link, link.send(m)) == []
     n = 0
     while not isinstance(m := link.receive(), wire.Summary):
         n += m.values.shape[0] if isinstance(m, wire.Samples) else 0

@@ -17,12 +17,19 @@ Faults (test only, ``--fault``): ``corrupt-after=N`` (frame N+1 has a flipped bi
 connection is closed after frame N), ``version=V`` (the hello says protocol V). Frames are
 counted over the process's life, so a fault strikes once and a host that reconnects after
 it finds the device as it was (a stall or a close lasts, as a dead device does).
+
+The emulator never dies of what a host sends and never grows without bound: every
+CONFIGURE, SETPOINT and SIM_TRIAL value outside docs/wire-protocol.md's ranges is ERROR
+bad_value (:mod:`psychoclick.device.ranges`), a press is simulated only up to the trial's
+``max_samples`` (at most 600000 samples), each command gets one answer, a host that stops
+reading for 30 s is dropped, and a bug in handling a frame is ERROR internal, not an exit.
 """
 
 from __future__ import annotations
 
 import os
 import socket
+import sys
 import threading
 import tty
 from collections.abc import Callable
@@ -64,15 +71,29 @@ def serve_tcp(host: str, port: int, settings: EmulatorSettings,
             except TimeoutError:
                 continue
             with sock:
-                sock.settimeout(None)
                 sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
-                DeviceSession(Connection(sock=sock), settings, frames_sent=frames_sent).serve()
+                _serve_one(DeviceSession(Connection(sock=sock), settings,
+                                         frames_sent=frames_sent))
 
 
 def serve_pty(settings: EmulatorSettings, announce: Callable[[str], None]) -> None:
     """A pseudo-terminal that is the device's serial port, forever. The emulator keeps the
-    port's end open, so a host may close and reopen it (each HELLO starts anew)."""
+    port's end open, so a host may close and reopen it (each HELLO starts anew); a host
+    that stopped reading restarts the device's session on the same port."""
     master, slave = os.openpty()
     tty.setraw(slave)
     announce(f"listening on serial://{os.ttyname(slave)}")
-    DeviceSession(Connection(fd=master), settings).serve()
+    frames_sent = [0]
+    while True:
+        _serve_one(DeviceSession(Connection(fd=master), settings, frames_sent=frames_sent))
+
+
+def _serve_one(session: DeviceSession) -> None:
+    """One connection's session. The device outlives anything that goes wrong in it (each
+    command's own failures are answered ERROR; this is the last line of defence): one line
+    on stderr, and the next host finds the device as it was."""
+    try:
+        session.serve()
+    except Exception as exc:  # noqa: BLE001 - reported, then the next connection
+        text = f"{type(exc).__name__}: {exc}".replace("\n", " ")
+        print(f"psychoclick emulate: connection dropped: {text}", file=sys.stderr, flush=True)

@@ -16,9 +16,11 @@ from psychoclick.device import wire
 from psychoclick.device.emulator.connection import Connection, ConnectionClosed
 from psychoclick.device.emulator.settings import EmulatorSettings, corrupt
 from psychoclick.device.emulator.trials import (
+    CAPABILITIES,
     StreamedTrial,
     Unsupported,
     apply_setpoint,
+    check_setpoint,
     compute_trial,
     press_of,
     spec_from_config,
@@ -36,6 +38,9 @@ PARTIAL_FRAME_S = 0.1
 OVERRUN_S = 1e-3
 #: at max speed, frames written at once (then the host's frames are read)
 MAX_BATCH_FRAMES = 16
+#: the host -> device types (docs/wire-protocol.md section 3); any other is unknown_type
+COMMANDS = frozenset((wire.CONFIGURE, wire.SIM_TRIAL, wire.ARM, wire.ABORT, wire.SETPOINT,
+                      wire.PING))
 
 
 class DeviceSession:
@@ -52,7 +57,7 @@ class DeviceSession:
         self.reader = wire.FrameReader()
         self.tx_seq, self.rx_expected = 0, None
         self._out: list[bytes] = []
-        self.in_session = self.version_ok = False
+        self.in_session = self.version_ok = self.host_newer = False
         self.config: wire.Configure | None = None
         self.spec: TrialSpec | None = None
         self.sim: wire.SimTrial | None = None
@@ -71,14 +76,23 @@ class DeviceSession:
                 wait = max(0.0, self._wake_time(now) - now)
                 if select.select([self.conn], [], [], wait)[0]:
                     data = self.conn.recv()
-                    if not data:
+                    if data == b"":
                         return
-                    self.last_rx = self.clock()
-                    for item in self.reader.feed(data):
-                        self._handle(item)
+                    if data:
+                        self.last_rx = self.clock()
+                        for item in self.reader.feed(data):
+                            self._handle(item)
                 elif self.reader.pending and self.clock() - self.last_rx > PARTIAL_FRAME_S:
                     self.reader.discard()
-                self._tick(self.clock())
+                try:
+                    self._tick(self.clock())
+                except ConnectionClosed:
+                    raise
+                except Exception as exc:  # noqa: BLE001 - reported; the device lives on
+                    self.trial = None
+                    self.config = self.spec = self.sim = None
+                    self._error(wire.E_INTERNAL, wire.printable(
+                        f"{type(exc).__name__}: {exc}".replace("\n", " ")))
                 self._flush()
         except ConnectionClosed:
             return
@@ -138,6 +152,20 @@ class DeviceSession:
     # ------------------------------------------------------------------ receiving
 
     def _handle(self, item: bytes | wire.FrameError) -> None:
+        """One host frame, answered once (docs/wire-protocol.md section 3). A bug of the
+        emulator is ERROR internal and a fresh state, never its death: later hosts must
+        still find a device."""
+        try:
+            self._frame(item)
+        except ConnectionClosed:
+            raise
+        except Exception as exc:  # noqa: BLE001 - the last line of defence, reported
+            self._abort()
+            self.config = self.spec = self.sim = None
+            self._error(wire.E_INTERNAL, wire.printable(
+                f"{type(exc).__name__}: {exc}".replace("\n", " ")))
+
+    def _frame(self, item: bytes | wire.FrameError) -> None:
         try:
             if isinstance(item, wire.FrameError):
                 raise item
@@ -162,26 +190,38 @@ class DeviceSession:
         if not self.version_ok:
             self._error(wire.E_VERSION, f"the device speaks protocol {self.major}", seq, msg_type)
             return
+        if msg_type not in COMMANDS:
+            self._error(wire.E_UNKNOWN_TYPE, f"type {msg_type:#04x} is not a command", seq,
+                        msg_type)
+            return
         try:
             self._command(msg_type, seq, payload)
         except wire.FrameError as exc:
             self._error(exc.code, str(exc), seq, msg_type)
-        except Unsupported as exc:
-            self._error(wire.E_UNSUPPORTED, str(exc), seq, msg_type)
         except PsychoclickError as exc:
-            self._error(wire.E_BAD_VALUE, str(exc), seq, msg_type)
+            if msg_type in (wire.CONFIGURE, wire.SIM_TRIAL):
+                # an ARM sent after it must not run an older configuration, or a press the
+                # host did not send: the device is unconfigured
+                self.config = self.spec = self.sim = None
+            code = wire.E_UNSUPPORTED if isinstance(exc, Unsupported) else wire.E_BAD_VALUE
+            self._error(code, wire.printable(str(exc)), seq, msg_type)
 
     def _hello(self, seq: int, payload: bytes) -> None:
-        hello = wire.Hello.unpack(payload) if len(payload) == 4 else None
+        """HELLO_INFO with seq 0, whatever the HELLO's seq (it is frame 0 of the new
+        session: the host's next frame is 1); a longer HELLO of a newer minor is taken."""
+        try:
+            hello = wire.Hello.unpack(payload, newer=True)
+        except wire.FrameError as exc:
+            self._error(exc.code, str(exc), seq, wire.HELLO)
+            return
         self._abort()
-        self.tx_seq, self.rx_expected = 0, (seq + 1) & 0xFFFF
+        self.tx_seq, self.rx_expected = 0, 1
         self.in_session = True
-        self.version_ok = hello is not None and hello.major == self.major
+        self.version_ok = hello.major == self.major
+        self.host_newer = hello.minor > wire.PROTOCOL_MINOR
         self.config = self.spec = self.sim = None
-        caps = (wire.CAP_SIMULATION | wire.CAP_LIVE_SETPOINT | wire.CAP_OPEN_LOOP
-                | wire.CAP_SETPOINT_CHANNEL)
         self._send(wire.HelloInfo(major=self.major, minor=wire.PROTOCOL_MINOR,
-                                  max_frame_bytes=wire.MAX_FRAME_BYTES, capabilities=caps,
+                                  max_frame_bytes=wire.MAX_FRAME_BYTES, capabilities=CAPABILITIES,
                                   sample_rate_hz=round(1 / SAMPLE_PERIOD_S),
                                   firmware_id=f"{self.settings.firmware_id} "
                                               f"({self.settings.speed})",
@@ -191,21 +231,26 @@ class DeviceSession:
                         wire.HELLO)
 
     def _command(self, msg_type: int, seq: int, payload: bytes) -> None:
-        msg = wire.decode_message(msg_type, payload)
+        """One command, answered with exactly one ACK or ERROR (an ERROR is raised to
+        :meth:`_frame` as ParameterError, Unsupported or FrameError)."""
+        msg = wire.decode_message(msg_type, payload, newer=self.host_newer)
         streaming = self.trial is not None
         if isinstance(msg, wire.Configure):
             if streaming:
                 return self._error(wire.E_BAD_STATE, "CONFIGURE during a trial", seq, msg_type)
-            self.spec, self.config = spec_from_config(msg), msg
+            self.config = self.spec = self.sim = None
+            self.spec, self.config = spec_from_config(msg, self.settings.plate), msg
         elif isinstance(msg, wire.SimTrial):
-            if msg.fidelity >= len(wire.FIDELITIES):
-                return self._error(wire.E_BAD_VALUE, f"fidelity {msg.fidelity}", seq, msg_type)
+            self.sim = None
             press_of(msg)  # validates
             self.sim = msg
         elif isinstance(msg, wire.Arm):
             if streaming or self.config is None:
                 return self._error(wire.E_BAD_STATE, "ARM needs a CONFIGURE and no trial "
                                    "streaming", seq, msg_type)
+            # the answers so far leave before the trial is computed (up to a second for
+            # the longest trial, more the first time a controller setting is compiled)
+            self._flush()
             trial = compute_trial(msg.trial_id, self.config, self.spec, self.sim,
                                   self.settings.plate, self.rng)
             self.sim = None  # a SIM_TRIAL is for the next trial only
@@ -214,23 +259,23 @@ class DeviceSession:
             self.trial = trial
             return
         elif isinstance(msg, wire.Abort):
+            # another trial (none streaming, one already over): acknowledged, nothing done
             if streaming and msg.trial_id == self.trial.trial_id:
                 self._finish(wire.END_ABORTED)
         elif isinstance(msg, wire.Setpoint):
+            check_setpoint(msg)
             if streaming:
-                self._live_setpoint(msg, seq)
-            elif self.config is not None:
+                # its EVENT setpoint_applied and its one ACK
+                return self._live_setpoint(msg, seq)
+            if self.config is not None:
                 cfg = replace(self.config, u_bd_m_s=msg.u_bd_m_s, u_bq_m_s=msg.u_bq_m_s,
                               u_ld_m_s=msg.u_ld_m_s, u_lq_m_s=msg.u_lq_m_s)
-                self.spec, self.config = spec_from_config(cfg), cfg
+                self.spec, self.config = spec_from_config(cfg, self.settings.plate), cfg
         elif isinstance(msg, wire.Ping):
             self._send(wire.Heartbeat(token=msg.token, uptime_ms=self._uptime_ms(),
                                       state=wire.STATE_STREAMING if streaming else
                                       wire.STATE_CONFIGURED if self.config else wire.STATE_IDLE))
             return
-        else:
-            return self._error(wire.E_UNKNOWN_TYPE, f"{type(msg).__name__} is not a command",
-                               seq, msg_type)
         self._send(wire.Ack(acked_seq=seq, acked_type=msg_type))
 
     # ------------------------------------------------------------------ trials
@@ -288,10 +333,12 @@ class DeviceSession:
             k = max(k, math.floor((self.clock() - tr.t0) / SAMPLE_PERIOD_S) + 1)
         cfg = replace(self.config, u_bd_m_s=msg.u_bd_m_s, u_bq_m_s=msg.u_bq_m_s,
                       u_ld_m_s=msg.u_ld_m_s, u_lq_m_s=msg.u_lq_m_s)
-        spec = spec_from_config(cfg)
-        apply_setpoint(tr, spec, k)
+        spec = spec_from_config(cfg, self.settings.plate)
+        if k < tr.n:
+            apply_setpoint(tr, spec, k)
+            self._send(wire.Event(trial_id=tr.trial_id, sample_index=k,
+                                  kind=wire.EV_SETPOINT_APPLIED, ref_seq=seq))
+        # (after the trial's last sample they are for the next trials only: no EVENT)
         # they stay the configured set-points for the next trials
         self.config, self.spec = cfg, spec
-        self._send(wire.Event(trial_id=tr.trial_id, sample_index=k,
-                              kind=wire.EV_SETPOINT_APPLIED, ref_seq=seq))
         self._send(wire.Ack(acked_seq=seq, acked_type=wire.SETPOINT))

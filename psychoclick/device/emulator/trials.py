@@ -8,21 +8,22 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from psychoclick.device import click, wire
+from psychoclick.device import click, ranges, wire
+from psychoclick.device.force import n_samples
 from psychoclick.device.press_model import PressModel, PressProfile
+from psychoclick.device.ranges import Unsupported
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import Condition, TrialSpec
-from psychoclick.errors import ParameterError
 from psychoclick.physics.controller import SAMPLE_PERIOD_S, ControllerSettings
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.loop import simulate
 from psychoclick.physics.plate import PlateParameters
 
 THRESHOLDS = ("f1", "f2", "never")
-
-
-class Unsupported(ParameterError):
-    """A valid configuration the emulator cannot run (ERROR unsupported)."""
+#: what the emulator advertises: it is a simulation, takes live set-points, drives open
+#: loop and streams the set-points
+CAPABILITIES = (wire.CAP_SIMULATION | wire.CAP_LIVE_SETPOINT | wire.CAP_OPEN_LOOP
+                | wire.CAP_SETPOINT_CHANNEL)
 
 
 @dataclass(kw_only=True, eq=False)
@@ -56,31 +57,40 @@ class StreamedTrial:
 
 
 def press_of(sim: wire.SimTrial) -> PressProfile:
+    """The press of a SIM_TRIAL (ParameterError outside docs/wire-protocol.md's ranges)."""
+    ranges.check_sim_trial(sim)
     return PressProfile(peak_force_n=sim.peak_force_n, press_rate_n_s=sim.press_rate_n_s,
                         hold_s=sim.hold_s, release_rate_n_s=sim.release_rate_n_s)
 
 
-def spec_from_config(cfg: wire.Configure) -> TrialSpec:
-    """The TrialSpec the emulator runs for a CONFIGURE (ParameterError if it is invalid).
+def check_setpoint(sp: wire.Setpoint) -> None:
+    """A SETPOINT the emulator can apply: in range (bad_value), U_L on +d (unsupported)."""
+    ranges.check_setpoint(sp)
+    _longitudinal_on_d(sp)
+
+
+def _longitudinal_on_d(msg) -> None:
+    # TrialSpec puts U_L on the d axis: a q component (or -d) cannot be emulated
+    if msg.u_lq_m_s != 0 or msg.u_ld_m_s < 0:
+        raise Unsupported(f"the emulator drives U_L on +d only (got U_Ld={msg.u_ld_m_s}, "
+                          f"U_Lq={msg.u_lq_m_s})")
+
+
+def spec_from_config(cfg: wire.Configure, plate: PlateParameters = PlateParameters()
+                     ) -> TrialSpec:
+    """The TrialSpec the emulator runs for a CONFIGURE: ParameterError (ERROR bad_value)
+    outside docs/wire-protocol.md's ranges (:func:`psychoclick.device.ranges.check_configure`,
+    the drive frequency within ``plate``'s band), Unsupported for what the emulator cannot
+    run.
 
     U_B = |U_B| at its own phase reproduces TrialSpec.bending_setpoint (exactly at 90 deg);
     TrialSpec puts U_L on the d axis, so a q component of U_L is refused."""
+    ranges.check_configure(cfg, band_hz=plate.band_hz(), sample_rate_hz=round(1 / SAMPLE_PERIOD_S),
+                           capabilities=CAPABILITIES)
     if cfg.debounce_samples != click.DEBOUNCE_SAMPLES:
         raise Unsupported(f"the emulator debounces over {click.DEBOUNCE_SAMPLES} samples "
                           f"(got debounce_samples={cfg.debounce_samples})")
-    if cfg.u_lq_m_s != 0 or cfg.u_ld_m_s < 0:
-        raise Unsupported(f"the emulator drives U_L on +d only (got U_Ld={cfg.u_ld_m_s}, "
-                          f"U_Lq={cfg.u_lq_m_s})")
-    for name in ("bending_on", "longitudinal_on", "invert_bending_at"):
-        if getattr(cfg, name) >= len(THRESHOLDS):
-            raise ParameterError(f"'{name}' must be 0 (f1), 1 (f2) or 2 (never) "
-                                 f"(got {getattr(cfg, name)})")
-    if cfg.channels & ~sum(wire.CHANNEL_WIDTHS) or not cfg.channels & wire.CH_FORCE:
-        raise ParameterError(f"'channels' must include force and no unknown bit "
-                             f"(got {cfg.channels:#x})")
-    if not 1 <= cfg.decimation <= 1000 or cfg.samples_per_frame < 1:
-        raise ParameterError(f"'decimation' must be in [1, 1000] and 'samples_per_frame' >= 1 "
-                             f"(got {cfg.decimation}, {cfg.samples_per_frame})")
+    _longitudinal_on_d(cfg)
     f = cfg.controller_flags
     controller = ControllerSettings(
         response_time_s=cfg.response_time_s, sample_period_s=SAMPLE_PERIOD_S,
@@ -117,18 +127,23 @@ def compute_trial(trial_id: int, cfg: wire.Configure, spec: TrialSpec,
                         longitudinal_damping_n_s_m_at_1n=cfg.finger_longitudinal_n_s_m_at_1n,
                         force_exponent=cfg.finger_force_exponent)
     device = SimulatedDevice(plate=plate, finger=finger)
-    r = device.run_trial(spec, press, seed=seed)
+    # the press is simulated only up to the trial's longest end: an hour's hold costs no
+    # more than max_samples (at most the device's cap), and the cut is the whole trial's
+    # first samples (SimulatedDevice.run_batch)
+    max_n = ranges.effective_max_samples(cfg.max_samples)
+    r = device.run_trial(spec, press, seed=seed, max_samples=max_n)
     k = {name: None if t is None else int(round(t / SAMPLE_PERIOD_S))
          for name, t in (("k_f1", r.events.t_f1_s), ("k_f2", r.events.t_f2_s),
                          ("k_release", r.events.t_release_s))}
     # the trial ends when the emulated press is over, or tail_samples after the release,
     # or after max_samples, whichever comes first
     n, end_reason = r.force_n.size, wire.END_PRESS_OVER
+    if n_samples(press, SAMPLE_PERIOD_S) > max_n:
+        end_reason = wire.END_MAX_SAMPLES  # cut before the press was over
     if k["k_release"] is not None and cfg.tail_samples != wire.NO_LIMIT:
+        # n_samples = k_release + 1 + tail_samples: the release sample, then the tail
         if k["k_release"] + 1 + cfg.tail_samples < n:
             n, end_reason = k["k_release"] + 1 + cfg.tail_samples, wire.END_RELEASED
-    if cfg.max_samples < n:
-        n, end_reason = cfg.max_samples, wire.END_MAX_SAMPLES
     pending = sorted((v, kind) for kind, v in ((wire.EV_F1, k["k_f1"]), (wire.EV_F2, k["k_f2"]),
                                                (wire.EV_RELEASE, k["k_release"]))
                      if v is not None and v < n)
