@@ -22,7 +22,7 @@ from collections import deque
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Self
-from urllib.parse import parse_qsl, urlsplit
+from urllib.parse import urlsplit
 
 import numpy as np
 
@@ -31,32 +31,23 @@ from psychoclick.device.backend import TrialResult, trial_events, trial_result
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.tactile import TactileModel
 from psychoclick.device.trial_spec import TrialSpec
+from psychoclick.device.urls import serial_options
 from psychoclick.errors import DeviceError
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.plate import PlateParameters
 
-#: keys a ``serial://`` URL's query may set (pyserial.Serial keyword arguments)
-SERIAL_QUERY = {"baudrate": int, "rtscts": lambda s: s.lower() in ("1", "true", "yes"),
-                "dsrdtr": lambda s: s.lower() in ("1", "true", "yes")}
 _READ_BYTES = 1 << 16
 
 
 def open_port(url: str, *, timeout_s: float):
-    """A pyserial port for a URL, non-blocking reads (the link waits with select)."""
+    """A pyserial port for a URL (checked as :func:`psychoclick.device.urls.check_device_url`
+    checks it, ``loop://`` allowed), non-blocking reads (the link waits with select)."""
     import serial
 
-    parts = urlsplit(url)
+    options = serial_options(url)
     try:
-        if parts.scheme == "serial":
-            if parts.netloc or not parts.path:
-                raise DeviceError(f"a serial URL is serial:///path/to/port (got {url!r})")
-            options = {}
-            for key, value in parse_qsl(parts.query, keep_blank_values=True):
-                if key not in SERIAL_QUERY:
-                    raise DeviceError(f"unknown serial URL option {key!r} in {url!r} (known: "
-                                      f"{', '.join(SERIAL_QUERY)})")
-                options[key] = SERIAL_QUERY[key](value)
-            return serial.Serial(parts.path, timeout=0, write_timeout=timeout_s,
+        if urlsplit(url).scheme == "serial":
+            return serial.Serial(urlsplit(url).path, timeout=0, write_timeout=timeout_s,
                                  exclusive=True, **options)
         return serial.serial_for_url(url, timeout=0, write_timeout=timeout_s)
     except (serial.SerialException, ValueError, OSError) as exc:

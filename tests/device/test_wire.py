@@ -7,10 +7,9 @@ import zlib
 
 import numpy as np
 import pytest
+from device.emulation import Pair, errors_until_ack
 from hypothesis import given, settings
 from hypothesis import strategies as st
-
-from device.emulation import Pair, errors_until_ack
 
 from psychoclick.device import wire
 from psychoclick.device.emulator import parse_faults
