@@ -11,6 +11,13 @@ click logic of :mod:`psychoclick.device.click`) and computes friction, lateral f
 tactile features with :func:`psychoclick.device.backend.trial_result`, as the simulation
 does. Every failure of the link is a :class:`~psychoclick.errors.DeviceError` of one line
 that names the URL, the trial and what happened; the next trial reconnects.
+
+The device is untrusted input: before a trial's result exists, every value it sent is
+checked (:mod:`psychoclick.device.stream_checks`: finite, within the sensor's and the
+actuator's ranges, events that the streamed force reproduces, a summary consistent with
+both), and the host's waits and memory are bounded by the trial's ``max_samples``: a
+device that never ends a trial is sent ABORT and fails it. A value that breaks a rule is a
+:class:`~psychoclick.device.ranges.DeviceDataError`.
 """
 
 from __future__ import annotations
@@ -26,17 +33,20 @@ from urllib.parse import urlsplit
 
 import numpy as np
 
-from psychoclick.device import click, wire
+from psychoclick.device import click, ranges, stream_checks, wire
 from psychoclick.device.backend import TrialResult, trial_events, trial_result
 from psychoclick.device.press_model import PressProfile
+from psychoclick.device.ranges import DeviceDataError
 from psychoclick.device.tactile import TactileModel
 from psychoclick.device.trial_spec import TrialSpec
 from psychoclick.device.urls import serial_options
-from psychoclick.errors import DeviceError
+from psychoclick.errors import DeviceError, ParameterError
 from psychoclick.physics.finger import FingerLoad
-from psychoclick.physics.plate import PlateParameters
+from psychoclick.physics.plate import ModeParameters, PlateParameters
 
 _READ_BYTES = 1 << 16
+#: the smallest max_frame_bytes a hello may give: one record of the hardware stream
+MIN_FRAME_BYTES = 64
 
 
 def open_port(url: str, *, timeout_s: float):
@@ -71,6 +81,10 @@ class Link:
         self._frames: deque[bytes | wire.FrameError] = deque()
         self.tx_seq = 0
         self.rx_expected: int | None = None
+        #: the largest body the device may send (its hello's max_frame_bytes)
+        self.max_frame_bytes = wire.MAX_FRAME_BYTES
+        #: the device speaks a newer minor version: its payloads may be longer than ours
+        self.newer = False
         self.bytes_in = self.bytes_out = 0
         try:
             self._fd = port.fileno()
@@ -126,7 +140,7 @@ class Link:
         body = self._frames.popleft()
         if isinstance(body, wire.FrameError):
             raise body
-        return wire.decode_frame(body)
+        return wire.decode_frame(body, self.max_frame_bytes)
 
     def receive(self, timeout_s: float | None = None):
         """The next message, its sequence number checked against the last one."""
@@ -136,7 +150,7 @@ class Link:
             raise DeviceError(f"sequence gap: expected frame {self.rx_expected}, got {seq} "
                               f"({gap} frame(s) lost)")
         self.rx_expected = (seq + 1) & 0xFFFF
-        return wire.decode_message(msg_type, payload)
+        return wire.decode_message(msg_type, payload, newer=self.newer)
 
     def handshake(self) -> wire.HelloInfo:
         """HELLO -> HELLO_INFO: restarts both sequence counters. What arrives before the
@@ -145,6 +159,7 @@ class Link:
         self.reader.discard()
         self._frames.clear()
         self.tx_seq, self.rx_expected = 0, None
+        self.max_frame_bytes, self.newer = wire.MAX_FRAME_BYTES, False
         self.send(wire.Hello())
         deadline = time.monotonic() + self.timeout_s
         while True:
@@ -160,15 +175,40 @@ class Link:
                 raise DeviceError("the link echoes what the host sends (loop:// or a port in "
                                   "echo mode): no device answers")
             if msg_type == wire.HELLO_INFO:
-                self.rx_expected = (seq + 1) & 0xFFFF
                 hello = wire.HelloInfo.unpack(payload)
-                if hello.sample_rate_hz <= 0 or wire.max_samples_per_frame(
-                        wire.CH_FORCE | wire.CH_VELOCITY | wire.CH_VOLTAGE,
-                        hello.max_frame_bytes) < 1:
-                    raise DeviceError(f"the device's hello is not usable (sample rate "
-                                      f"{hello.sample_rate_hz} Hz, frames of at most "
-                                      f"{hello.max_frame_bytes} bytes)")
+                if seq != 0:
+                    raise DeviceDataError(f"the device's HELLO_INFO carries seq {seq}, not 0 "
+                                          f"(a HELLO restarts both counters)")
+                check_hello(hello)
+                self.rx_expected = 1
+                self.max_frame_bytes = hello.max_frame_bytes
+                self.newer = hello.minor > wire.PROTOCOL_MINOR
                 return hello
+
+
+def check_hello(hello: wire.HelloInfo) -> None:
+    """A hello the host can trust (docs/wire-protocol.md, HELLO_INFO): frames of 64 to 4096
+    bytes, a sample rate, a stored plate that is a plate."""
+    if not MIN_FRAME_BYTES <= hello.max_frame_bytes <= wire.MAX_FRAME_BYTES:
+        raise DeviceDataError(f"the device's hello gives max_frame_bytes "
+                              f"{hello.max_frame_bytes}: must be in [{MIN_FRAME_BYTES}, "
+                              f"{wire.MAX_FRAME_BYTES}]")
+    if not 1 <= hello.sample_rate_hz <= 1_000_000:
+        raise DeviceDataError(f"the device's hello gives sample_rate_hz "
+                              f"{hello.sample_rate_hz}: must be in [1, 1000000]")
+    if hello.plate is not None:
+        stored_plate(hello.plate)
+
+
+def stored_plate(numbers: tuple[float, ...]) -> PlateParameters:
+    """The plate of HELLO_INFO's 8 numbers (DeviceDataError if they are not a plate)."""
+    keys = ("resonance_hz", "bandwidth_rad_s", "gain_m_s_per_v", "modal_mass_kg")
+    try:
+        b, lo = (ModeParameters(**dict(zip(keys, numbers[i:i + 4], strict=True)))
+                 for i in (0, 4))
+        return PlateParameters(bending=b, longitudinal=lo)
+    except ParameterError as exc:
+        raise DeviceDataError(f"the device's stored plate is not a plate: {exc}") from exc
 
 
 def plate_tuple(plate: PlateParameters) -> tuple[float, ...]:
@@ -209,13 +249,17 @@ def configure_message(spec: TrialSpec, finger: FingerLoad, *, sample_period_s: f
 class SerialDevice:
     """A device behind the wire protocol (firmware over USB, or ``psychoclick emulate``).
 
-    plate: the protocol's plate, checked against the one the device stores (None: no check).
-    finger: the controller's finger model (load compensation), sent with every trial.
-    timeout_s: the longest silence of the device before a trial fails. decimation: stream
-    every k-th sample (traces at k x 100 us; 1 for sessions: the features need 10 kHz).
-    tail_s / max_trial_s: the device ends a trial this long after the release, or after
-    max_trial_s in any case (an emulator given the host's press runs it to its end, as the
-    simulation does). simulate_press: give an emulator the host's press and seed.
+    plate: the protocol's plate, checked against the one the device stores (None: no check;
+    the stored one then bounds the streamed velocities). finger: the controller's finger
+    model (load compensation), sent with every trial. timeout_s: the longest silence of the
+    device before a trial fails (and between two SAMPLES frames of a trial). ack_timeout_s:
+    the longest wait for the answers to a trial's CONFIGURE, SIM_TRIAL and ARM (an emulator
+    computes the trial before it acknowledges ARM, and compiles a controller setting the
+    first time it runs one). decimation: stream every k-th sample (traces at k x 100 us; 1
+    for sessions: the features need 10 kHz). tail_s / max_trial_s: the device ends a trial
+    this long after the release, or after max_trial_s in any case (at most 60 s, the
+    device's cap; an emulator given the host's press runs it to its end, as the simulation
+    does). simulate_press: give an emulator the host's press and seed.
     """
 
     url: str
@@ -223,6 +267,7 @@ class SerialDevice:
     finger: FingerLoad = field(default_factory=FingerLoad)
     tactile: TactileModel = field(default_factory=TactileModel)
     timeout_s: float = 1.0
+    ack_timeout_s: float = 30.0
     decimation: int = 1
     samples_per_frame: int = 100
     tail_s: float = 0.1
@@ -239,10 +284,21 @@ class SerialDevice:
     _trial_id: int = field(default=0, init=False, repr=False)
 
     def __post_init__(self) -> None:
-        if not (self.timeout_s > 0 and math.isfinite(self.timeout_s)):
-            raise DeviceError(f"'timeout_s' must be > 0 (got timeout_s={self.timeout_s})")
+        for name in ("timeout_s", "ack_timeout_s"):
+            v = getattr(self, name)
+            if not (v > 0 and math.isfinite(v)):
+                raise DeviceError(f"'{name}' must be > 0 (got {name}={v})")
         if not 1 <= self.decimation <= 1000:
             raise DeviceError(f"'decimation' must be in [1, 1000] (got {self.decimation})")
+        if not 1 <= self.samples_per_frame <= 0xFFFF:
+            raise DeviceError(f"'samples_per_frame' must be in [1, 65535] (got "
+                              f"{self.samples_per_frame})")
+        cap_s = wire.DEVICE_MAX_SAMPLES * 1e-4
+        for name in ("tail_s", "max_trial_s"):
+            v = getattr(self, name)
+            if not (0 <= v <= cap_s) or (name == "max_trial_s" and v <= 0):
+                raise DeviceError(f"'{name}' must be in {'(' if name == 'max_trial_s' else '['}"
+                                  f"0, {cap_s:g}] s, the device's cap (got {name}={v})")
         self._connect()
 
     @property
@@ -261,7 +317,7 @@ class SerialDevice:
             _check_plate(self.plate, hello.plate)
         except DeviceError as exc:
             link.close()
-            raise DeviceError(f"{self.url}: {exc}") from exc
+            raise _same_kind(exc, f"{self.url}: {exc}") from exc
         self.link, self.hello = link, hello
 
     def _disconnect(self) -> None:
@@ -307,7 +363,7 @@ class SerialDevice:
             try:
                 self._connect()
             except DeviceError as exc:
-                raise DeviceError(f"{exc} (reconnecting for trial {self._trial_id + 1})") from exc
+                raise _same_kind(exc, f"{exc} (reconnecting for trial {self._trial_id + 1})") from exc
         self._trial_id += 1
         progress = [0]
         try:
@@ -315,22 +371,38 @@ class SerialDevice:
         except DeviceError as exc:
             # the link's state is unknown after a failure: the next trial starts afresh
             self._disconnect()
-            raise DeviceError(f"{self.url}: trial {self._trial_id}: {exc} (after "
-                              f"{progress[0]} sample(s))") from exc
+            raise _same_kind(exc, f"{self.url}: trial {self._trial_id}: {exc} (after "
+                            f"{progress[0]} sample(s))") from exc
 
     def _request(self, *msgs) -> None:
         """Send commands back to back and wait for their ACKs, in order (one round trip,
-        which on USB is a millisecond or more); heartbeats pass, the first ERROR fails."""
-        pending = deque((self.link.send(m), type(m).__name__) for m in msgs)
+        which on USB is a millisecond or more), at most ``ack_timeout_s`` in all;
+        heartbeats pass (without extending that), the first ERROR fails."""
+        pending = deque((self.link.send(m), m) for m in msgs)
+        deadline = time.monotonic() + self.ack_timeout_s
         while pending:
-            reply = self.link.receive()
-            if isinstance(reply, wire.Ack) and reply.acked_seq == pending[0][0]:
+            left = deadline - time.monotonic()
+            try:
+                reply = self.link.receive(max(left, 0.0)) if left > 0 else None
+            except LinkTimeout:
+                reply = None
+            if reply is None:
+                raise DeviceError(f"no answer to {type(pending[0][1]).__name__} within "
+                                  f"{self.ack_timeout_s:g} s (the device stalled)")
+            seq, msg = pending[0]
+            if isinstance(reply, wire.Ack) and reply.acked_seq == seq:
+                if reply.acked_type != msg.TYPE:
+                    raise DeviceDataError(f"the ACK of frame {seq} says type "
+                                          f"{reply.acked_type:#04x}, the frame was "
+                                          f"{type(msg).__name__} ({msg.TYPE:#04x})")
                 pending.popleft()
             elif isinstance(reply, wire.Error):
                 raise _device_error(reply)
             elif not isinstance(reply, wire.Heartbeat):
-                raise DeviceError(f"unexpected {type(reply).__name__} in answer to "
-                                  f"{pending[0][1]}")
+                what = (f"ACK of frame {reply.acked_seq}" if isinstance(reply, wire.Ack)
+                        else type(reply).__name__)
+                raise DeviceDataError(f"unexpected {what} in answer to {type(msg).__name__} "
+                                      f"(frame {seq}): each command has one answer, in order")
 
     def _trial(self, spec: TrialSpec, press: PressProfile, seed: int, trial_id: int,
                progress: list[int]) -> TrialResult:
@@ -350,66 +422,141 @@ class SerialDevice:
                 channels, hello.max_frame_bytes)),
             # an emulator runs the press to its end, as the simulation does
             tail_samples=wire.NO_LIMIT if sim else int(round(self.tail_s / period)),
-            max_samples=int(round(self.max_trial_s / period)))
+            max_samples=max(1, int(round(self.max_trial_s / period))))
+        plate = self._plate()
         commands = [cfg]
         if sim:
             commands.append(wire.SimTrial(
                 seed=seed, peak_force_n=press.peak_force_n, press_rate_n_s=press.press_rate_n_s,
                 hold_s=press.hold_s, release_rate_n_s=press.release_rate_n_s,
                 fidelity=wire.FIDELITIES.index(spec.fidelity)))
+        self._check_commands(commands, plate)
         self._request(*commands, wire.Arm(trial_id=trial_id))
-        blocks, events, summary = self._stream(trial_id, cfg, progress)
+        data, events, summary = self._stream(trial_id, cfg, progress)
         self.last_summary = summary
-        return self._result(spec, press, seed, cfg, np.concatenate(blocks) if blocks else
-                            np.zeros((0, wire.record_width(channels)), np.float32),
-                            events, summary)
+        return self._result(spec, press, seed, cfg, data, events, summary, plate)
+
+    def _plate(self) -> PlateParameters | None:
+        """The plate the trial runs on: the protocol's, else the one the device stores."""
+        if self.plate is not None or self.hello.plate is None:
+            return self.plate
+        return stored_plate(self.hello.plate)
+
+    def _check_commands(self, commands, plate: PlateParameters | None) -> None:
+        """The host's own commands within the ranges the device checks (docs/wire-protocol.md
+        section 4): a spec outside them fails here, naming the field, rather than as the
+        device's ERROR bad_value."""
+        try:
+            for m in commands:
+                if isinstance(m, wire.Configure):
+                    band = plate.band_hz() if plate is not None else (0.0, math.inf)
+                    ranges.check_configure(m, band_hz=band,
+                                           sample_rate_hz=self.hello.sample_rate_hz,
+                                           capabilities=self.hello.capabilities)
+                else:
+                    ranges.check_sim_trial(m)
+        except ParameterError as exc:
+            raise DeviceError(f"the host will not send {type(m).__name__}: {exc}") from exc
 
     def _stream(self, trial_id: int, cfg: wire.Configure, progress: list[int]):
+        """The trial's records (one array), its EVENT frames (kind -> sample) and SUMMARY,
+        each frame checked as it arrives (docs/wire-protocol.md section 6). At most
+        ``max_samples`` samples are accepted; at most ``timeout_s`` passes between two
+        SAMPLES frames, and after the last sample the device may send, before its SUMMARY."""
+        d, link = cfg.decimation, self.link
+        cap = ranges.effective_max_samples(cfg.max_samples)
+        per_frame = cfg.samples_per_frame
         blocks, events, expected = [], {}, 0
+        deadline = time.monotonic() + self.timeout_s
+        others = set()  # what arrived since the last SAMPLES frame
         while True:
-            msg = self.link.receive()
-            if isinstance(msg, wire.Heartbeat | wire.Ack):
-                continue
+            left = deadline - time.monotonic()
+            try:
+                msg = link.receive(left) if left > 0 else None
+            except LinkTimeout:
+                msg = None
+            if msg is None:
+                if expected >= cap:
+                    self._abort(trial_id)
+                    raise DeviceDataError(f"no SUMMARY within {self.timeout_s:g} s of the last "
+                                          f"sample max_samples = {cap} allows (ABORT sent)")
+                if others:  # alive, but not streaming: told to stop
+                    self._abort(trial_id)
+                    raise DeviceError(f"the device stalled: no samples for {self.timeout_s:g} "
+                                      f"s (only {', '.join(sorted(others))}; ABORT sent)")
+                raise DeviceError(f"the device stalled: no frame for {self.timeout_s:g} s")
+            others.add(type(msg).__name__.upper())
+            if isinstance(msg, wire.Heartbeat):
+                continue  # not a sign of the stream's life: the deadline stays
             if isinstance(msg, wire.Error):
                 raise _device_error(msg)
+            if isinstance(msg, wire.Ack):
+                raise DeviceDataError(f"an ACK of frame {msg.acked_seq} during the trial: each "
+                                      f"command has one answer (the ARM had its ACK)")
             if getattr(msg, "trial_id", trial_id) != trial_id:
-                raise DeviceError(f"a {type(msg).__name__} of trial {msg.trial_id} arrived "
-                                  f"during trial {trial_id}")
+                raise DeviceDataError(f"a {type(msg).__name__} of trial {msg.trial_id} arrived "
+                                      f"during trial {trial_id}")
             if isinstance(msg, wire.Samples):
-                if (msg.first_sample, msg.stride, msg.channels) != (expected, cfg.decimation,
-                                                                    cfg.channels):
-                    raise DeviceError(f"samples out of order: expected sample {expected} "
-                                      f"(stride {cfg.decimation}, channels {cfg.channels:#x}), "
-                                      f"got {msg.first_sample} (stride {msg.stride}, "
-                                      f"channels {msg.channels:#x})")
+                count = msg.values.shape[0]
+                if (msg.first_sample, msg.stride, msg.channels) != (expected, d, cfg.channels):
+                    raise DeviceDataError(f"samples out of order: expected sample {expected} "
+                                          f"(stride {d}, channels {cfg.channels:#x}), got "
+                                          f"{msg.first_sample} (stride {msg.stride}, channels "
+                                          f"{msg.channels:#x})")
+                if not 1 <= count <= per_frame:
+                    raise DeviceDataError(f"a SAMPLES frame of {count} records: must hold 1 to "
+                                          f"samples_per_frame = {per_frame}")
+                if expected + (count - 1) * d >= cap:
+                    self._abort(trial_id)
+                    raise DeviceDataError(f"the device streamed past max_samples = {cap} "
+                                          f"samples (ABORT sent)")
                 blocks.append(msg.values)
-                expected += msg.values.shape[0] * cfg.decimation
+                expected += count * d
                 progress[0] = expected
+                deadline = time.monotonic() + self.timeout_s
+                others.clear()
             elif isinstance(msg, wire.Event):
+                _check_event(msg, events, expected)
                 events[msg.kind] = msg.sample_index
             elif isinstance(msg, wire.Summary):
-                return blocks, events, msg
+                data = (np.concatenate(blocks) if blocks else
+                        np.zeros((0, wire.record_width(cfg.channels)), np.float32))
+                return data, events, msg
             else:
-                raise DeviceError(f"unexpected {type(msg).__name__} during a trial")
+                raise DeviceDataError(f"unexpected {type(msg).__name__} during a trial")
+
+    def _abort(self, trial_id: int) -> None:
+        """ABORT a trial the device does not end, and wait up to ``timeout_s`` for its ACK,
+        what arrives meanwhile discarded (closing the link at once could lose the ABORT:
+        a TCP reset drops what the device had not read). Best effort: the trial fails."""
+        try:
+            seq = self.link.send(wire.Abort(trial_id=trial_id))
+            deadline = time.monotonic() + self.timeout_s
+            while (left := deadline - time.monotonic()) > 0:
+                reply = self.link.receive(left)
+                if isinstance(reply, wire.Ack) and reply.acked_seq == seq:
+                    return
+        except DeviceError:
+            pass
 
     def _result(self, spec, press, seed, cfg: wire.Configure, data: np.ndarray,
-                events: dict[int, int], summary: wire.Summary) -> TrialResult:
+                events: dict[int, int], summary: wire.Summary,
+                plate: PlateParameters | None) -> TrialResult:
         d, period = cfg.decimation, self.sample_period_s
         n = summary.n_samples
-        if data.shape[0] != -(-n // d):
-            raise DeviceError(f"the summary counts {n} samples, {data.shape[0]} records "
-                              f"arrived (stride {d})")
-        ks = {wire.EV_F1: summary.k_f1, wire.EV_F2: summary.k_f2,
-              wire.EV_RELEASE: summary.k_release}
-        for kind, k in ks.items():
-            if events.get(kind, -1) != k:
-                raise DeviceError(f"event {kind} at sample {events.get(kind)} disagrees with "
-                                  f"the summary ({k})")
+        # every value checked before any result exists (docs/wire-protocol.md section 6)
+        stream_checks.check_summary(summary, events, data.shape[0] * d, cfg,
+                                    self.hello.capabilities)
+        stream_checks.check_values(data, cfg.channels, d, stream_checks.stream_limits(cfg, plate))
+        cols = wire.channel_columns(cfg.channels)
+        force = data[:, cols[wire.CH_FORCE]].astype(np.float64).ravel()
+        if d == 1:  # a decimated stream does not hold every reading the device compared
+            stream_checks.check_events(force, summary.k_f1, summary.k_f2, summary.k_release,
+                                       f1_n=cfg.f1_n, f2_n=cfg.f2_n, release_n=cfg.release_n,
+                                       debounce=cfg.debounce_samples)
         ev = click.ClickEvents(k_f1=_k(summary.k_f1), k_f2=_k(summary.k_f2),
                                k_release=_k(summary.k_release),
                                flags=click.flags_from_bits(summary.flags))
-        cols = wire.channel_columns(cfg.channels)
-        force = data[:, cols[wire.CH_FORCE]].astype(np.float64).ravel()
         true = (data[:, cols[wire.CH_TRUE_FORCE]].astype(np.float64).ravel()
                 if wire.CH_TRUE_FORCE in cols else force)
         u = data[:, cols[wire.CH_VELOCITY]].astype(np.float64)
@@ -431,12 +578,44 @@ class SerialDevice:
         return replace(res, events=trial_events(ev, period))
 
 
+def _check_event(msg: wire.Event, events: dict[int, int], received: int) -> None:
+    """An EVENT in its place: a known kind, once, in the order f1, f2, release at later
+    samples, after the SAMPLES frame that holds its sample."""
+    names = stream_checks._EVENT_NAMES
+    name = names.get(msg.kind)
+    if msg.kind not in (wire.EV_F1, wire.EV_F2, wire.EV_RELEASE):
+        raise DeviceDataError(f"an EVENT of kind {msg.kind}"
+                              + (f" ({name}: the host sent no SETPOINT)" if name else "")
+                              + ": must be 1 (f1), 2 (f2) or 3 (release)")
+    if msg.kind in events:
+        raise DeviceDataError(f"event {name} twice (samples {events[msg.kind]} and "
+                              f"{msg.sample_index}): each fires once per trial")
+    if msg.kind != wire.EV_F1 and wire.EV_F1 not in events:
+        raise DeviceDataError(f"event {name} at sample {msg.sample_index} before any f1")
+    if msg.kind == wire.EV_F2 and wire.EV_RELEASE in events:
+        raise DeviceDataError(f"event f2 at sample {msg.sample_index} after the release")
+    last = max(events.values(), default=-1)
+    if msg.sample_index <= last:
+        raise DeviceDataError(f"event {name} at sample {msg.sample_index}: must come after "
+                              f"the events before it (sample {last})")
+    if msg.sample_index >= received:
+        raise DeviceDataError(f"event {name} at sample {msg.sample_index} arrived before its "
+                              f"sample ({received} streamed): an EVENT follows the SAMPLES "
+                              f"frame that holds it")
+
+
+def _same_kind(exc: DeviceError, text: str) -> DeviceError:
+    """A failure said again with its context (URL, trial): a DeviceDataError stays one, so
+    a caller can tell a device that broke a rule from a link that failed."""
+    return (DeviceDataError if isinstance(exc, DeviceDataError) else DeviceError)(text)
+
+
 def _k(k: int) -> int | None:
     return None if k < 0 else int(k)
 
 
 def _device_error(err: wire.Error) -> DeviceError:
-    text = f": {err.text}" if err.text else ""
+    text = f": {wire.printable(err.text)}" if err.text else ""
     return DeviceError(f"the device reported {err.name}{text}")
 
 

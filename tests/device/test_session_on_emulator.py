@@ -100,3 +100,29 @@ def test_a_dead_device_aborts_keeps_trials_and_resume_finishes(protocol, referen
         again.kill()
     assert s.status == "complete"
     _same(session, reference)
+
+
+@pytest.mark.parametrize("fault", ["nan force", "flags contradict the events",
+                                   "force offset by -5 N after f1"])
+def test_a_device_that_breaks_a_rule_aborts_keeps_trials_and_resume_reruns(
+        protocol, reference, tmp_path, fault):
+    """Issue 23, item 6: the trial that fails a check is not recorded, every finished one
+    is, and the resume runs it again (here on a device that behaves)."""
+    from device.fake_device import FakeDevice
+    from device.test_untrusted_device import CASES
+
+    with FakeDevice(faults={4: CASES[fault][0]}) as bad:
+        with pytest.raises(DeviceError) as exc:
+            run_session(protocol, out=tmp_path, rerun=False, progress=False,
+                        device_url=bad.url)
+    text = str(exc.value)
+    assert "\n" not in text and f"{bad.url}: trial 4: " in text
+    assert "session aborted with every finished trial kept. Resume with" in text
+    (session,) = tmp_path.glob("wire-*")
+    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
+    assert len(_rows(session)) == 3 and "nan" not in (session / "trials.csv").read_text()
+    with FakeDevice() as good:
+        s = run_session(None, resume=session, rerun=False, progress=False, device_url=good.url)
+    assert s.status == "complete"
+    _same(session, reference)
+    assert verify(session).ok
