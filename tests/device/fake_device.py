@@ -70,8 +70,10 @@ class FakeDevice:
         self.hello = dict(hello or {})
         self.plate = plate or PlateParameters()
         self.received: list[int] = []  # message types the host sent, in order
+        self.errors: list[str] = []  # what went wrong in the fake itself (a test's bug)
         self.trials = 0
         self._rng = np.random.default_rng(0)
+        self._computed: dict = {}  # (CONFIGURE, SIM_TRIAL) -> the trial (the fuzz repeats it)
         self._stop = threading.Event()
         self._server = socket.create_server(("127.0.0.1", 0))
         self._server.settimeout(0.05)
@@ -100,10 +102,13 @@ class FakeDevice:
                 continue
             with sock:
                 sock.settimeout(SEND_TIMEOUT_S)
+                sock.setsockopt(socket.IPPROTO_TCP, socket.TCP_NODELAY, 1)
                 try:
                     _Connection(self, sock).serve()
                 except OSError:
                     pass  # the host went away: the next connection
+                except Exception as exc:  # noqa: BLE001 - kept for the test to assert on
+                    self.errors.append(f"{type(exc).__name__}: {exc}")
 
 
 class _Connection:
@@ -112,6 +117,7 @@ class _Connection:
         self.reader = wire.FrameReader()
         self.tx = 0
         self.cfg = self.sim = None
+        self._out: list[bytes] = []
 
     def serve(self) -> None:
         while not self.dev._stop.is_set():
@@ -133,17 +139,22 @@ class _Connection:
                 if isinstance(body, bytes):
                     self.dev.received.append(wire.decode_frame(body)[0])
 
-    def send(self, item) -> None:
+    def send(self, item, *, flush: bool = True) -> None:
+        """Queue an item's bytes; ``flush``: write what is queued (frames go out in batches,
+        as the emulator's do)."""
         if isinstance(item, Bytes):
-            self.sock.sendall(item.data)
-            return
-        if isinstance(item, Raw):
-            msg_type, payload, seq = item.type, item.payload, item.seq
+            self._out.append(item.data)
         else:
-            msg_type, payload, seq = item.TYPE, item.pack(), None
-        if seq is None:
-            seq, self.tx = self.tx, (self.tx + 1) & 0xFFFF
-        self.sock.sendall(wire.encode_frame(msg_type, seq, payload))
+            if isinstance(item, Raw):
+                msg_type, payload, seq = item.type, item.payload, item.seq
+            else:
+                msg_type, payload, seq = item.TYPE, item.pack(), None
+            if seq is None:
+                seq, self.tx = self.tx, (self.tx + 1) & 0xFFFF
+            self._out.append(wire.encode_frame(msg_type, seq, payload))
+        if flush:
+            data, self._out = b"".join(self._out), []
+            self.sock.sendall(data)
 
     def _handle(self, body) -> None:
         if isinstance(body, wire.FrameError):
@@ -168,43 +179,53 @@ class _Connection:
         elif isinstance(msg, wire.Ping):
             self.send(wire.Heartbeat(token=msg.token, uptime_ms=0, state=0))
             return
+        elif isinstance(msg, wire.Arm):
+            self._trial(msg.trial_id, seq)  # computed first, as the emulator does
+            return
         self.send(wire.Ack(acked_seq=seq, acked_type=msg_type))
-        if isinstance(msg, wire.Arm):
-            self._trial(msg.trial_id)
 
-    def _trial(self, trial_id: int) -> None:
+    def _trial(self, trial_id: int, arm_seq: int) -> None:
         dev = self.dev
         dev.trials += 1
         cfg, sim, self.sim = self.cfg, self.sim, None
-        spec = spec_from_config(cfg, dev.plate)
-        tr = compute_trial(trial_id, cfg, spec, sim, dev.plate, dev._rng)
+        key = (cfg, sim) if sim is not None else None
+        tr = dev._computed.get(key)
+        if tr is None:
+            tr = compute_trial(trial_id, cfg, spec_from_config(cfg, dev.plate), sim,
+                               dev.plate, dev._rng)
+            if key is not None:
+                dev._computed = {key: tr}
+        self.send(wire.Ack(acked_seq=arm_seq, acked_type=wire.ARM))
         trial = Trial(number=dev.trials, trial_id=trial_id, cfg=cfg, n=tr.n,
                       events={kind: k for k, kind in tr.pending_events})
-        trial.frames = frames_of(tr)
+        trial.frames = frames_of(tr, trial_id)
         fault = dev.faults.get(trial.number)
-        for item in (trial.frames if fault is None else fault(trial.frames, trial)):
-            self.send(item)
-            self._poll()
+        items = trial.frames if fault is None else fault(trial.frames, trial)
+        for i, item in enumerate(items):
+            self.send(item, flush=i % 16 == 15)
+            if i % 16 == 15:
+                self._poll()
+        self.send(Bytes(b""))
 
 
-def frames_of(tr) -> list:
-    """The frames of a computed trial, as the emulator streams them."""
+def frames_of(tr, trial_id: int) -> list:
+    """The frames of a computed trial (as trial ``trial_id``), as the emulator streams them."""
     out, pos, per = [], 0, tr.per_frame
     pending = list(tr.pending_events)
     while pos < tr.records.shape[0]:
         b = min(pos + per, tr.records.shape[0])
-        out.append(wire.Samples(trial_id=tr.trial_id, first_sample=pos * tr.stride,
+        out.append(wire.Samples(trial_id=trial_id, first_sample=pos * tr.stride,
                                 stride=tr.stride, channels=tr.channels,
                                 values=tr.records[pos:b].copy()))
         last = (b - 1) * tr.stride
         while pending and pending[0][0] <= last:
             k, kind = pending.pop(0)
-            out.append(wire.Event(trial_id=tr.trial_id, sample_index=k, kind=kind))
+            out.append(wire.Event(trial_id=trial_id, sample_index=k, kind=kind))
         pos = b
     ks = {kind: k for k, kind in tr.pending_events}
     k1, k2, kr = (ks.get(kind, -1) for kind in (wire.EV_F1, wire.EV_F2, wire.EV_RELEASE))
     flags = (3 if k1 < 0 else (2 if k2 < 0 else 0) | (4 if kr < 0 else 0))
-    out.append(wire.Summary(trial_id=tr.trial_id, n_samples=tr.n, k_f1=k1, k_f2=k2,
+    out.append(wire.Summary(trial_id=trial_id, n_samples=tr.n, k_f1=k1, k_f2=k2,
                             k_release=kr, flags=flags, end_reason=tr.end_reason, overruns=0,
                             busy_mean_us=1.0, busy_max_us=2.0, late_max_us=0.0))
     return out
