@@ -478,8 +478,9 @@ class SerialDevice:
             if msg is None:
                 if expected >= cap:
                     self._abort(trial_id)
-                    raise DeviceDataError(f"no SUMMARY within {self.timeout_s:g} s of the last "
-                                          f"sample max_samples = {cap} allows (ABORT sent)")
+                    raise DeviceDataError(f"no SUMMARY within {self.timeout_s:g} s of sample "
+                                          f"{cap}, the last that max_samples allows (ABORT "
+                                          f"sent)")
                 if others:  # alive, but not streaming: told to stop
                     self._abort(trial_id)
                     raise DeviceError(f"the device stalled: no samples for {self.timeout_s:g} "

@@ -273,8 +273,8 @@ def test_a_device_that_sends_no_summary_after_max_samples_is_aborted():
             url=fake.url, timeout_s=0.5, max_trial_s=0.5) as dev:
         with pytest.raises(DeviceDataError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
-        _one_line(exc.value, fake.url, r"no SUMMARY within 0.5 s of the last sample "
-                                       r"max_samples = 5000 allows \(ABORT sent\)$")
+        _one_line(exc.value, fake.url, r"no SUMMARY within 0.5 s of sample 5000, the last "
+                                       r"that max_samples allows \(ABORT sent\)$")
     assert wire.ABORT in fake.received
 
 
