@@ -5,7 +5,8 @@ A device is untrusted input, as a USB descriptor is to a class driver: a firmwar
 unit error or a broken sensor must fail its trial in one line naming the value and the
 rule (:class:`~psychoclick.device.ranges.DeviceDataError`), never reach trials.csv as a
 ``nan`` or a C1 trial answered from flags that contradict its own samples. The checks are
-vectorised over the trial's records (well under a millisecond for a 1.4 s press).
+vectorised over the trial's records (about a millisecond for a 1.4 s press on the loaded
+2-core machine, against 30-40 ms for the trial through the emulator).
 
 * :func:`check_values`: every value finite; force, true force, velocities, voltages and
   set-points within the sensor's and the actuator's ranges;
@@ -72,23 +73,27 @@ def column_names(channels: int) -> list[str]:
 
 def check_values(data: np.ndarray, channels: int, stride: int, limits: StreamLimits) -> None:
     """Every record value finite and within its channel's range (docs/wire-protocol.md
-    section 5). ``data``: (records, width) float32; record i is device sample i x stride."""
-    finite = np.isfinite(data)
-    if not finite.all():
-        i, j = np.argwhere(~finite)[0]
+    section 5). ``data``: (records, width) float32; record i is device sample i x stride.
+
+    One contiguous transposed copy (a channel per row) makes each rule a fast row
+    operation (reductions down the interleaved columns are ten times slower); the first
+    offending sample is looked for only once a rule fails."""
+    if not np.isfinite(data).all():
+        i, j = np.argwhere(~np.isfinite(data))[0]
         _bad(column_names(channels)[j], i * stride, data[i, j], _UNITS[_channel_of(j, channels)],
              "must be finite")
+    rows = np.ascontiguousarray(data.T)
     cols = wire.channel_columns(channels)
     for bit, (lo, hi), what in ((wire.CH_FORCE, FORCE_RANGE_N, "the force sensor's range"),
                                 (wire.CH_TRUE_FORCE, TRUE_FORCE_RANGE_N, "the true force's range"),
                                 (wire.CH_SETPOINT, SETPOINT_RANGE_M_S, "CONFIGURE's range")):
-        if bit in cols:
-            x = data[:, cols[bit]]
-            out = (x < lo) | (x > hi)
-            if out.any():
-                i, j = np.argwhere(out)[0]
-                _bad(column_names(bit)[j], i * stride, x[i, j], _UNITS[bit],
-                     f"must be in [{lo:g}, {hi:g}] {_UNITS[bit]} ({what})")
+        if bit not in cols:
+            continue
+        x = rows[cols[bit]]
+        if x.min() < lo or x.max() > hi:
+            j, i = np.argwhere((x < lo) | (x > hi))[0]
+            _bad(column_names(bit)[j], i * stride, x[j, i], _UNITS[bit],
+                 f"must be in [{lo:g}, {hi:g}] {_UNITS[bit]} ({what})")
     for bit, limit, rule in (
             (wire.CH_VOLTAGE, (limits.voltage_limit_v,) * 2,
              "must be at most voltage_limit_v = {:g} V (the actuator's limit)"),
@@ -97,15 +102,14 @@ def check_values(data: np.ndarray, channels: int, stride: int, limits: StreamLim
              f"(what the plate can reach)")):
         if bit not in cols or limit is None:
             continue
-        x = data[:, cols[bit]].astype(np.float64)
+        x = rows[cols[bit]].astype(np.float64)
         for m, mode in enumerate("BL"):
-            magnitude = np.hypot(x[:, 2 * m], x[:, 2 * m + 1])
+            squared = x[2 * m] * x[2 * m] + x[2 * m + 1] * x[2 * m + 1]
             cap = limit[m] * (1 + VOLTAGE_ROUNDING) if bit == wire.CH_VOLTAGE else limit[m]
-            over = np.flatnonzero(magnitude > cap)
-            if over.size:
-                i = over[0]
+            if squared.max() > cap * cap:
+                i = int(np.flatnonzero(squared > cap * cap)[0])
                 name = f"{'voltage |V' if bit == wire.CH_VOLTAGE else 'velocity |U'}_{mode}|"
-                _bad(name, i * stride, magnitude[i], _UNITS[bit], rule.format(limit[m]))
+                _bad(name, i * stride, np.sqrt(squared[i]), _UNITS[bit], rule.format(limit[m]))
 
 
 _UNITS = {wire.CH_FORCE: "N", wire.CH_VELOCITY: "m/s", wire.CH_VOLTAGE: "V",
