@@ -137,9 +137,17 @@ def setpoint_latency(url: str, trials: int = 3) -> None:
                                 release_rate_n_s=press.release_rate_n_s)
             dev._request(cfg, sim, wire.Arm(trial_id=trial_id))
             sent, applied, received, next_at, flip = {}, {}, 0, 0, False
-            while True:
+            unacked, ended = set(), False
+            # until the SUMMARY and the ACK of every SETPOINT (one sent on the last SAMPLES
+            # frame is acknowledged after the SUMMARY, between trials)
+            while not ended or unacked:
                 m = link.receive()
                 now = time.perf_counter()
+                if isinstance(m, wire.Ack):
+                    unacked.discard(m.acked_seq)
+                    continue
+                if ended:
+                    continue
                 if isinstance(m, wire.Samples):
                     received = m.first_sample + m.values.shape[0]
                     for seq, k in list(applied.items()):
@@ -152,12 +160,13 @@ def setpoint_latency(url: str, trials: int = 3) -> None:
                         seq = link.send(wire.Setpoint(u_bd_m_s=0.0, u_bq_m_s=u, u_ld_m_s=u,
                                                       u_lq_m_s=0.0))
                         sent[seq] = time.perf_counter()
+                        unacked.add(seq)
                         next_at = received + 200
                 elif isinstance(m, wire.Event) and m.kind == wire.EV_SETPOINT_APPLIED:
                     applied[m.ref_seq] = m.sample_index
                     to_ack.append(now - sent[m.ref_seq])
                 elif isinstance(m, wire.Summary):
-                    break
+                    ended = True
     ms = 1e3 * np.array(to_sample)
     print(f"set-point latency ({ms.size} SETPOINT commands at --speed realtime): to the "
           f"sample that applies it p50 {np.percentile(ms, 50):.2f} ms, p99 "
