@@ -344,3 +344,18 @@ def test_the_ranges_table_of_the_doc_names_every_field():
                  "release_rate_n_s", "fidelity"):
         assert f"`{name}`" in text, name
     assert struct.calcsize("<3d4dd2d3d3I4BBBHHH") == 128
+
+
+def test_a_valid_configure_keeps_the_pending_sim_trial(link):
+    """Only a refused CONFIGURE or SIM_TRIAL unconfigures: SIM_TRIAL then CONFIGURE is the
+    host's press as well."""
+    records, s = _records_in_order(link, SIM, replace(CFG, max_samples=wire.NO_LIMIT))
+    expected = SimulatedDevice().run_trial(TrialSpec(condition=C1), PRESS, seed=1)
+    assert s.n_samples == expected.force_n.size
+    assert np.array_equal(records[:, 0], expected.force_n.astype(np.float32))
+
+
+def _records_in_order(link, *msgs):
+    seqs, out = answered(link, *msgs, wire.Arm(trial_id=5))
+    more, summary = _stream(link)
+    return np.concatenate([m.values for m in out + more if isinstance(m, wire.Samples)]), summary

@@ -238,10 +238,9 @@ class DeviceSession:
         if isinstance(msg, wire.Configure):
             if streaming:
                 return self._error(wire.E_BAD_STATE, "CONFIGURE during a trial", seq, msg_type)
-            self.config = self.spec = self.sim = None
+            # (refused: _frame unconfigures the device)
             self.spec, self.config = spec_from_config(msg, self.settings.plate), msg
         elif isinstance(msg, wire.SimTrial):
-            self.sim = None
             press_of(msg)  # validates
             self.sim = msg
         elif isinstance(msg, wire.Arm):
