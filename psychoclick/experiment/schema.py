@@ -188,6 +188,14 @@ class DeviceModel(_Strict):
             raise ValueError("'backend: serial' needs the device's 'url'")
         if self.backend == "simulated" and self.url:
             raise ValueError("'url' is for 'backend: serial'")
+        if self.url:
+            from psychoclick.device.urls import check_device_url
+            from psychoclick.errors import DeviceError
+
+            try:  # the URLs run takes (one rule: psychoclick.device.urls)
+                check_device_url(self.url)
+            except DeviceError as exc:
+                raise ValueError(str(exc)) from None
         return self
 
 

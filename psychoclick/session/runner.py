@@ -183,10 +183,9 @@ def run_session(
         raise SessionError(f"--seed {why}")
     ids = check_participants(participant_ids, source.participant_ids)
     url = device_url or source.device_url
-    if url not in (None, "simulated"):
-        from psychoclick.device.backends import backend_name
+    from psychoclick.device.urls import check_device_url
 
-        backend_name(url)  # a URL run cannot use is refused before a directory exists
+    check_device_url(url)  # a URL run cannot use is refused before a directory exists
     staging, final = new_session_dir(Path(out), source.name)
     try:
         with SessionLock(staging), Confined(staging) as root:
@@ -374,8 +373,8 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
         # the trial in flight is not recorded (its row is written after its traces, both
         # after the trial ended); every finished trial is kept, and --resume re-runs it
         _abort(root, meta, writer)
-        raise DeviceError(f"{exc}; session aborted with every finished trial kept. Resume "
-                          f"with: psychoclick run --resume {session_dir}") from None
+        raise type(exc)(f"{exc}; session aborted with every finished trial kept. Resume "
+                        f"with: psychoclick run --resume {session_dir}") from None
     finally:
         writer.close()
         device.close()
