@@ -50,6 +50,17 @@ well as the optimiser's estimate (the supremum of a step-like fit lies on the bo
 becomes the estimate, so that ``at_bound`` lists the parameters whose estimate is a bound.
 The check costs the profile at the four range ends (benchmarks/psychometric.py); only a fit
 that is not identified pays for the whole profile.
+
+Steps on a level. A step between two levels fits them at the pooled rates on either side; a
+step *on* a level t_k (a = t_k - b F^-1(F_k), b -> 0) fits that level at any rate between them,
+so 1, 7, 10, 10, 10, 10 yes of 10 fits best as a step on the second level with 0.7 there. That
+supremum is a ridge of width b in a, which neither a grid of smooth starts nor a profile started
+from the estimate and the range's midpoint finds: the fit then stops short of the maximum and
+the profile at the smallest b looks far below it, so a step looks identified (issue 24 item 8).
+The maximum and every profiled value are therefore also started from each step-like fit the
+levels allow (:func:`_step_starts`, :func:`_location_step_starts`), and the profile of a
+includes the levels. tests/analysis/test_psychometric.py checks the maximum and the verdict
+against a brute-force grid of the likelihood that knows nothing of this module.
 """
 
 from __future__ import annotations
@@ -75,6 +86,7 @@ _PARAMETERS = ("location", "log_scale", "guess", "lapse")
 # The reported summaries each profiled parameter determines (module docstring).
 _SUMMARIES_OF = {0: ("threshold",), 1: ("width", "slope")}
 PROFILE_POINTS = 31  # grid points per profiled parameter, both ends of its range included
+_STEP_STARTS = 2  # step-like starts kept per profiled value (_profile)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -319,11 +331,15 @@ def _pdf(sigmoid: str, z: np.ndarray) -> np.ndarray:
 
 
 def _ppf(sigmoid: str, p: float) -> float:
+    return float(_ppf_array(sigmoid, np.array(p)))
+
+
+def _ppf_array(sigmoid: str, p: np.ndarray) -> np.ndarray:
     if sigmoid == "normal":
-        return float(special.ndtri(p))
+        return special.ndtri(p)
     if sigmoid == "logistic":
-        return float(special.logit(p))
-    return float(np.log(-np.log1p(-p)))
+        return special.logit(p)
+    return np.log(-np.log1p(-p))
 
 
 def _psi_jacobian(sigmoid: str, theta: np.ndarray, t: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -419,7 +435,8 @@ def _maximum_likelihood(
     free: np.ndarray,
 ) -> np.ndarray:
     """The best of scipy.optimize's bounded truncated Newton (TNC) from the best point of a
-    start grid and of the damped-Newton iteration from the five best grid points.
+    start grid and of the damped-Newton iteration from the five best grid points and from
+    every step-like fit (:func:`_step_starts`).
 
     The likelihood can be multimodal when guess, lapse and a shallow slope trade off, so one
     start is not enough; two different optimisers guard against one stopping early. TNC rather
@@ -458,9 +475,12 @@ def _maximum_likelihood(
     scipy_theta = lo.copy()
     scipy_theta[free_index] = result.x
     # TNC stops at a looser tolerance than the Newton iteration the bootstrap uses: polish
-    # its result, so that refitting the original data from the estimate returns it.
+    # its result, so that refitting the original data from the estimate returns it. The
+    # step-like fits join the starts: their supremum (b at its bound, g and l the pooled
+    # rates on either side) is where neither optimiser goes from the smooth grid above.
+    steps = _step_starts(sigmoid, t, y, n, lo, hi, np.array([lo[1]]))
     candidates, _ = _fit_batch(
-        sigmoid, np.vstack([scipy_theta, starts]), y[None, :], n, t, lo, hi, free
+        sigmoid, np.vstack([scipy_theta, starts, steps]), y[None, :], n, t, lo, hi, free
     )
     psi, _ = _psi_jacobian(sigmoid, candidates, t)
     return candidates[int(np.argmin(_nll(psi, y[None, :], n)))]
@@ -597,18 +617,24 @@ def _profile(
     values: np.ndarray | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Profile log-likelihood of parameter ``index`` (0: a, 1: ln b) at ``values`` (default:
-    :data:`PROFILE_POINTS` over its search range, both ends included).
+    :data:`PROFILE_POINTS` over its search range, both ends included, and for a the tested
+    levels too, where a step-like profile peaks).
 
-    Returns the values, the maximising parameters
-    at each value (K, 4) and the profile log-likelihood (K,). Each value is fitted from a few
-    starts at once (the other parameter of (a, ln b) from the estimate and from the tested
-    range), so that a start far from the data does not leave the profile at a poor local
-    maximum, which would make a flat direction look identified.
+    Returns the values, the maximising parameters at each value (K, 4) and the profile
+    log-likelihood (K,). Each value is fitted from several starts at once, so that a start
+    far from the data does not leave the profile at a poor local maximum, which would make a
+    flat direction look identified: the other parameter of (a, ln b) from the estimate and
+    from the tested range, and every step-like fit the value allows (:func:`_step_starts`,
+    :func:`_location_step_starts`): a step that sits on a level is a narrow ridge of the
+    likelihood that no smooth start reaches.
     """
+    finite_t = t[np.isfinite(t)]
     if values is None:
         values = np.linspace(lo[index], hi[index], PROFILE_POINTS)
+        if index == 0:
+            inside = finite_t[(finite_t > lo[0]) & (finite_t < hi[0])]
+            values = np.unique(np.concatenate([values, inside]))
     points = values.size
-    finite_t = t[np.isfinite(t)]
     t_lo, t_hi = float(finite_t.min()), float(finite_t.max())
     other = 1 - index
     if index == 0:
@@ -616,23 +642,142 @@ def _profile(
         # level (b far below the level spacing) the gradient in b is 0 too, and a start there
         # would stay.
         alternatives = [theta_hat[1], *np.log((t_hi - t_lo) * np.array([0.03, 0.3]))]
+        steps = _location_step_starts(sigmoid, t, y, n, lo, hi, values)
     else:
         alternatives = [theta_hat[0], 0.5 * (t_lo + t_hi)]
+        steps = _step_starts(sigmoid, t, y, n, lo, hi, values).reshape(points, -1, 4)
     starts = np.tile(theta_hat, (len(alternatives), points, 1))
     starts[:, :, index] = values
     for k, value in enumerate(alternatives):
         starts[k, :, other] = value
+    # The step-like starts already hold their family's best guess and lapse: the two that fit
+    # best at each value are enough, and keep the profile's cost near that of the smooth starts.
+    steps[:, :, index] = values[:, None]
+    psi, _ = _psi_jacobian(sigmoid, steps.reshape(-1, 4), t)
+    order = np.argsort(_nll(psi, y[None, :], n).reshape(points, -1), axis=1)[:, :_STEP_STARTS]
+    steps = np.take_along_axis(steps, order[:, :, None], axis=1)
+    starts = np.concatenate([starts, steps.transpose(1, 0, 2)])
+    count = starts.shape[0]
     starts = starts.reshape(-1, theta_hat.size)
     row_lo = np.tile(lo, (starts.shape[0], 1))
     row_hi = np.tile(hi, (starts.shape[0], 1))
     row_lo[:, index] = row_hi[:, index] = starts[:, index]
     theta, _ = _fit_batch(sigmoid, starts, y[None, :], n, t, row_lo, row_hi, row_lo < row_hi)
     psi, _ = _psi_jacobian(sigmoid, theta, t)
-    log_likelihood = -_nll(psi, y[None, :], n).reshape(len(alternatives), points)
+    log_likelihood = -_nll(psi, y[None, :], n).reshape(count, points)
     best = np.argmax(log_likelihood, axis=0)
     columns = np.arange(points)
-    path = theta.reshape(len(alternatives), points, -1)[best, columns]
+    path = theta.reshape(count, points, -1)[best, columns]
     return values, path, log_likelihood[best, columns]
+
+
+def _pooled_rate(y: np.ndarray, n: np.ndarray, low: float, high: float) -> float:
+    """The rate of ``y`` in ``n`` clipped to [low, high]; ``low`` when there are no trials."""
+    total = float(n.sum())
+    return low if total == 0 else min(max(float(y.sum()) / total, low), high)
+
+
+def _step_sides(
+    y: np.ndarray, n: np.ndarray, lo: np.ndarray, hi: np.ndarray, below: np.ndarray
+) -> tuple[float, float]:
+    """(guess, lapse) of a step with the levels ``below`` (a mask) at the guess rate and the
+    others at 1 - lapse: the pooled rates on each side, within their bounds."""
+    guess = _pooled_rate(y[below], n[below], lo[2], hi[2])
+    lapse = 1 - _pooled_rate(y[~below], n[~below], 1 - hi[3], 1 - lo[3])
+    return guess, lapse
+
+
+def _step_starts(
+    sigmoid: str,
+    t: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    log_b: np.ndarray,
+) -> np.ndarray:
+    """Step-like parameter rows at each scale ``log_b``: shape (len(log_b) * S, 4).
+
+    A step (b far below the level spacing) has psi = guess below a and 1 - lapse above; its
+    likelihood is highest with guess and lapse the pooled rates on either side. The step is
+    either between two levels (S includes one per gap and one beyond each end), or on a level
+    t_k, where F(t_k) can take any value: a = t_k - b F^-1(F_k) with F_k chosen so that
+    psi(t_k) is the observed rate there (when that rate lies between the two sides' rates;
+    otherwise a step between levels fits better). At the smallest b these are the supremum
+    of the step-like fits, which smooth starts miss (item 8 of issue 24: 1, 7, 10, 10, 10, 10
+    yes of 10 fits best as a step on the second level).
+    """
+    rows = []
+    finite = np.isfinite(t)
+    levels = np.flatnonzero(finite)  # t is sorted (np.unique), -inf levels first
+    span = float(t[finite].max() - t[finite].min())
+    for k in range(levels[0], t.size + 1):
+        # Between t[k-1] and t[k]; before the first finite level and after the last.
+        below = np.arange(t.size) < k
+        guess, lapse = _step_sides(y, n, lo, hi, below)
+        if k == levels[0]:
+            a = t[k] - 0.5 * span
+        elif k == t.size:
+            a = t[-1] + 0.5 * span
+        else:
+            a = 0.5 * (t[k - 1] + t[k])
+        rows.append((a, np.nan, guess, lapse))
+    for k in levels:
+        # On t[k]: guess and lapse from the levels strictly below and above.
+        others = np.arange(t.size) != k
+        below = np.arange(t.size) < k
+        guess = _pooled_rate(y[others & below], n[others & below], lo[2], hi[2])
+        lapse = 1 - _pooled_rate(y[others & ~below], n[others & ~below], 1 - hi[3], 1 - lo[3])
+        rate = y[k] / n[k]
+        if guess < rate < 1 - lapse:
+            rows.append((t[k], (rate - guess) / (1 - guess - lapse), guess, lapse))
+    template = np.array(rows)  # column 1 holds F_k for an on-level step, NaN between levels
+    on_level = np.isfinite(template[:, 1])
+    z = np.zeros(template.shape[0])
+    z[on_level] = _ppf_array(sigmoid, template[on_level, 1])
+    out = np.repeat(template[None, :, :], log_b.size, axis=0)
+    out[:, :, 1] = log_b[:, None]
+    out[:, :, 0] = template[None, :, 0] - np.exp(log_b)[:, None] * z[None, :]
+    return np.clip(out, lo, hi).reshape(-1, 4)
+
+
+def _location_step_starts(
+    sigmoid: str,
+    t: np.ndarray,
+    y: np.ndarray,
+    n: np.ndarray,
+    lo: np.ndarray,
+    hi: np.ndarray,
+    a_values: np.ndarray,
+) -> np.ndarray:
+    """Step-like parameter rows at each location ``a_values``: shape (len(a_values), S, 4).
+
+    For a fixed a: the step there (the smallest b, guess and lapse the pooled rates on either
+    side of a), and for each level t_k the scale b = (t_k - a) / F^-1(F_k) at which psi(t_k)
+    is the observed rate there (:func:`_step_starts`), where that b has the right sign and is
+    in range: near a level the profile of a is a narrow ridge that peaks on it.
+    """
+    rows = np.empty((a_values.size, 1 + t.size, 4))
+    finite = np.isfinite(t)
+    for i, a in enumerate(a_values):
+        guess, lapse = _step_sides(y, n, lo, hi, t < a)
+        rows[i, 0] = (a, lo[1], guess, lapse)
+        for k in range(t.size):
+            rows[i, 1 + k] = rows[i, 0]
+            if not finite[k]:
+                continue
+            others = np.arange(t.size) != k
+            below = t < t[k]
+            guess = _pooled_rate(y[others & below], n[others & below], lo[2], hi[2])
+            lapse = 1 - _pooled_rate(y[others & ~below], n[others & ~below], 1 - hi[3], 1 - lo[3])
+            rate = y[k] / n[k]
+            if not guess < rate < 1 - lapse:
+                continue
+            z = float(_ppf_array(sigmoid, np.array([(rate - guess) / (1 - guess - lapse)]))[0])
+            if z == 0 or (t[k] - a) / z <= 0:
+                continue
+            rows[i, 1 + k] = (a, np.log((t[k] - a) / z), guess, lapse)
+    return np.clip(rows, lo, hi)
 
 
 def _best_of_range_ends(

@@ -347,3 +347,191 @@ def test_identification_note_of_the_step_example_names_the_bound() -> None:
     flat = entry | {"width_ci_low": 0.02, "width_ci_high": None, "at_bound": ""}
     assert "the data only say the width is above 0.02 m/s" in identification_note(flat)
     assert identification_note(entry | {"not_identified": []}) is None
+
+
+# Issue 24 item 8: protocols/ub_threshold.yaml's session (seed 7), yes of 10 at each U_B level
+# per participant. Most are step-like, several with the step on a level (P04: 1, 7, 10, ...).
+UBT_LEVELS = np.array([0.05, 0.1, 0.15, 0.2, 0.3, 0.4])
+UBT_YES = {
+    "P01": [2, 9, 9, 9, 10, 8],
+    "P02": [1, 3, 7, 10, 10, 9],
+    "P03": [1, 9, 10, 10, 10, 10],
+    "P04": [1, 7, 10, 10, 10, 10],
+    "P05": [0, 8, 10, 10, 10, 10],
+    "P06": [0, 5, 10, 10, 10, 10],
+    "P07": [4, 7, 10, 9, 10, 10],
+    "P08": [0, 7, 10, 9, 10, 8],
+    "P09": [6, 8, 8, 9, 10, 10],
+    "P10": [1, 4, 9, 9, 9, 10],
+}
+
+
+def _binomial_ll(y, n, p) -> float:
+    y, n, p = (np.asarray(v, dtype=float) for v in (y, n, p))
+    return float((special.xlogy(y, p) + special.xlogy(n - y, 1 - p)).sum())
+
+
+def _grid_ll(F: np.ndarray, lower, upper, y, n) -> np.ndarray:
+    p = lower[:, None] + (upper - lower)[:, None] * F
+    return (special.xlogy(y, p) + special.xlogy(n - y, 1 - p)).sum(axis=1)
+
+
+def _best_guess_and_lapse(F: np.ndarray, y, n, sweeps: int = 8) -> np.ndarray:
+    """max over guess in [0, 0.5] and 1 - lapse in [0.9, 1] of the log-likelihood at each row
+    of F (the sigmoid at the levels). psi is affine in (guess, 1 - lapse), so the likelihood is
+    concave in them: coordinate ascent, each coordinate by safeguarded Newton on its
+    derivative within a shrinking bracket, the bounds themselves compared at the end."""
+    lower, upper = np.zeros(F.shape[0]), np.ones(F.shape[0])
+    for _ in range(sweeps):
+        for which, bounds in ((0, (0.0, 0.5)), (1, (0.9, 1.0))):
+            weight = 1 - F if which == 0 else F
+            x = (lower if which == 0 else upper).copy()
+            low, high = np.full(x.size, bounds[0]), np.full(x.size, bounds[1])
+            for _ in range(12):
+                g, u = (x, upper) if which == 0 else (lower, x)
+                p = g[:, None] + (u - g)[:, None] * F
+                with np.errstate(divide="ignore", invalid="ignore", over="ignore"):
+                    first = np.where(y > 0, y / p, 0.0) - np.where(n > y, (n - y) / (1 - p), 0.0)
+                    second = np.where(y > 0, y / p**2, 0.0) + np.where(
+                        n > y, (n - y) / (1 - p) ** 2, 0.0
+                    )
+                    d1 = np.nan_to_num((first * weight).sum(axis=1), nan=0.0)
+                    d2 = np.nan_to_num((second * weight**2).sum(axis=1), nan=np.inf)
+                    newton = x + d1 / d2
+                low, high = np.where(d1 > 0, x, low), np.where(d1 > 0, high, x)
+                inside = np.isfinite(newton) & (newton > low) & (newton < high)
+                x = np.where(inside, newton, 0.5 * (low + high))
+            candidates = [x, np.full(x.size, bounds[0]), np.full(x.size, bounds[1])]
+            values = np.vstack(
+                [
+                    _grid_ll(F, c, upper, y, n) if which == 0 else _grid_ll(F, lower, c, y, n)
+                    for c in candidates
+                ]
+            )
+            chosen = np.choose(np.argmax(values, axis=0), candidates)
+            lower, upper = (chosen, upper) if which == 0 else (lower, chosen)
+    return _grid_ll(F, lower, upper, y, n)
+
+
+def _brute_force(levels, n_yes, n, cdf) -> tuple[float, dict[str, float]]:
+    """Independent of analysis.psychometric: the maximum log-likelihood over a grid of
+    (a, ln b), guess and lapse maximised exactly at each point, and the profile at the four
+    ends of the search range the module documents (a within the tested log range extended by
+    its span on both sides, b within [1e-3, 10] x the span). The grid of a is uniform plus,
+    at each b, a fan of 25 points around each level (t_k + b z, |z| <= 3): the ridge of a step
+    on that level, which a uniform grid misses."""
+    t = np.log(levels)
+    y = np.asarray(n_yes, dtype=float)
+    n = np.broadcast_to(np.asarray(n, dtype=float), y.shape)
+    span = t.max() - t.min()
+    a_lo, a_hi = t.min() - span, t.max() + span
+    log_b = np.linspace(np.log(1e-3 * span), np.log(10 * span), 41)
+    a_rows, b_rows = [], []
+    for value in log_b:
+        a = np.concatenate(
+            [
+                np.linspace(a_lo, a_hi, 201),
+                (t[:, None] + np.exp(value) * np.linspace(-3, 3, 25)).ravel(),
+            ]
+        )
+        a = a[(a >= a_lo) & (a <= a_hi)]
+        a_rows.append(a)
+        b_rows.append(np.full(a.size, value))
+    a, b = np.concatenate(a_rows), np.concatenate(b_rows)
+    ll = _best_guess_and_lapse(cdf((t[None, :] - a[:, None]) / np.exp(b)[:, None]), y, n)
+    ends = {
+        "location low": ll[a == a_lo].max(),
+        "location high": ll[a == a_hi].max(),
+        "scale low": ll[b == log_b[0]].max(),
+        "scale high": ll[b == log_b[-1]].max(),
+    }
+    return float(ll.max()), ends
+
+
+def test_steps_on_a_level_fit_their_closed_form_supremum() -> None:
+    # P04: a step on 0.1 m/s, 0.1 below it (the guess), 1 above, 0.7 on it: any steeper
+    # function fits as well, so the width is not identified and is open down to 0.
+    fit = fit_psychometric(UBT_LEVELS, UBT_YES["P04"], 10, scale="log", bootstrap=200)
+    assert fit.log_likelihood == pytest.approx(
+        _binomial_ll([1, 7, 40], [10, 10, 40], [0.1, 0.7, 1.0]), abs=1e-6
+    )
+    assert fit.not_identified == ("width", "slope")
+    assert fit.interval_method == "profile likelihood"
+    assert fit.width_ci[0] == 0.0
+    assert fit.threshold == pytest.approx(0.1, rel=1e-2)
+    assert fit.predict(UBT_LEVELS) == pytest.approx([0.1, 0.7, 1, 1, 1, 1], abs=1e-6)
+    # P07: the maximum is the step on 0.1 m/s with guess 0.4 (4 of 10 at 0.05 m/s) and lapse
+    # 1/40 (39 of 40 above): -17.515, not the smooth fit's -17.613 of issue 24.
+    fit = fit_psychometric(UBT_LEVELS, UBT_YES["P07"], 10, scale="log", bootstrap=0)
+    assert fit.log_likelihood == pytest.approx(
+        _binomial_ll([4, 7, 39], [10, 10, 40], [0.4, 0.7, 39 / 40]), abs=1e-6
+    )
+    assert (fit.guess, fit.lapse) == pytest.approx((0.4, 0.025), abs=1e-6)
+    # P05: 0, 8, 10, ...: the threshold's profile-likelihood interval (issue 24: the bootstrap
+    # said [0.0922, 0.1000]); above 0.1 m/s F(0.1) < 0.5 costs 10 (0.8 ln 1.6 + 0.2 ln 0.4)
+    # = 1.93 > 1.92, so the interval ends on the level.
+    fit = fit_psychometric(UBT_LEVELS, UBT_YES["P05"], 10, scale="log", bootstrap=200)
+    assert fit.not_identified == ("width", "slope")
+    assert fit.threshold_ci == pytest.approx((0.0689, 0.1000), abs=5e-4)
+
+
+def _on_level_step_supremum(n_yes: np.ndarray, n: np.ndarray, k: int) -> float | None:
+    """The log-likelihood of a step on level k as b -> 0: the guess the pooled rate below,
+    1 - lapse the pooled rate above (within [0, 0.5] and [0.9, 1]), level k at its own rate;
+    None when that rate is not between them (a step between levels then fits better)."""
+    guess = min(n_yes[:k].sum() / n[:k].sum(), 0.5) if k > 0 else 0.0
+    top = max(n_yes[k + 1 :].sum() / n[k + 1 :].sum(), 0.9) if k < n.size - 1 else 1.0
+    rate = n_yes[k] / n[k]
+    if not guess < rate < top:
+        return None
+    p = np.r_[np.full(k, guess), rate, np.full(n.size - k - 1, top)]
+    return _binomial_ll(n_yes, n, p)
+
+
+def test_random_steps_on_levels_reach_their_supremum_and_are_flagged() -> None:
+    """Data drawn from steps on a level (guess, lapse and F on the level random): the fit is at
+    least as good as the closed-form step on that level, and when that step fits within
+    chi2_1(0.95) / 2 of the maximum the width is not identified."""
+    rng = np.random.default_rng(24)
+    levels = np.geomspace(0.05, 0.4, 6)
+    n = np.full(levels.size, 10.0)
+    cut = stats.chi2.ppf(0.95, 1) / 2
+    checked = flagged = 0
+    for _ in range(30):
+        k = int(rng.integers(0, levels.size))
+        guess, lapse, on_level = rng.uniform(0, 0.3), rng.uniform(0, 0.08), rng.uniform(0.2, 0.8)
+        psi = np.r_[np.full(k, guess), on_level, np.full(levels.size - k - 1, 1 - lapse)]
+        n_yes = rng.binomial(10, psi).astype(float)
+        supremum = _on_level_step_supremum(n_yes, n, k)
+        if supremum is None:
+            continue
+        fit = fit_psychometric(levels, n_yes, n, scale="log", bootstrap=0)
+        assert fit.log_likelihood >= supremum - 1e-6, n_yes
+        if fit.log_likelihood - supremum < cut - 1e-3:
+            assert "width" in fit.not_identified and fit.width_ci[0] == 0.0, n_yes
+            flagged += 1
+        checked += 1
+    assert checked >= 20 and flagged >= 15
+
+
+@pytest.mark.parametrize("participant", sorted(UBT_YES))
+def test_ub_threshold_session_fits_match_a_brute_force_likelihood(participant: str) -> None:
+    """The reported maximum is the maximum (at least the grid's, and at most a little above
+    it: the grid resolves a smooth maximum to its 41 x 201 points and the ridge of a step to
+    its fan of 25, within 0.02 of log-likelihood here) and the verdict is the
+    grid's: not identified when the profile at a range end is within chi2_1(0.95) / 2 of the
+    maximum. 9 of the 10 participants are step-like (issue 24 item 8); P09 (6 of 10 yes at
+    the lowest level) is identified, its profile at the smallest b 1.977 below the maximum."""
+    yes = UBT_YES[participant]
+    fit = fit_psychometric(UBT_LEVELS, yes, 10, scale="log", bootstrap=0)
+    best, ends = _brute_force(UBT_LEVELS, yes, 10, special.ndtr)
+    assert best - 1e-6 <= fit.log_likelihood <= best + 0.05
+    cut = stats.chi2.ppf(0.95, 1) / 2
+    drop = {end: max(best, fit.log_likelihood) - value for end, value in ends.items()}
+    # Away from the cut: a verdict the grid's resolution could flip is no check.
+    assert all(abs(d - cut) > 0.03 for d in drop.values()), drop
+    expected = (("width", "slope") if min(drop["scale low"], drop["scale high"]) < cut else ()) + (
+        ("threshold",) if min(drop["location low"], drop["location high"]) < cut else ()
+    )
+    assert set(fit.not_identified) == set(expected), drop
+    assert (participant != "P09") == ("width" in fit.not_identified)
