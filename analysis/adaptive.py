@@ -15,6 +15,11 @@ is, so such a session is reported per procedure instead:
   Gaussian prior and the recorded (level, response) pairs; the threshold is the posterior mean
   and its 95 % interval the 2.5 and 97.5 % posterior quantiles.
 
+A procedure with ``scale: log10`` (psychoclick/experiment/adaptive/scaled.py; PsychoPy's
+convention for QUEST) works on x = log10 of the level presented: its settings, posterior and
+reversals are in log10 units, and every threshold and interval is reported back as a level
+(``10**x``, in the parameter's unit), as is the across-participant summary (a geometric mean).
+
 trials.csv does not hold reversals or posteriors, and :mod:`analysis` imports nothing of
 psychoclick, so both procedures are re-implemented here from their definitions in
 ``psychoclick/experiment/adaptive/``; ``tests/analysis/test_adaptive.py`` checks them against
@@ -37,6 +42,7 @@ from scipy import stats as scipy_stats
 
 from analysis.errors import ReportError
 from analysis.io import PROTOCOL_FILE
+from analysis.labels import parameter_label
 from analysis.stats import wilson_interval
 from analysis.text import cut, shown
 
@@ -63,6 +69,7 @@ class StaircaseSpec:
     n_reversals: int | None = None
     apply_initial_rule: bool = True
     max_trials: int | None = None
+    scale: str = "linear"  # "log10": the procedure's intensity is log10 of the level
 
     @property
     def min_reversals(self) -> int:
@@ -84,6 +91,22 @@ class QuestSpec:
     n_trials: int | None = None
     stop_interval: float | None = None
     psychometric: str = "weibull"
+    scale: str = "linear"  # "log10": the procedure's intensity is log10 of the level
+
+
+def to_intensity(spec: StaircaseSpec | QuestSpec, levels: Any) -> np.ndarray:
+    """The procedure's intensity of presented ``levels``: log10 of them on a log10 scale
+    (psychoclick/experiment/adaptive/scaled.py), the levels themselves otherwise."""
+    levels = np.asarray(levels, dtype=float)
+    if spec.scale != "log10":
+        return levels
+    with np.errstate(divide="ignore", invalid="ignore"):
+        return np.log10(levels)
+
+
+def to_level(spec: StaircaseSpec | QuestSpec, intensity: float) -> float:
+    """The level of a procedure's ``intensity``: ``10**x`` on a log10 scale."""
+    return 10.0**intensity if spec.scale == "log10" else intensity
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -141,8 +164,12 @@ def _procedure_spec(config: Any, where: str, path: Path) -> StaircaseSpec | Ques
         spec = cls(**kwargs)
     except TypeError as exc:  # a required field is missing
         raise ReportError(f"{path}: '{where}': {cut(exc, 200)}") from None
+    if spec.scale not in ("linear", "log10"):
+        raise ReportError(
+            f"{path}: '{where}.scale' must be linear or log10 (got {shown(spec.scale)})"
+        )
     for name, value in kwargs.items():
-        if name in ("step_type", "psychometric", "apply_initial_rule"):
+        if name in ("step_type", "psychometric", "apply_initial_rule", "scale"):
             continue
         values = value if isinstance(value, tuple) else (value,)
         if any(
@@ -214,13 +241,14 @@ class ThresholdEstimate:
 def staircase_estimate(spec: StaircaseSpec, reversal_levels: Sequence[float]) -> ThresholdEstimate:
     """Mean of the reversal levels after the first :data:`SKIPPED_REVERSALS` (all of them when
     there are no more), with its t interval; NaN without a reversal."""
-    revs = np.asarray(reversal_levels, dtype=float)
+    revs = to_intensity(spec, reversal_levels)
     used = revs[SKIPPED_REVERSALS:] if revs.size > SKIPPED_REVERSALS else revs
     if used.size == 0:
         return ThresholdEstimate(
             threshold=math.nan, ci_low=math.nan, ci_high=math.nan, sd=math.nan, n_used=0
         )
-    # In the staircase's step units: it moves symmetrically in log units for 'log' and 'db'.
+    # In the staircase's step units: it moves symmetrically in log units for 'log' and 'db'
+    # (of its intensity: log10 of the level on a log10 scale).
     scale = {"lin": None, "log": 1.0, "db": 20.0}[spec.step_type]
     values = used if scale is None else scale * np.log10(used)
     centre = float(np.mean(values))
@@ -232,7 +260,7 @@ def staircase_estimate(spec: StaircaseSpec, reversal_levels: Sequence[float]) ->
         half = math.nan
 
     def back(v: float) -> float:
-        return v if scale is None else 10.0 ** (v / scale)
+        return to_level(spec, v if scale is None else 10.0 ** (v / scale))
 
     return ThresholdEstimate(
         threshold=back(centre),
@@ -301,14 +329,17 @@ def posterior_quantile(x: np.ndarray, pdf: np.ndarray, q: float) -> float:
 def quest_estimate(
     spec: QuestSpec, levels: Sequence[float], responses: Sequence[bool]
 ) -> ThresholdEstimate:
-    x, pdf = quest_posterior(spec, levels, responses)
+    """Posterior mean and 2.5-97.5 % quantiles of the threshold, as levels (``10**`` of the
+    log10 ones on a log10 scale: the quantiles map exactly, the mean becomes the level of the
+    mean log); ``sd`` in the procedure's intensity units (log10 units on a log10 scale)."""
+    x, pdf = quest_posterior(spec, to_intensity(spec, levels), responses)
     mean = float(np.sum(pdf * x))
     sd = math.sqrt(max(float(np.sum(pdf * (x - mean) ** 2)), 0.0))
     tail = (1.0 - CONFIDENCE) / 2
     return ThresholdEstimate(
-        threshold=mean,
-        ci_low=posterior_quantile(x, pdf, tail),
-        ci_high=posterior_quantile(x, pdf, 1.0 - tail),
+        threshold=to_level(spec, mean),
+        ci_low=to_level(spec, posterior_quantile(x, pdf, tail)),
+        ci_high=to_level(spec, posterior_quantile(x, pdf, 1.0 - tail)),
         sd=sd,
         n_used=len(levels),
     )
@@ -319,7 +350,7 @@ def quest_finished(spec: QuestSpec, levels: Sequence[float], responses: Sequence
         return True
     if spec.stop_interval is None or not levels:
         return False
-    x, pdf = quest_posterior(spec, levels, responses)
+    x, pdf = quest_posterior(spec, to_intensity(spec, levels), responses)
     width = posterior_quantile(x, pdf, 0.95) - posterior_quantile(x, pdf, 0.05)
     return width < spec.stop_interval
 
@@ -397,7 +428,7 @@ def analyse_adaptive(
                 }
             )
     for entry in procedures.values():
-        entry["summary"] = _across(entry["tracks"])
+        entry["summary"] = _across(entry["tracks"], geometric=entry["scale"] == "log10")
     return {
         "description": (
             "Each procedure's track is recomputed from trials.csv and the protocol's settings: "
@@ -413,34 +444,64 @@ def analyse_adaptive(
 def _procedure_entry(
     name: str, spec: StaircaseSpec | QuestSpec, parameter: str, condition: str
 ) -> dict[str, Any]:
+    label = parameter_label(parameter)
+    unit = f" {label.unit}" if label.unit else ""
+    log10 = spec.scale == "log10"
+
+    def level(value: float) -> str:
+        """A setting in the procedure's intensity units, with its level when they differ."""
+        if not log10:
+            return f"{value:.4g}{unit}"
+        return f"{value:.4g} (10**{value:.4g} = {10.0**value:.4g}{unit})"
+
+    on = f"log10 {label.symbol}" if log10 else label.axis_label
     if isinstance(spec, StaircaseSpec):
         description = (
-            f"{spec.n_up}-up/{spec.n_down}-down staircase on {parameter} (condition "
-            f"{condition}), {spec.step_type} steps {', '.join(map(str, spec.step_sizes))}, "
-            f"from {spec.start}; it stops after {spec.min_reversals} reversals"
+            f"{spec.n_up}-up/{spec.n_down}-down staircase on {on} (condition {condition}), "
+            f"{spec.step_type} steps {', '.join(map(str, spec.step_sizes))}, from "
+            f"{level(spec.start)}; it stops after {spec.min_reversals} reversals"
             + (f" or {spec.max_trials} trials" if spec.max_trials else "")
             + f". Threshold: mean of the reversal levels after the first {SKIPPED_REVERSALS} "
-            f"(all when there are no more; geometric for log or dB steps), 95 % interval "
-            f"mean ± t·sd/√n over those reversals (a rough guide: successive reversals are not "
-            f"independent)."
+            f"(all when there are no more; geometric for log or dB steps"
+            + (" and on a log10 scale" if log10 else "")
+            + f"), in{unit or ' level units'}; 95 % interval mean ± t·sd/√n over those "
+            f"reversals (a rough guide: successive reversals are not independent); sd in step "
+            f"units."
         )
         method = "staircase"
     else:
         x, _ = quest_grid(spec)
+        if log10:
+            summary = (
+                f"Threshold: 10** the posterior mean of log10 {label.symbol}; interval: 10** "
+                f"its 2.5 and 97.5 % posterior quantiles, both in{unit or ' level units'} (on "
+                f"a log10 scale no interval includes 0 or a negative level); posterior sd in "
+                f"log10 units (a factor of 10**sd)."
+            )
+        else:
+            summary = (
+                f"Threshold: posterior mean; interval: the 2.5 and 97.5 % posterior quantiles, "
+                f"in{unit or ' level units'} (an interval reaching far beyond the levels tried, "
+                f"or below 0, means the trials do not pin the threshold down under QUEST's "
+                f"assumed slope: a positive parameter belongs on a log10 scale)."
+            )
         description = (
-            f"QUEST on {parameter} (condition {condition}), {spec.psychometric} psychometric "
-            f"function (beta {spec.beta}, gamma {spec.gamma}, delta {spec.delta}, threshold at "
-            f"P(yes) = {spec.p_threshold}), Gaussian prior mean {spec.start_guess} sd "
-            f"{spec.start_sd}, on a grid from {x[0]:.4g} to {x[-1]:.4g} in steps of "
-            f"{spec.grain}. Threshold: posterior mean; interval: the 2.5 and 97.5 % posterior "
-            f"quantiles (an interval reaching far beyond the levels tried, or below 0, means the "
-            f"trials do not pin the threshold down under QUEST's assumed slope)."
+            f"QUEST on {on} (condition {condition}), {spec.psychometric} psychometric "
+            f"function (beta {spec.beta} per {'log10 unit' if log10 else 'level unit'}, gamma "
+            f"{spec.gamma}, delta {spec.delta}, threshold at P(yes) = {spec.p_threshold}), "
+            f"Gaussian prior on {on}: mean {level(spec.start_guess)}, sd {spec.start_sd:.4g}"
+            + ("" if log10 else unit)
+            + f", on a grid from {level(float(x[0]))} to {level(float(x[-1]))} in steps of "
+            f"{spec.grain:.4g}{'' if log10 else unit}. {summary}"
         )
         method = "quest"
     return {
         "name": name,
         "method": method,
         "parameter": parameter,
+        "parameter_label": label.axis_label,
+        "unit": label.unit,
+        "scale": spec.scale,
         "condition": condition,
         "figure": f"adaptive-{name}",
         "description": description,
@@ -496,16 +557,30 @@ def _track(
     return track
 
 
-def _across(tracks: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Mean of the participants' thresholds with its t 95 % interval."""
+def _across(tracks: Sequence[Mapping[str, Any]], *, geometric: bool = False) -> dict[str, Any]:
+    """Mean of the participants' thresholds with its t 95 % interval; ``geometric``: of their
+    log10 (a procedure on a log10 scale), back as a level: the geometric mean and its
+    interval, which stays above 0."""
     values = np.array([t["threshold"] for t in tracks], dtype=float)
     values = values[np.isfinite(values)]
+    if geometric:
+        values = np.log10(values[values > 0])
+    statistic = "geometric mean" if geometric else "mean"
     if values.size == 0:
-        return {"n": 0, "mean": None, "ci_low": None, "ci_high": None}
+        return {"n": 0, "statistic": statistic, "mean": None, "ci_low": None, "ci_high": None}
     mean = float(np.mean(values))
     if values.size > 1:
         half = float(scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, values.size - 1))
         half *= float(np.std(values, ddof=1)) / math.sqrt(values.size)
     else:
         half = math.nan
-    return {"n": int(values.size), "mean": mean, "ci_low": mean - half, "ci_high": mean + half}
+    low, high = mean - half, mean + half
+    if geometric:
+        mean, low, high = 10.0**mean, 10.0**low, 10.0**high
+    return {
+        "n": int(values.size),
+        "statistic": statistic,
+        "mean": mean,
+        "ci_low": low,
+        "ci_high": high,
+    }

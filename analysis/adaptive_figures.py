@@ -81,7 +81,11 @@ def draw_tracks(procedure: Mapping[str, Any]) -> Figure:
         for axes in grid[-1, :]:
             axes.set_xlabel(f"{procedure['name']} trial")
         for axes in grid[:, 0]:
-            axes.set_ylabel(procedure["parameter"])
+            axes.set_ylabel(procedure.get("parameter_label") or procedure["parameter"])
+        if procedure.get("scale") == "log10":
+            # The procedure steps in log10 units: a log axis shows its steps evenly.
+            for axes in grid.flat:
+                axes.set_yscale("log")
         # Proxies: a participant's panel need not show every kind (no reversal yet).
         handles = [
             Line2D([], [], color=_LINE, marker="o", markersize=4, linewidth=0.8, label="yes"),

@@ -179,11 +179,17 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
                 + "); dashed line and band: the threshold estimate and its 95 % interval.",
             )
         )
+        unit = f" ({procedure['unit']})" if procedure.get("unit") else ""
+        log10 = procedure.get("scale") == "log10"
         headers = lead + ("Trials", "Stopped by")
         if procedure["method"] == "staircase":
-            headers += ("Reversals", "Used", "Threshold", "95 % CI", "sd")
+            headers += ("Reversals", "Used", f"Threshold{unit}", f"95 % CI{unit}", "sd (steps)")
         else:
-            headers += ("Posterior mean", "95 % interval", "Posterior sd")
+            headers += (
+                f"{'Threshold' if log10 else 'Posterior mean'}{unit}",
+                f"95 % interval{unit}",
+                "Posterior sd" + (" (log10 units)" if log10 else unit),
+            )
         rows = []
         for track in procedure["tracks"]:
             row = who(track) + (
@@ -205,20 +211,30 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
                     number(track["sd"], 3),
                 )
             rows.append(row)
+        label = procedure.get("parameter_label") or procedure["parameter"]
         blocks.append(
             Table(
-                f"{procedure['name']}: threshold per participant ({procedure['parameter']})",
+                f"{procedure['name']}: threshold per participant ({label})",
                 headers,
                 tuple(rows),
             )
         )
         summary = procedure["summary"]
         if summary["n"]:
+            space = f" {procedure['unit']}" if procedure.get("unit") else ""
+            geometric = summary.get("statistic") == "geometric mean"
             blocks.append(
                 Paragraph(
-                    f"Across {summary['n']} participant(s): mean threshold "
-                    f"{number(summary['mean'], 4)} {procedure['parameter']}, t 95 % CI "
-                    f"{interval(summary['ci_low'], summary['ci_high'], lambda v: number(v, 4))}."
+                    f"Across {summary['n']} participant(s): {summary.get('statistic', 'mean')} "
+                    f"threshold {number(summary['mean'], 4)}{space}, t 95 % CI "
+                    f"{interval(summary['ci_low'], summary['ci_high'], lambda v: number(v, 4))}"
+                    f"{space}"
+                    + (
+                        " (the t interval of the mean log10 threshold, as levels)"
+                        if geometric
+                        else ""
+                    )
+                    + "."
                 )
             )
     catch = adaptive["catch"]

@@ -22,6 +22,7 @@ from pydantic import BaseModel, ValidationError
 
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import TrialSpec
+from psychoclick.experiment.adaptive_design import config_level
 from psychoclick.experiment.design import max_run_feasible
 from psychoclick.experiment.schema import (
     BOUND_REASONS,
@@ -379,15 +380,19 @@ def _procedure_issues(model: ProtocolModel, issue) -> tuple[int, set[str]]:
                 issue(loc + (cap_key,), f"must be <= {MAX_TRIALS_PER_PARTICIPANT}", cap)
             else:  # an over-large cap is its own error, not also the total's
                 total += max(cap, 0)
+        log10 = cfg.get("scale") == "log10"
         for key in ("min_value", "max_value"):
             v = cfg.get(key)
             if v is None:
                 bad.add(name)
                 issue(loc, f"needs '{key}': the levels of {ad.parameter} must stay {bound.describe()}")
             elif isinstance(v, int | float) and not isinstance(v, bool) and math.isfinite(v) \
-                    and not bound.contains(v):
+                    and not bound.contains(config_level(cfg, v)):
                 bad.add(name)
-                issue(loc + (key,), f"must be {bound.describe()} for {ad.parameter}", v)
+                rule = f"must be {bound.describe()} for {ad.parameter}"
+                if log10:
+                    rule = f"10**{key} = {config_level(cfg, v):.4g} {rule} (scale: log10)"
+                issue(loc + (key,), rule, v)
         grain, span = cfg.get("grain", 0.01), cfg.get("range")
         if method == "quest" and all(isinstance(x, int | float) and not isinstance(x, bool)
                                      for x in (grain, span)) and grain > 0 \

@@ -25,7 +25,7 @@ import yaml
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import F2_ABOVE_F1_N, Condition, TrialSpec, apply_level
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
-from psychoclick.experiment.adaptive_design import AdaptiveDesign
+from psychoclick.experiment.adaptive_design import AdaptiveDesign, config_level
 from psychoclick.experiment.checks import (
     Issue,
     ResolvedCondition,
@@ -233,7 +233,7 @@ def _adaptive_extremes(model: ProtocolModel, resolved: Mapping[str, ResolvedCond
                           parameter=ad.parameter, level_loc=loc)
             try:
                 out[f"{name}.{key}"] = ResolvedCondition(
-                    **common, spec=apply_level(rc.spec, ad.parameter, float(level)))
+                    **common, spec=apply_level(rc.spec, ad.parameter, config_level(cfg, float(level))))
             except ParameterError as exc:
                 out[f"{name}.{key}"] = ResolvedCondition(**common, spec=None, error=str(exc),
                                                          error_loc=loc)

@@ -21,7 +21,7 @@ import pandas as pd
 
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import apply_level
-from psychoclick.experiment.adaptive import Quest, Staircase
+from psychoclick.experiment.adaptive import Log10Levels, Quest, Staircase
 from psychoclick.experiment.adaptive_trials import trials
 from psychoclick.experiment.study import Study, answer, participants
 from psychoclick.simulate.calibration import replicate_seed
@@ -35,7 +35,13 @@ class AdaptivePrediction:
     summary: dict
 
 
+def _inner(proc):
+    """The Staircase or Quest itself (a ``scale: log10`` procedure wraps one)."""
+    return proc.procedure if isinstance(proc, Log10Levels) else proc
+
+
 def _target_p(proc) -> float:
+    proc = _inner(proc)
     if isinstance(proc, Staircase):
         s = proc.settings
         # an n-down/1-up staircase converges on p^n_down = 0.5 (Levitt 1971)
@@ -69,9 +75,13 @@ def true_threshold(study: Study, person, p_target: float, device: SimulatedDevic
 
 
 def _bounds(proc) -> tuple[float, float]:
-    s = proc.settings
-    lo = s.min_value if s.min_value is not None else 1e-4
-    hi = s.max_value if s.max_value is not None else 1.0
+    """The levels the procedure presents, in the parameter's units."""
+    if isinstance(proc, Log10Levels):
+        lo, hi = proc.min_level(), proc.max_level()
+    else:
+        lo, hi = proc.settings.min_value, proc.settings.max_value
+    lo = lo if lo is not None else 1e-4
+    hi = hi if hi is not None else 1.0
     return max(lo, 1e-6), hi
 
 
@@ -107,14 +117,15 @@ def _run_chunk(study: Study, seed: int, reps: list[int], n_participants: int | N
         inter = a["final"]
         for name in inter.procedures:
             proc = inter[name]
-            est = proc.estimate() if (proc.reversals or isinstance(proc, Quest)) else None
+            quest = isinstance(_inner(proc), Quest)
+            est = proc.estimate() if (proc.reversals or quest) else None
             p_t = _target_p(proc)
             lo, hi = _bounds(proc)
             true = true_threshold(a["study"], a["person"], p_t, device, lo, hi,
                                   condition=design.procedure_conditions[name])
             rows.append({"replicate": a["r"], "participant": a["person"].id, "procedure": name,
                          "condition": design.procedure_conditions[name],
-                         "method": "quest" if isinstance(proc, Quest) else "staircase",
+                         "method": "quest" if quest else "staircase",
                          "target_p": p_t, "n_trials": len(proc.history),
                          "estimate": None if est is None else est.threshold,
                          "estimate_sd": None if est is None else est.sd,

@@ -101,18 +101,19 @@ design:
         max_trials: 16
       quest:
         method: quest
-        start_guess: 0.15
-        start_sd: 0.1
+        scale: log10
+        start_guess: -0.82
+        start_sd: 0.3
         gamma: 0.03
         p_threshold: 0.75
         beta: 3.5
         delta: 0.01
-        grain: 0.002
-        range: 0.5
+        grain: 0.005
+        range: 3.0
         psychometric: normal
         n_trials: 8
-        min_value: 0.005
-        max_value: 0.5
+        min_value: -2.301
+        max_value: -0.301
 """
 
 

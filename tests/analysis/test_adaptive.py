@@ -28,6 +28,7 @@ from analysis.adaptive_figures import draw_tracks
 from analysis.errors import ReportError
 from analysis.report import report
 from psychoclick.experiment.adaptive.quest import Quest, QuestSettings, p_yes
+from psychoclick.experiment.adaptive.scaled import Log10Levels
 from psychoclick.experiment.adaptive.staircase import Staircase, StaircaseSettings
 
 STAIRCASES = [
@@ -147,6 +148,32 @@ def test_quest_posterior_matches_psychoclick(config: dict, seed: int) -> None:
     assert estimate.n_used == len(levels)
 
 
+@pytest.mark.parametrize("seed", range(3))
+def test_log10_quest_matches_psychoclick_and_reports_levels(seed: int) -> None:
+    # The shipped protocol's QUEST: log10 U_B, a 0.08 m/s observer.
+    config = dict(QUESTS[0], start_guess=-0.82, start_sd=0.3, grain=0.005, range=3.0)
+    settings = QuestSettings(**config, min_value=-2.301, max_value=-0.301)
+    rng = np.random.default_rng(seed)
+    procedure = Log10Levels(procedure=Quest(settings=settings))
+    while not procedure.finished:
+        level = procedure.next_level()
+        assert 0.005 * (1 - 1e-9) <= level <= 0.5 * (1 + 1e-9)
+        yes = bool(rng.random() < p_yes(settings, math.log10(level), math.log10(0.08)))
+        procedure = procedure.update(level, yes)
+    levels = [level for level, _ in procedure.history]
+    responses = [yes for _, yes in procedure.history]
+    estimate = quest_estimate(QuestSpec(**config, scale="log10"), levels, responses)
+    # The report's threshold is the posterior mean (psychoclick's estimate(): the median).
+    assert estimate.threshold == pytest.approx(10 ** procedure.procedure.mean(), rel=1e-10)
+    median = procedure.estimate().threshold
+    assert median == pytest.approx(10 ** procedure.procedure.quantile(0.5), rel=1e-12)
+    assert estimate.ci_low == pytest.approx(10 ** procedure.procedure.quantile(0.025), rel=1e-10)
+    assert 0 < estimate.ci_low < 0.08 < estimate.ci_high
+    # The same trials on a linear axis (the protocol before issue 24) reach below 0 m/s.
+    linear = quest_estimate(QuestSpec(**QUESTS[0]), levels, responses)
+    assert linear.ci_low < 0
+
+
 def test_bad_procedure_in_protocol_names_file_and_field(tmp_path: Path) -> None:
     path = tmp_path / "protocol.yaml"
     path.write_text(
@@ -194,19 +221,19 @@ def test_adaptive_report_replays_trials_csv_with_psychoclick(
             n_reversals=4,
             max_trials=16,
         ),
-        "quest": QuestSettings(
-            start_guess=0.15,
-            start_sd=0.1,
+        "quest": QuestSettings(  # scale: log10, so in log10 units
+            start_guess=-0.82,
+            start_sd=0.3,
             gamma=0.03,
             p_threshold=0.75,
             beta=3.5,
             delta=0.01,
-            grain=0.002,
-            range=0.5,
+            grain=0.005,
+            range=3.0,
             psychometric="normal",
             n_trials=8,
-            min_value=0.005,
-            max_value=0.5,
+            min_value=-2.301,
+            max_value=-0.301,
         ),
     }
     procedures = {p["name"]: p for p in stats["adaptive"]["procedures"]}
@@ -230,9 +257,16 @@ def test_adaptive_report_replays_trials_csv_with_psychoclick(
                 if replay.reversals:
                     assert track["threshold"] == pytest.approx(replay.estimate().threshold)
             else:
-                replay = Quest.from_history(settings[name], history)
-                assert track["threshold"] == pytest.approx(replay.mean())
-                assert track["ci_low"] == pytest.approx(replay.quantile(0.025))
+                replay = Log10Levels(procedure=Quest(settings=settings[name]))
+                for level, yes in history:
+                    replay = replay.update(level, yes)
+                quest = replay.procedure
+                # Reported as levels (m/s): 10** the posterior mean and quantiles of log10 U_B.
+                assert track["threshold"] == pytest.approx(10 ** quest.mean(), rel=1e-12)
+                assert track["ci_low"] == pytest.approx(10 ** quest.quantile(0.025), rel=1e-12)
+                assert track["ci_high"] == pytest.approx(10 ** quest.quantile(0.975), rel=1e-12)
+                assert 0 < track["ci_low"] < track["threshold"] < track["ci_high"]
+                assert track["sd"] == pytest.approx(quest.sd())  # log10 units
                 assert track["finished"] == replay.finished
     catch = trials[trials["is_catch"].astype(str) == "True"]
     for row in stats["adaptive"]["catch"]:

@@ -274,7 +274,7 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
     ("protocol-staircase-negative-min",
      staircase("        min_value: 0.005\n        max_value: 0.5\n        n_reversals",
                "        min_value: -0.1\n        max_value: 0.5\n        n_reversals"), ("must be in [0, 10] m/s",)),
-    ("protocol-quest-huge-grid", staircase("grain: 0.002", "grain: 0.0000001"), ("grid points",)),
+    ("protocol-quest-huge-grid", staircase("grain: 0.005", "grain: 0.0000001"), ("grid points",)),
     ("protocol-staircase-max-needs-voltage",
      staircase("        min_value: 0.005\n        max_value: 0.5\n        n_reversals",
                "        min_value: 0.005\n        max_value: 5.0\n        n_reversals"), ("max_value: needs",)),

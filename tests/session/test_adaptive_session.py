@@ -30,6 +30,9 @@ design:
       q1: {method: quest, start_guess: 0.15, start_sd: 0.1, gamma: 0.03, p_threshold: 0.75,
            psychometric: normal, grain: 0.005, range: 0.5, n_trials: 12, min_value: 0.01,
            max_value: 0.5}
+      q2: {method: quest, scale: log10, start_guess: -0.82, start_sd: 0.3, gamma: 0.03,
+           p_threshold: 0.75, psychometric: normal, grain: 0.005, range: 3.0, n_trials: 8,
+           min_value: -2.301, max_value: -0.301}
 """
 
 
@@ -64,6 +67,13 @@ def test_levels_follow_the_answers(protocol, tmp_path):
                 assert levels[k + 1] >= levels[k]
     assert set(df[df.condition == "C0"].procedure) == {""}
     assert (df[df.procedure == "q1"].groupby("participant").size() == 12).all()
+    # scale: log10: the levels are 10**x m/s, the first at 10**start_guess
+    q2 = df[df.procedure == "q2"]
+    assert (q2.groupby("participant").size() == 8).all()
+    assert (q2.groupby("participant").stimulus_level.first().astype(float) == 10**-0.82).all()
+    levels = q2.stimulus_level.astype(float)
+    assert ((levels >= 10**-2.301) & (levels <= 10**-0.301)).all()
+    assert (q2.u_b_m_s.astype(float) == levels).all()
     # the catch condition comes every 4th non-practice trial
     p1 = df[(df.participant == "P01") & ~df.is_practice]
     assert list(p1.condition.iloc[3::4].unique()) == ["C0"]

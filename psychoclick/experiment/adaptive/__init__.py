@@ -13,10 +13,11 @@ These are psychoclick's equivalents of PsychoPy's ``StairHandler``, ``QuestHandl
 
 ``response=True`` means "yes, I felt a click". Staircase levels are in whatever unit the
 caller chooses; QUEST's Weibull takes levels in log10 units (see :mod:`.staircase` and
-:mod:`.quest`).
+:mod:`.quest`); :class:`Log10Levels` (a protocol's ``scale: log10``) runs a procedure on log10
+of the level it presents.
 
 Modules: :mod:`.procedure` (the protocol, :class:`Estimate`, :class:`ProcedureFinishedError`),
-:mod:`.checks` (argument checks), :mod:`.staircase`, :mod:`.quest`, :mod:`.interleave` and
+:mod:`.checks` (argument checks), :mod:`.staircase`, :mod:`.quest`, :mod:`.scaled`, :mod:`.interleave` and
 :mod:`.config` (:func:`procedure_from_config`).
 """
 
@@ -24,11 +25,13 @@ from psychoclick.experiment.adaptive.config import procedure_from_config
 from psychoclick.experiment.adaptive.interleave import Interleaved
 from psychoclick.experiment.adaptive.procedure import Estimate, Procedure, ProcedureFinishedError
 from psychoclick.experiment.adaptive.quest import Quest, QuestSettings, p_yes
+from psychoclick.experiment.adaptive.scaled import Log10Levels
 from psychoclick.experiment.adaptive.staircase import Staircase, StaircaseSettings
 
 __all__ = [
     "Estimate",
     "Interleaved",
+    "Log10Levels",
     "Procedure",
     "ProcedureFinishedError",
     "Quest",

@@ -9,6 +9,7 @@ from typing import Any
 
 from psychoclick.errors import ParameterError
 from psychoclick.experiment.adaptive.quest import Quest, QuestSettings
+from psychoclick.experiment.adaptive.scaled import SCALES, Log10Levels
 from psychoclick.experiment.adaptive.staircase import Staircase, StaircaseSettings
 
 _METHODS = ("staircase", "quest")
@@ -29,12 +30,14 @@ def _did_you_mean(word: str, choices: Sequence[str]) -> str:
     return "allowed: " + ", ".join(repr(c) for c in sorted(choices))
 
 
-def procedure_from_config(config: Mapping[str, Any]) -> Staircase | Quest:
+def procedure_from_config(config: Mapping[str, Any]) -> Staircase | Quest | Log10Levels:
     """Build a fresh procedure from a YAML-style mapping.
 
     ``{method: staircase, <StaircaseSettings fields>}`` or
     ``{method: quest, <QuestSettings fields>}``, where QUEST's own ``method`` (trial
-    placement) is spelt ``quest_method``. Unknown keys are rejected with a did-you-mean;
+    placement) is spelt ``quest_method``. ``scale: log10`` (default ``linear``) runs the
+    procedure on log10 of the level (:class:`~.scaled.Log10Levels`: PsychoPy's convention
+    for QUEST), its settings then in log10 units. Unknown keys are rejected with a did-you-mean;
     every error is a :class:`ParameterError` (a ValueError) naming the field, the rule and
     the value.
     """
@@ -55,7 +58,13 @@ def procedure_from_config(config: Mapping[str, Any]) -> Staircase | Quest:
         )
     cls: type = StaircaseSettings if method == "staircase" else QuestSettings
     names, required = _field_names(cls)
-    kwargs = {k: v for k, v in config.items() if k != "method"}
+    names = names + ["scale"]
+    scale = config.get("scale", "linear")
+    if not isinstance(scale, str) or scale not in SCALES:
+        raise ParameterError(
+            f"'scale' must be one of {', '.join(repr(s) for s in SCALES)} (got scale={scale!r})"
+        )
+    kwargs = {k: v for k, v in config.items() if k not in ("method", "scale")}
     if method == "quest":
         names = [n for n in names if n != "method"] + ["quest_method"]
         if "quest_method" in kwargs:
@@ -74,6 +83,5 @@ def procedure_from_config(config: Mapping[str, Any]) -> Staircase | Quest:
             f"missing required key(s) {', '.join(repr(m) for m in missing)} for method {method!r}"
         )
     settings = cls(**kwargs)
-    if method == "staircase":
-        return Staircase(settings=settings)
-    return Quest(settings=settings)
+    procedure = Staircase(settings=settings) if method == "staircase" else Quest(settings=settings)
+    return Log10Levels(procedure=procedure) if scale == "log10" else procedure
