@@ -57,6 +57,7 @@ _OPTIONAL_COLUMNS = (
     "stimulus_parameter",
     "stimulus_level",
     "procedure",
+    "rt_s",
 )
 _USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
 
@@ -126,8 +127,9 @@ class Dataset:
     (``yes`` on a stimulus trial, ``no`` on a catch trial), ``repetition`` (0-based count of
     the participant's earlier trials of that condition, in recording order: the matching key
     for within-subject tests), ``stimulus_parameter`` (``""`` if none), ``stimulus_level``
-    (NaN if none) and ``procedure`` (the adaptive procedure that chose the level, ``""`` if
-    none). Rows keep the recording order of their source.
+    (NaN if none), ``procedure`` (the adaptive procedure that chose the level, ``""`` if
+    none) and ``rt_s`` (a person's response time in s, NaN if none). Rows keep the recording
+    order of their source.
     """
 
     trials: pd.DataFrame
@@ -374,6 +376,11 @@ def _clean_trials(
         procedure = raw["procedure"].str.strip().to_numpy(dtype=object)
     else:
         procedure = np.full(len(raw), "", dtype=object)
+    # A person's response time (s); empty for the participant model, which presses no key.
+    if "rt_s" in raw:
+        rt = pd.to_numeric(raw["rt_s"].str.strip(), errors="coerce").to_numpy(float)
+    else:
+        rt = np.full(len(raw), np.nan)
 
     frame = pd.DataFrame(
         {
@@ -386,6 +393,7 @@ def _clean_trials(
             "stimulus_parameter": parameter,
             "stimulus_level": level,
             "procedure": procedure,
+            "rt_s": rt,
         }
     )
     counts = {

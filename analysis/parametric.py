@@ -130,6 +130,7 @@ def _row(
         "condition": condition,
         "stimulus_parameter": parameter,
         "parameter_label": parameter_label(parameter).axis_label,
+        "unit": parameter_label(parameter).unit,
         "sigmoid": fit.sigmoid,
         "scale": fit.scale_axis,
         "n_trials": fit.n_trials,

@@ -29,6 +29,7 @@ from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
+from analysis.response_times import response_times
 from analysis.sdt import sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
@@ -131,6 +132,7 @@ def report(
     )
     stats["design"] = design
     stats["adaptive"] = adaptive
+    stats["response_times"] = response_times(dataset.trials, dataset.conditions)
     if design == "mixed":
         stats["notes"].append(
             "some sources are adaptive and some are not: the between-condition tests pool "

@@ -99,6 +99,8 @@ def outline(stats: Mapping[str, Any]) -> Outline:
     sections.append(
         Section("participants", "Success per participant and condition", _participants(stats))
     )
+    if stats.get("response_times"):
+        sections.append(Section("response-times", "Response times", _response_times(stats)))
     if not adaptive_only:
         sections += [
             Section("inference", "Within-subject inference", _inference(stats)),
@@ -361,6 +363,72 @@ def _participants(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     )
 
 
+def _response_times(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    times = stats["response_times"]
+
+    def seconds(value: Any) -> str:
+        return fixed(value, 2)
+
+    def spread(row: Mapping[str, Any]) -> str:
+        return interval(row["q1_s"], row["q3_s"], seconds)
+
+    blocks: list[Block] = [
+        Paragraph(
+            times["description"]
+            + (
+                f" {times['n_without_rt']} analysed trial(s) have no response time."
+                if times["n_without_rt"]
+                else ""
+            )
+        ),
+        Table(
+            "Response time per condition (s)",
+            (
+                "Condition",
+                "Trials",
+                "Median (s)",
+                "IQR (s)",
+                "'yes': median (s)",
+                "'yes': IQR (s)",
+                "'no': median (s)",
+                "'no': IQR (s)",
+                "Participants",
+                "Median of participants' medians (s)",
+            ),
+            tuple(
+                (
+                    r["condition"],
+                    number(r["n"]),
+                    seconds(r["median_s"]),
+                    spread(r),
+                    seconds(r["yes"]["median_s"]),
+                    spread(r["yes"]),
+                    seconds(r["no"]["median_s"]),
+                    spread(r["no"]),
+                    number(r["n_participants"]),
+                    seconds(r["median_of_participant_medians_s"]),
+                )
+                for r in times["per_condition"]
+            ),
+        ),
+        Table(
+            "Response time per participant and condition (s)",
+            ("Participant", "Condition", "Trials", "Median (s)", "IQR (s)"),
+            tuple(
+                (
+                    r["participant"],
+                    r["condition"],
+                    number(r["n"]),
+                    seconds(r["median_s"]),
+                    spread(r),
+                )
+                for r in times["per_participant"]
+            ),
+        ),
+    ]
+    return tuple(blocks)
+
+
 def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     omnibus = stats["omnibus"]
     blocks: list[Block] = []
@@ -511,6 +579,17 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     psychometric = stats["psychometric"]
     settings = stats["analysis"]
     fits = psychometric["fits"]
+    # One unit for the whole table when every fit varies parameters of one unit (the usual
+    # case: U_B (m/s)); otherwise each threshold and width carries its own.
+    units = {str(r.get("unit") or "") for r in fits}
+    shared = units.pop() if len(units) == 1 else None
+    header_unit = f" ({shared})" if shared else ""
+
+    def level(row: Mapping[str, Any], text: str) -> str:
+        """A shown threshold or width, with its unit when the header has none."""
+        own = row.get("unit")
+        return text if shared is not None or not own or text == MISSING else f"{text} {own}"
+
     blocks: list[Block] = [
         Paragraph(
             f"Maximum-likelihood fit of psi(x) = guess + (1 - guess - lapse) F(x), F "
@@ -530,10 +609,10 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                 "Parameter",
                 "Scale",
                 "Trials",
-                "Threshold",
-                "Threshold 95 % CI",
-                "Width",
-                "Width 95 % CI",
+                f"Threshold{header_unit}",
+                f"Threshold 95 % CI{header_unit}",
+                f"Width{header_unit}",
+                f"Width 95 % CI{header_unit}",
                 "Guess",
                 "Lapse",
                 "log L",
@@ -545,10 +624,10 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                     str(r.get("parameter_label") or r["stimulus_parameter"]),
                     str(r.get("scale") or MISSING),
                     number(r["n_trials"]),
-                    number(r["threshold"], 4),
-                    interval(r["threshold_ci_low"], r["threshold_ci_high"]),
-                    number(r["width"]),
-                    interval(r["width_ci_low"], r["width_ci_high"]),
+                    level(r, number(r["threshold"], 4)),
+                    level(r, interval(r["threshold_ci_low"], r["threshold_ci_high"])),
+                    level(r, number(r["width"])),
+                    level(r, interval(r["width_ci_low"], r["width_ci_high"])),
                     fixed(r["guess"], 3),
                     fixed(r["lapse"], 3),
                     fixed(r["log_likelihood"], 2),
@@ -562,11 +641,20 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
             "participants' fits (grey), pooled fit and its threshold interval (red).",
         ),
     ]
-    notes = [
-        f"{r['participant']}, {r['condition']}: {note}"
-        for r in fits
-        if (note := identification_note(r))
-    ]
+    people = [r for r in fits if r["participant"] != "pooled"]
+    steep = [r for r in people if "width" in (r.get("not_identified") or [])]
+    if steep:
+        blocks.append(
+            Paragraph(
+                f"{len(steep)} of {len(people)} participants' slope and width are not identified "
+                f"by their data ({', '.join(str(r['participant']) for r in steep)}): each fits "
+                f"as well as a step between or on the levels tested, so only an upper limit of "
+                f"the width is known. Levels closer together around the threshold (or more "
+                f"trials there) would measure it; the thresholds keep their (profile-likelihood) intervals."
+            )
+        )
+    # identification_note names who and which condition itself.
+    notes = [note for r in fits if (note := identification_note(r))]
     notes += list(psychometric["notes"])
     if notes:
         blocks.append(Bullets(tuple(notes)))

@@ -53,8 +53,9 @@ def test_fit_notes_are_shown_when_a_parameter_is_not_identified() -> None:
     (table,) = [b for b in blocks if isinstance(b, sections.Table)]
     assert [row[3] for row in table.rows] == ["–", "log"]  # the scale column
     (notes,) = [b for b in blocks if isinstance(b, sections.Bullets)]
-    assert len(notes.items) == 1 and notes.items[0].startswith("P2, C1: ")
-    assert len(notes.items[0]) > len("P2, C1: ")
+    # Once who and which condition, as identification_note says them (not "P2, C1: P2, C1 / ...")
+    assert len(notes.items) == 1 and notes.items[0].startswith("P2, C1 / U_B: ")
+    assert notes.items[0].count("P2") == 1
 
 
 def test_templates_escape_what_the_data_says() -> None:
