@@ -1,19 +1,26 @@
 """The paper's control experiments (section 3.2, Figs. 6, 8, 9, 10 and 11), reproduced.
 
 Each experiment is a pure function of the plate and returns the traces and the metrics;
-:func:`run_all` writes one PNG per experiment and ``metrics.json``. Step sizes (ours, the
-paper does not state them): Fig. 6 a 20 V voltage step; Fig. 8 a 0.6 m/s set-point step,
-which gives the paper's voltage shape (a spike near 100 V, then 10-15 V); Figs. 9 and 11
-the paper's U_Ld = U_Bq = 0.3 m/s. The reversal (Fig. 11) runs "our" controller:
-decoupling and the finger-load compensation on (see :mod:`psychoclick.physics.controller`).
+:func:`run_all` runs them all (``psychoclick control`` writes their figures and
+``metrics.json``). Step sizes (ours, the paper does not state them): Fig. 6 a 20 V voltage
+step; Fig. 8 a 0.6 m/s set-point step, which gives the paper's voltage shape (a spike near
+100 V, then 10-15 V); Figs. 9 and 11 the paper's U_Ld = U_Bq = 0.3 m/s.
+
+Figs. 9 and 11 are run under each controller :func:`run_all` is given, side by side: the
+paper's PI as published (what the paper's figures show) and psychoclick's, which adds the
+d/q decoupling and the finger-load compensation (:mod:`psychoclick.physics.controller`).
+The paper reports 2 ms for both; its PI reaches that only on the main components (issue 24
+item 10: its reversal settles U_Bd in 12.5 ms), ours on every component.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from dataclasses import dataclass, replace
 
 import numpy as np
 
+from psychoclick.errors import require
 from psychoclick.physics.controller import ControllerSettings
 from psychoclick.physics.finger import FingerLoad
 from psychoclick.physics.loop import Fidelity, LoopResult, simulate
@@ -97,12 +104,17 @@ def closed_loop_resonance(plate: PlateParameters, mode: int, *, fidelity: Fideli
                       fidelity=fidelity, settings=settings)
 
 
-def off_resonance(plate: PlateParameters, *, decoupling: bool, fidelity: Fidelity = "averaged",
+def off_resonance(plate: PlateParameters, *, decoupling: bool | None = None,
+                  fidelity: Fidelity = "averaged",
                   settings: ControllerSettings = ControllerSettings(),
                   drive_frequency_hz: float = PAPER_DRIVE_FREQUENCY_HZ,
-        controller_plate: PlateParameters | None = None) -> Experiment:
-    """Fig. 9: both modes at 34.2 kHz, U_Ld = U_Bq = 0.3 m/s step."""
-    settings = replace(settings, decoupling=decoupling)
+                  controller_plate: PlateParameters | None = None,
+                  label: str | None = None) -> Experiment:
+    """Fig. 9: both modes at 34.2 kHz, U_Ld = U_Bq = 0.3 m/s step. ``decoupling`` (if given)
+    overrides the settings'; ``label`` names the run (default "coupled" or "decoupled")."""
+    if decoupling is not None:
+        settings = replace(settings, decoupling=decoupling)
+    decoupling = settings.decoupling
     t, k0 = _steps(40e-3, settings.sample_period_s)
     cmd = np.zeros((t.size, 4))
     cmd[k0:, 1] = SETPOINT_M_S
@@ -110,9 +122,10 @@ def off_resonance(plate: PlateParameters, *, decoupling: bool, fidelity: Fidelit
     res = simulate(plate, cmd, controller_plate=controller_plate, drive_frequency_hz=drive_frequency_hz, settings=settings,
                    fidelity=fidelity)
     met = step_metrics(t, res.u_m_s[0], cmd, res.v_v[0], t_step_s=t[k0])
-    label = "decoupled" if decoupling else "coupled"
+    label = label or ("decoupled" if decoupling else "coupled")
     return Experiment(name=f"off_resonance_{label}",
-                      title=f"Fig. 9: both modes at {drive_frequency_hz / 1e3:.2f} kHz, {label}",
+                      title=f"Fig. 9: both modes at {drive_frequency_hz / 1e3:.2f} kHz, "
+                            f"{label.replace('_', ' ')}",
                       result=res, target=cmd, t_step_s=t[k0],
                       drive_frequency_hz=drive_frequency_hz, metrics=met,
                       fidelity=fidelity, settings=settings)
@@ -123,10 +136,16 @@ def reversal(plate: PlateParameters, *, finger_force_n: float, fidelity: Fidelit
                                                                load_compensation=True),
              finger: FingerLoad = FingerLoad(),
              drive_frequency_hz: float = PAPER_DRIVE_FREQUENCY_HZ,
-        controller_plate: PlateParameters | None = None) -> Experiment:
-    """Fig. 11: from steady U_Ld = U_Bq = 0.3 m/s, U_Bq -> -0.3 m/s (the click)."""
+             controller_plate: PlateParameters | None = None,
+             controller: str | None = None) -> Experiment:
+    """Fig. 11: from steady U_Ld = U_Bq = 0.3 m/s, U_Bq -> -0.3 m/s (the click).
+
+    ``controller`` names the settings in the run's name (``reversal_<controller>_finger``);
+    without it the name says only what is off (``reversal_finger_no_load_compensation``)."""
     t_rev = 40e-3
-    t = np.arange(int(round((t_rev + 20e-3) / settings.sample_period_s))) * settings.sample_period_s
+    # 40 ms after it: the paper's PI settles its cross-coupled U_Bd in 12.5-13.6 ms, and the
+    # steady state (the last 10 %) must come after that
+    t = np.arange(int(round((t_rev + 40e-3) / settings.sample_period_s))) * settings.sample_period_s
     k_rev = int(round(t_rev / settings.sample_period_s))
     cmd = np.zeros((t.size, 4))
     cmd[:, 1] = SETPOINT_M_S
@@ -137,7 +156,9 @@ def reversal(plate: PlateParameters, *, finger_force_n: float, fidelity: Fidelit
                    drive_frequency_hz=drive_frequency_hz, fidelity=fidelity)
     met = step_metrics(t, res.u_m_s[0], cmd, res.v_v[0], t_step_s=t[k_rev])
     label = "finger" if finger_force_n > 0 else "no_finger"
-    if finger_force_n > 0 and not settings.load_compensation:
+    if controller is not None:
+        label = f"{controller}_{label}"
+    elif finger_force_n > 0 and not settings.load_compensation:
         label += "_no_load_compensation"
     return Experiment(name=f"reversal_{label}",
                       title=f"Fig. 11: ellipse reversal, {label.replace('_', ' ')} "
@@ -160,39 +181,65 @@ def fidelity_error(a: Experiment, b: Experiment, *, skip_s: float = FIDELITY_SKI
             "steady_state_relative_error": float(steady.max() / scale)}
 
 
-def run_all(plate: PlateParameters, *, fidelity: Fidelity = "averaged",
-            controller_plate: PlateParameters | None = None) -> tuple[dict, list[Experiment]]:
-    """Every experiment of issue 2; returns (metrics dict, experiments).
+#: the controllers :func:`run_all` compares, in order: the paper's first (what its figures
+#: show), then psychoclick's (``psychoclick.device.trial_spec.CONTROLLERS``, which the CLI
+#: passes: physics does not import the device layer)
+PAPER, PSYCHOCLICK = "paper", "psychoclick"
 
-    ``controller_plate`` is the plate the controller is tuned on (e.g. an identified file);
-    the experiments always drive ``plate``. The fidelity check compares the averaged and
-    the carrier simulation of the Fig. 9 run whatever ``fidelity`` the others use.
+
+def run_all(plate: PlateParameters, *, controllers: Mapping[str, ControllerSettings],
+            fidelity: Fidelity = "averaged",
+            controller_plate: PlateParameters | None = None) -> tuple[dict, list[Experiment]]:
+    """Every experiment; returns (metrics dict, experiments).
+
+    Figs. 9 and 11 run once per entry of ``controllers`` (name -> settings; the paper's PI as
+    ``"paper"`` and psychoclick's as ``"psychoclick"``), Fig. 11 without a finger and with a
+    0.7 N one; a last reversal with the finger under decoupling alone shows what the load
+    compensation adds. ``controller_plate`` is the plate the controller is tuned on (e.g. an
+    identified file); the experiments always drive ``plate``. The fidelity check compares the
+    averaged and the carrier simulation of the paper's Fig. 9 run whatever ``fidelity`` the
+    others use.
     """
+    require(list(controllers)[:1] == [PAPER] and len(controllers) >= 2,
+            f"'controllers' must name the paper's PI first and another after it "
+            f"(got {list(controllers)})")
     kw = {"fidelity": fidelity, "controller_plate": controller_plate}
     exps = [
         open_loop(plate, 0, **kw), open_loop(plate, 1, **kw),
         closed_loop_resonance(plate, 0, **kw), closed_loop_resonance(plate, 1, **kw),
-        off_resonance(plate, decoupling=False, **kw), off_resonance(plate, decoupling=True, **kw),
-        reversal(plate, finger_force_n=0.0, **kw),
-        reversal(plate, finger_force_n=FINGER_FORCE_N, **kw),
-        reversal(plate, finger_force_n=FINGER_FORCE_N,
-                 settings=ControllerSettings(decoupling=True), **kw),
     ]
+    for name, settings in controllers.items():
+        exps.append(off_resonance(plate, settings=settings, label=name, **kw))
+    for name, settings in controllers.items():
+        for force in (0.0, FINGER_FORCE_N):
+            exps.append(reversal(plate, finger_force_n=force, settings=settings,
+                                 controller=name, **kw))
+    exps.append(reversal(plate, finger_force_n=FINGER_FORCE_N,
+                         settings=ControllerSettings(decoupling=True),
+                         controller="decoupling_only", **kw))
     other = "carrier" if fidelity == "averaged" else "averaged"
-    fig9_other = off_resonance(plate, decoupling=False, fidelity=other,
-                               controller_plate=controller_plate)
+    fig9_other = off_resonance(plate, settings=controllers[PAPER], fidelity=other,
+                               controller_plate=controller_plate, label=PAPER)
     by = {e.name: e.metrics.to_dict() for e in exps}
     metrics = {
+        "controllers": {name: _settings_dict(s) for name, s in controllers.items()},
         "open_loop": {"bending": by["open_loop_bending"],
                       "longitudinal": by["open_loop_longitudinal"]},
         "closed_loop_resonance": {"bending": by["closed_loop_resonance_bending"],
                                   "longitudinal": by["closed_loop_resonance_longitudinal"]},
-        "off_resonance": {"coupled": by["off_resonance_coupled"],
-                          "decoupled": by["off_resonance_decoupled"]},
-        "reversal": {"no_finger": by["reversal_no_finger"], "finger": by["reversal_finger"],
-                     # the same without the force-scheduled load compensation (ours)
-                     "finger_no_load_compensation":
-                         by["reversal_finger_no_load_compensation"]},
-        "fidelity": fidelity_error(exps[4], fig9_other),
+        "off_resonance": {name: by[f"off_resonance_{name}"] for name in controllers},
+        "reversal": {
+            **{name: {"no_finger": by[f"reversal_{name}_no_finger"],
+                      "finger": by[f"reversal_{name}_finger"]} for name in controllers},
+            # decoupling without the force-scheduled load compensation (ours)
+            "decoupling_only": {"finger": by["reversal_decoupling_only_finger"]},
+        },
+        "fidelity": fidelity_error(next(e for e in exps if e.name == f"off_resonance_{PAPER}"),
+                                   fig9_other),
     }
     return metrics, exps
+
+
+def _settings_dict(settings: ControllerSettings) -> dict:
+    return {"response_time_s": settings.response_time_s, "decoupling": settings.decoupling,
+            "load_compensation": settings.load_compensation}

@@ -4,6 +4,7 @@ import numpy as np
 import pytest
 from scipy import signal
 
+from psychoclick.device.trial_spec import CONTROLLERS
 from psychoclick.physics.control_experiments import (
     FINGER_FORCE_N,
     closed_loop_resonance,
@@ -24,7 +25,7 @@ T_R = 2e-3
 
 @pytest.fixture(scope="module")
 def metrics():
-    return run_all(PLATE)[0]
+    return run_all(PLATE, controllers=CONTROLLERS)[0]
 
 
 def _closed_loop_ss(mode, drive_hz, settings, b_n_s_m=0.0, bhat_n_s_m=0.0):
@@ -166,19 +167,41 @@ def test_reversal_equals_the_linear_closed_loop(force_n, load_compensation):
 
 def test_off_resonance_paper_controller_is_clearly_slower(metrics):
     res = metrics["closed_loop_resonance"]["bending"]["settling_time_s"]
-    assert metrics["off_resonance"]["coupled"]["settling_time_s"] >= 2 * res
+    assert metrics["off_resonance"]["paper"]["settling_time_s"] >= 2 * res
 
 
 def test_decoupling_restores_2_ms(metrics):
-    assert metrics["off_resonance"]["decoupled"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
-    assert metrics["reversal"]["no_finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
-    assert metrics["reversal"]["finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    assert metrics["off_resonance"]["psychoclick"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    ours = metrics["reversal"]["psychoclick"]
+    assert ours["no_finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+    assert ours["finger"]["settling_time_s"] == pytest.approx(T_R, rel=0.005)
+
+
+def test_the_paper_controller_reverses_slowly_on_its_cross_coupled_component(metrics):
+    """Issue 24 item 10: Fig. 11 under the paper's PI as published. The driven U_Bq settles in
+    4.5 ms (6.8 ms with a finger), but U_Bd, which should stay 0, takes 12.5 (13.6) ms: the
+    reversal is not the paper's 2 ms under its own controller."""
+    paper = metrics["reversal"]["paper"]
+    for run, slowest_ms, bq_ms in (("no_finger", 12.51, 4.51), ("finger", 13.61, 6.78)):
+        m = paper[run]
+        assert m["slowest_component"] == "bd"
+        assert m["settling_time_s"] * 1e3 == pytest.approx(slowest_ms, abs=0.01)
+        assert m["settling_time_by_component_s"]["bq"] * 1e3 == pytest.approx(bq_ms, abs=0.02)
+    # both controllers are named in metrics.json with their settings
+    assert metrics["controllers"]["paper"]["decoupling"] is False
+    assert metrics["controllers"]["psychoclick"] == {
+        "response_time_s": T_R, "decoupling": True, "load_compensation": True}
 
 
 def test_finger_needs_more_voltage_and_error_stays_small(metrics):
-    fin, free = metrics["reversal"]["finger"], metrics["reversal"]["no_finger"]
-    assert fin["steady_voltage_v"] > free["steady_voltage_v"]
-    assert fin["steady_state_error_pct"] <= 0.5
+    for controller in ("paper", "psychoclick"):
+        fin, free = (metrics["reversal"][controller][k] for k in ("finger", "no_finger"))
+        assert fin["steady_voltage_v"] > free["steady_voltage_v"]
+        assert fin["steady_state_error_pct"] <= 0.5
+
+
+def test_without_the_load_compensation_the_finger_slows_the_reversal(metrics):
+    assert metrics["reversal"]["decoupling_only"]["finger"]["settling_time_s"] > 2 * T_R
 
 
 @pytest.mark.parametrize("mode", ["bending", "longitudinal"])
