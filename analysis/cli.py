@@ -75,6 +75,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sigmoid", choices=SIGMOIDS, default=DEFAULT_SIGMOID,
                         help="psychometric function for parametric protocols "
                              "(default: %(default)s)")
+    parser.add_argument("--prediction", action="append", type=Path, default=None,
+                        metavar="FILE",
+                        help="a model prediction (psychoclick-prediction JSON) to place the "
+                             "session's Table 1 in when its protocol matches (repeatable; "
+                             "psychoclick report adds the shipped ones)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +91,8 @@ def run(args: argparse.Namespace) -> int:
         warnings.showwarning = _one_line_warnings(ReportWarning, warnings.showwarning)
         try:
             result = report(args.session_dirs, out=args.out, formats=args.format,
-                            bootstrap=args.bootstrap, seed=args.seed, sigmoid=args.sigmoid)
+                            bootstrap=args.bootstrap, seed=args.seed, sigmoid=args.sigmoid,
+                            predictions=getattr(args, "prediction", None) or ())
         except ReportError as exc:
             print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
             return 1

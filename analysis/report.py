@@ -27,6 +27,12 @@ from analysis.figures import figure13, figure13_order, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
 from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
+from analysis.prediction import (
+    matching_prediction,
+    protocol_fingerprint,
+    read_prediction,
+    where_it_stands,
+)
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
 from analysis.response_times import response_times
@@ -63,6 +69,7 @@ def report(
     bootstrap: int = DEFAULT_BOOTSTRAP,
     seed: int = 0,
     sigmoid: Sigmoid = "normal",
+    predictions: Sequence[Path | str] = (),
 ) -> ReportResult:
     """Analyse and pool ``session_dirs`` and write the report into ``out``.
 
@@ -72,7 +79,8 @@ def report(
     from ``seed`` (a non-negative integer). Raises :class:`ReportError` for missing or
     malformed input, or an ``out`` that cannot be a directory, before writing anything;
     dropped trials raise a :class:`~analysis.errors.ReportWarning` and are counted in
-    ``stats.json``.
+    ``stats.json``. ``predictions``: model prediction files (:mod:`analysis.prediction`); the
+    one made for the session's protocol places its Table 1 among the simulated studies.
     """
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
@@ -100,6 +108,7 @@ def report(
     if out.exists() and not out.is_dir():
         raise ReportError(f"{out}: exists and is not a directory (the report needs a directory)")
 
+    read_predictions = [read_prediction(path) for path in predictions]
     with _forwarded_warnings() as caught:
         dataset = load_sessions(list(session_dirs))
     data_warnings = tuple(caught)
@@ -133,6 +142,16 @@ def report(
     stats["design"] = design
     stats["adaptive"] = adaptive
     stats["response_times"] = response_times(dataset.trials, dataset.conditions)
+    stats["prediction"] = None
+    prediction, mismatch = matching_prediction(
+        read_predictions,
+        [protocol_fingerprint(s.protocol_yaml) if s.protocol_yaml else None for s in dataset.sources],
+        stats["protocol"]["names"],
+    )
+    if prediction is not None and design != "adaptive":
+        stats["prediction"] = where_it_stands(prediction, tables["table1.csv"].to_dict("records"))
+    if mismatch:
+        stats["notes"].append(mismatch)
     if design == "mixed":
         stats["notes"].append(
             "some sources are adaptive and some are not: the between-condition tests pool "

@@ -96,6 +96,14 @@ def outline(stats: Mapping[str, Any]) -> Outline:
         sections.append(Section("adaptive", "Adaptive procedures", tuple(_adaptive(stats))))
     if not adaptive_only:
         sections.append(Section("table1", "Table 1: success rate per condition", _table1(stats)))
+    if stats.get("prediction"):
+        sections.append(
+            Section(
+                "prediction",
+                "Where the results stand in the model's prediction",
+                _prediction(stats),
+            )
+        )
     sections.append(
         Section("participants", "Success per participant and condition", _participants(stats))
     )
@@ -332,6 +340,81 @@ def _table1(stats: Mapping[str, Any]) -> tuple[Block, ...]:
         ),
     )
     return (SideBySide((measured, ref_table)), figure, comparison)
+
+
+_POSITIONS = {
+    "within": "within",
+    "above": "in the top 5 %",
+    "below": "in the bottom 5 %",
+}
+
+
+def _prediction(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    prediction = stats["prediction"]
+    rows = prediction["rows"]
+    outside = [r for r in rows if r["position"] != "within"]
+    text = (
+        f"The participant model's prediction for protocol {prediction['protocol']}: "
+        f"{prediction['replicates']} simulated replications of this study "
+        f"({prediction['participants']} new participants each from the protocol's population, "
+        f"pressing through the simulated device; seed {prediction['seed']}; "
+        f"{prediction['generated_with'] or 'psychoclick'}, `{prediction['command']}`). Each "
+        f"statistic of Table 1 is placed among them: its percentile (mid-rank: ties count "
+        f"half) and the predicted 5-95 % range; it is in the top (bottom) "
+        f"{100 * prediction['tail']:.0f} % when fewer than that share of the simulated studies "
+        f"are as high (low). "
+        f"Were the model right, about {prediction['expected_outside']:.1f} of these "
+        f"{len(rows)} statistics would lie outside by chance alone."
+    )
+    blocks: list[Block] = [Paragraph(text)]
+    blocks.append(
+        Table(
+            "This session among the model's simulated studies (success %)",
+            (
+                "Condition",
+                "Statistic",
+                "This session",
+                "Predicted median",
+                "Predicted 5-95 %",
+                "Percentile",
+                "Simulated studies as high / as low (%)",
+                "Where",
+            ),
+            tuple(
+                (
+                    r["condition"],
+                    r["name"],
+                    fixed(r["observed"]),
+                    fixed(r["q50"]),
+                    interval(r["q05"], r["q95"], fixed),
+                    fixed(r["percentile"], 1),
+                    f"{percent(r['fraction_at_or_above'])} / {percent(r['fraction_at_or_below'])}",
+                    _POSITIONS[r["position"]],
+                )
+                for r in rows
+            ),
+        )
+    )
+    if outside:
+        described = []
+        for r in outside:
+            above = r["position"] == "above"
+            share = r["fraction_at_or_above" if above else "fraction_at_or_below"]
+            described.append(
+                f"{r['condition']} {r['name']} {fixed(r['observed'])} % (only {percent(share)} % "
+                f"of the simulated studies are as {'high' if above else 'low'}; predicted 5-95 % "
+                f"{interval(r['q05'], r['q95'], fixed)})"
+            )
+        blocks.append(
+            Paragraph(
+                f"{len(outside)} of {len(rows)} statistics are in the top or bottom "
+                f"{100 * prediction['tail']:.0f} % (about {prediction['expected_outside']:.1f} "
+                f"would be by chance): " + "; ".join(described) + "."
+            )
+        )
+    else:
+        blocks.append(Paragraph("Every statistic lies within the range the model predicts."))
+    return tuple(blocks)
 
 
 def _participants(stats: Mapping[str, Any]) -> tuple[Block, ...]:

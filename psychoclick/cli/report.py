@@ -23,5 +23,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from analysis.cli import run as run_report
+    from psychoclick.simulate.predictions import shipped_files
 
+    # The model's predictions for the shipped protocols: the report shows one where the
+    # session ran its protocol (analysis/prediction.py), and ignores the others.
+    args.prediction = [*(args.prediction or []), *shipped_files()]
     return run_report(args)
