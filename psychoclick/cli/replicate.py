@@ -144,9 +144,14 @@ def _run_adaptive(args: argparse.Namespace, study, spec) -> int:
     summary.write_text(json.dumps(
         {"study": study.name, "replicates": args.replicates, "seed": study.seed,
          "parameter": study.adaptive.parameter, "procedures": pred.summary}, indent=2) + "\n")
-    t = Table(title=f"{study.name}: predicted {study.adaptive.parameter} thresholds "
+    from analysis.labels import parameter_label
+
+    label = parameter_label(study.adaptive.parameter)
+    t = Table(title=f"{study.name}: predicted {label.axis_label} thresholds "
                     f"({args.replicates} replications)")
-    for col in ("procedure", "P", "estimate (q05 q50 q95)", "true q50", "trials q50"):
+    unit = f" ({label.unit})" if label.unit else ""
+    for col in ("procedure", "P", f"estimate{unit} (q05 q50 q95)", f"true q50{unit}",
+                "trials q50"):
         t.add_column(col, justify="right")
     nan = float("nan")
     for name, q in pred.summary.items():

@@ -34,6 +34,7 @@ design:
     catch_condition: C0      # a catch trial ...
     catch_every: 5           # ... every this many trials, in [2, 10000] (leave both out: no catch trials)
     procedures:              # name -> settings; add a `method: quest` procedure to run one interleaved
+                             # (with `scale: log10`, its settings in log10 units: protocols/ub_staircase.yaml)
       staircase:
         method: staircase
         start: 0.3           # first level, in the parameter's unit (u_b_m_s: m/s, in [0, 10])
