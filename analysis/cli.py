@@ -79,7 +79,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         metavar="FILE",
                         help="a model prediction (psychoclick-prediction JSON) to place the "
                              "session's Table 1 in when its protocol matches (repeatable; "
-                             "psychoclick report adds the shipped ones)")
+                             "default: none, and psychoclick report adds the shipped ones)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -32,8 +32,11 @@ def test_the_fingerprint_leaves_out_seed_description_reference_and_formatting(tm
     a, b, c = tmp_path / "a.yaml", tmp_path / "b.yaml", tmp_path / "c.yaml"
     a.write_text(PROTOCOL)
     b.write_text(
-        PROTOCOL.replace("seed: 7", "seed: 8").replace("one", "two").replace("Paper", "P")
-        .replace("{count: 10}", "\n  count: 10").replace("# resolved", "# copied")
+        PROTOCOL.replace("seed: 7", "seed: 8")
+        .replace("one", "two")
+        .replace("Paper", "P")
+        .replace("{count: 10}", "\n  count: 10")
+        .replace("# resolved", "# copied")
     )
     c.write_text(PROTOCOL.replace("f1_n: 0.4", "f1_n: 0.5"))
     assert protocol_fingerprint(a) == protocol_fingerprint(b) != protocol_fingerprint(c)

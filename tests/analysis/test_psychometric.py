@@ -514,17 +514,21 @@ def test_random_steps_on_levels_reach_their_supremum_and_are_flagged() -> None:
     assert checked >= 20 and flagged >= 15
 
 
-@pytest.mark.parametrize("participant", sorted(UBT_YES))
+@pytest.mark.parametrize("participant", [*sorted(UBT_YES), "pooled"])
 def test_ub_threshold_session_fits_match_a_brute_force_likelihood(participant: str) -> None:
     """The reported maximum is the maximum (at least the grid's, and at most a little above
     it: the grid resolves a smooth maximum to its 41 x 201 points and the ridge of a step to
     its fan of 25, within 0.02 of log-likelihood here) and the verdict is the
     grid's: not identified when the profile at a range end is within chi2_1(0.95) / 2 of the
     maximum. 9 of the 10 participants are step-like (issue 24 item 8); P09 (6 of 10 yes at
-    the lowest level) is identified, its profile at the smallest b 1.977 below the maximum."""
-    yes = UBT_YES[participant]
-    fit = fit_psychometric(UBT_LEVELS, yes, 10, scale="log", bootstrap=0)
-    best, ends = _brute_force(UBT_LEVELS, yes, 10, special.ndtr)
+    the lowest level) is identified, its profile at the smallest b 1.977 below the maximum.
+    Pooled, a step on 0.1 m/s is 1.23 below the maximum: not identified either."""
+    # pooled: the report's fit of all ten as one observer, 100 trials a level
+    pooled = participant == "pooled"
+    yes = np.sum(list(UBT_YES.values()), axis=0) if pooled else UBT_YES[participant]
+    n = 100 if pooled else 10
+    fit = fit_psychometric(UBT_LEVELS, yes, n, scale="log", bootstrap=0)
+    best, ends = _brute_force(UBT_LEVELS, yes, n, special.ndtr)
     assert best - 1e-6 <= fit.log_likelihood <= best + 0.05
     cut = stats.chi2.ppf(0.95, 1) / 2
     drop = {end: max(best, fit.log_likelihood) - value for end, value in ends.items()}
