@@ -96,9 +96,19 @@ def outline(stats: Mapping[str, Any]) -> Outline:
         sections.append(Section("adaptive", "Adaptive procedures", tuple(_adaptive(stats))))
     if not adaptive_only:
         sections.append(Section("table1", "Table 1: success rate per condition", _table1(stats)))
+    if stats.get("prediction"):
+        sections.append(
+            Section(
+                "prediction",
+                "Where the results stand in the model's prediction",
+                _prediction(stats),
+            )
+        )
     sections.append(
         Section("participants", "Success per participant and condition", _participants(stats))
     )
+    if stats.get("response_times"):
+        sections.append(Section("response-times", "Response times", _response_times(stats)))
     if not adaptive_only:
         sections += [
             Section("inference", "Within-subject inference", _inference(stats)),
@@ -179,11 +189,17 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
                 + "); dashed line and band: the threshold estimate and its 95 % interval.",
             )
         )
+        unit = f" ({procedure['unit']})" if procedure.get("unit") else ""
+        log10 = procedure.get("scale") == "log10"
         headers = lead + ("Trials", "Stopped by")
         if procedure["method"] == "staircase":
-            headers += ("Reversals", "Used", "Threshold", "95 % CI", "sd")
+            headers += ("Reversals", "Used", f"Threshold{unit}", f"95 % CI{unit}", "sd (steps)")
         else:
-            headers += ("Posterior mean", "95 % interval", "Posterior sd")
+            headers += (
+                f"{'Threshold' if log10 else 'Posterior mean'}{unit}",
+                f"95 % interval{unit}",
+                "Posterior sd" + (" (log10 units)" if log10 else unit),
+            )
         rows = []
         for track in procedure["tracks"]:
             row = who(track) + (
@@ -205,20 +221,30 @@ def _adaptive(stats: Mapping[str, Any]) -> list[Block]:
                     number(track["sd"], 3),
                 )
             rows.append(row)
+        label = procedure.get("parameter_label") or procedure["parameter"]
         blocks.append(
             Table(
-                f"{procedure['name']}: threshold per participant ({procedure['parameter']})",
+                f"{procedure['name']}: threshold per participant ({label})",
                 headers,
                 tuple(rows),
             )
         )
         summary = procedure["summary"]
         if summary["n"]:
+            space = f" {procedure['unit']}" if procedure.get("unit") else ""
+            geometric = summary.get("statistic") == "geometric mean"
             blocks.append(
                 Paragraph(
-                    f"Across {summary['n']} participant(s): mean threshold "
-                    f"{number(summary['mean'], 4)} {procedure['parameter']}, t 95 % CI "
-                    f"{interval(summary['ci_low'], summary['ci_high'], lambda v: number(v, 4))}."
+                    f"Across {summary['n']} participant(s): {summary.get('statistic', 'mean')} "
+                    f"threshold {number(summary['mean'], 4)}{space}, t 95 % CI "
+                    f"{interval(summary['ci_low'], summary['ci_high'], lambda v: number(v, 4))}"
+                    f"{space}"
+                    + (
+                        " (the t interval of the mean log10 threshold, as levels)"
+                        if geometric
+                        else ""
+                    )
+                    + "."
                 )
             )
     catch = adaptive["catch"]
@@ -316,6 +342,81 @@ def _table1(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     return (SideBySide((measured, ref_table)), figure, comparison)
 
 
+_POSITIONS = {
+    "within": "within",
+    "above": "in the top 5 %",
+    "below": "in the bottom 5 %",
+}
+
+
+def _prediction(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    prediction = stats["prediction"]
+    rows = prediction["rows"]
+    outside = [r for r in rows if r["position"] != "within"]
+    text = (
+        f"The participant model's prediction for protocol {prediction['protocol']}: "
+        f"{prediction['replicates']} simulated replications of this study "
+        f"({prediction['participants']} new participants each from the protocol's population, "
+        f"pressing through the simulated device; seed {prediction['seed']}; "
+        f"{prediction['generated_with'] or 'psychoclick'}, `{prediction['command']}`). Each "
+        f"statistic of Table 1 is placed among them: its percentile (mid-rank: ties count "
+        f"half) and the predicted 5-95 % range; it is in the top (bottom) "
+        f"{100 * prediction['tail']:.0f} % when fewer than that share of the simulated studies "
+        f"are as high (low). "
+        f"Were the model right, about {prediction['expected_outside']:.1f} of these "
+        f"{len(rows)} statistics would lie outside by chance alone."
+    )
+    blocks: list[Block] = [Paragraph(text)]
+    blocks.append(
+        Table(
+            "This session among the model's simulated studies (success %)",
+            (
+                "Condition",
+                "Statistic",
+                "This session",
+                "Predicted median",
+                "Predicted 5-95 %",
+                "Percentile",
+                "Simulated studies as high / as low (%)",
+                "Where",
+            ),
+            tuple(
+                (
+                    r["condition"],
+                    r["name"],
+                    fixed(r["observed"]),
+                    fixed(r["q50"]),
+                    interval(r["q05"], r["q95"], fixed),
+                    fixed(r["percentile"], 1),
+                    f"{percent(r['fraction_at_or_above'])} / {percent(r['fraction_at_or_below'])}",
+                    _POSITIONS[r["position"]],
+                )
+                for r in rows
+            ),
+        )
+    )
+    if outside:
+        described = []
+        for r in outside:
+            above = r["position"] == "above"
+            share = r["fraction_at_or_above" if above else "fraction_at_or_below"]
+            described.append(
+                f"{r['condition']} {r['name']} {fixed(r['observed'])} % (only {percent(share)} % "
+                f"of the simulated studies are as {'high' if above else 'low'}; predicted 5-95 % "
+                f"{interval(r['q05'], r['q95'], fixed)})"
+            )
+        blocks.append(
+            Paragraph(
+                f"{len(outside)} of {len(rows)} statistics are in the top or bottom "
+                f"{100 * prediction['tail']:.0f} % (about {prediction['expected_outside']:.1f} "
+                f"would be by chance): " + "; ".join(described) + "."
+            )
+        )
+    else:
+        blocks.append(Paragraph("Every statistic lies within the range the model predicts."))
+    return tuple(blocks)
+
+
 def _participants(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     return (
         Table(
@@ -343,6 +444,72 @@ def _participants(stats: Mapping[str, Any]) -> tuple[Block, ...]:
             ),
         ),
     )
+
+
+def _response_times(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    times = stats["response_times"]
+
+    def seconds(value: Any) -> str:
+        return fixed(value, 2)
+
+    def spread(row: Mapping[str, Any]) -> str:
+        return interval(row["q1_s"], row["q3_s"], seconds)
+
+    blocks: list[Block] = [
+        Paragraph(
+            times["description"]
+            + (
+                f" {times['n_without_rt']} analysed trial(s) have no response time."
+                if times["n_without_rt"]
+                else ""
+            )
+        ),
+        Table(
+            "Response time per condition (s)",
+            (
+                "Condition",
+                "Trials",
+                "Median (s)",
+                "IQR (s)",
+                "'yes': median (s)",
+                "'yes': IQR (s)",
+                "'no': median (s)",
+                "'no': IQR (s)",
+                "Participants",
+                "Median of participants' medians (s)",
+            ),
+            tuple(
+                (
+                    r["condition"],
+                    number(r["n"]),
+                    seconds(r["median_s"]),
+                    spread(r),
+                    seconds(r["yes"]["median_s"]),
+                    spread(r["yes"]),
+                    seconds(r["no"]["median_s"]),
+                    spread(r["no"]),
+                    number(r["n_participants"]),
+                    seconds(r["median_of_participant_medians_s"]),
+                )
+                for r in times["per_condition"]
+            ),
+        ),
+        Table(
+            "Response time per participant and condition (s)",
+            ("Participant", "Condition", "Trials", "Median (s)", "IQR (s)"),
+            tuple(
+                (
+                    r["participant"],
+                    r["condition"],
+                    number(r["n"]),
+                    seconds(r["median_s"]),
+                    spread(r),
+                )
+                for r in times["per_participant"]
+            ),
+        ),
+    ]
+    return tuple(blocks)
 
 
 def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
@@ -495,6 +662,17 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     psychometric = stats["psychometric"]
     settings = stats["analysis"]
     fits = psychometric["fits"]
+    # One unit for the whole table when every fit varies parameters of one unit (the usual
+    # case: U_B (m/s)); otherwise each threshold and width carries its own.
+    units = {str(r.get("unit") or "") for r in fits}
+    shared = units.pop() if len(units) == 1 else None
+    header_unit = f" ({shared})" if shared else ""
+
+    def level(row: Mapping[str, Any], text: str) -> str:
+        """A shown threshold or width, with its unit when the header has none."""
+        own = row.get("unit")
+        return text if shared is not None or not own or text == MISSING else f"{text} {own}"
+
     blocks: list[Block] = [
         Paragraph(
             f"Maximum-likelihood fit of psi(x) = guess + (1 - guess - lapse) F(x), F "
@@ -514,10 +692,10 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                 "Parameter",
                 "Scale",
                 "Trials",
-                "Threshold",
-                "Threshold 95 % CI",
-                "Width",
-                "Width 95 % CI",
+                f"Threshold{header_unit}",
+                f"Threshold 95 % CI{header_unit}",
+                f"Width{header_unit}",
+                f"Width 95 % CI{header_unit}",
                 "Guess",
                 "Lapse",
                 "log L",
@@ -529,10 +707,10 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                     str(r.get("parameter_label") or r["stimulus_parameter"]),
                     str(r.get("scale") or MISSING),
                     number(r["n_trials"]),
-                    number(r["threshold"], 4),
-                    interval(r["threshold_ci_low"], r["threshold_ci_high"]),
-                    number(r["width"]),
-                    interval(r["width_ci_low"], r["width_ci_high"]),
+                    level(r, number(r["threshold"], 4)),
+                    level(r, interval(r["threshold_ci_low"], r["threshold_ci_high"])),
+                    level(r, number(r["width"])),
+                    level(r, interval(r["width_ci_low"], r["width_ci_high"])),
                     fixed(r["guess"], 3),
                     fixed(r["lapse"], 3),
                     fixed(r["log_likelihood"], 2),
@@ -546,11 +724,20 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
             "participants' fits (grey), pooled fit and its threshold interval (red).",
         ),
     ]
-    notes = [
-        f"{r['participant']}, {r['condition']}: {note}"
-        for r in fits
-        if (note := identification_note(r))
-    ]
+    people = [r for r in fits if r["participant"] != "pooled"]
+    steep = [r for r in people if "width" in (r.get("not_identified") or [])]
+    if steep:
+        blocks.append(
+            Paragraph(
+                f"{len(steep)} of {len(people)} participants' slope and width are not identified "
+                f"by their data ({', '.join(str(r['participant']) for r in steep)}): each fits "
+                f"as well as a step between or on the levels tested, so only an upper limit of "
+                f"the width is known. Levels closer together around the threshold (or more "
+                f"trials there) would measure it; the thresholds keep their (profile-likelihood) intervals."
+            )
+        )
+    # identification_note names who and which condition itself.
+    notes = [note for r in fits if (note := identification_note(r))]
     notes += list(psychometric["notes"])
     if notes:
         blocks.append(Bullets(tuple(notes)))
