@@ -58,9 +58,13 @@ def design_fingerprint(document: Mapping[str, Any]) -> str:
 def protocol_fingerprint(path: Path) -> str | None:
     """The design fingerprint of a protocol.yaml, or None if it is missing or unreadable
     (the loader reports an unreadable protocol itself)."""
-    try:
-        document = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+    from analysis.errors import ReportError
+    from analysis.io import read_input
+    from psychoclick.record.files import SMALL_FILE_BYTES
+
+    try:  # a session's file: read confined and bounded, as every input of the report
+        document = yaml.safe_load(read_input(path, max_bytes=SMALL_FILE_BYTES).decode("utf-8"))
+    except (ReportError, yaml.YAMLError, UnicodeDecodeError, RecursionError):
         return None
     if not isinstance(document, Mapping):
         return None

@@ -130,7 +130,8 @@ def report(
         with staged_directory(out, "report", replaceable=_is_report,
                               on_cleaned=_said_cleaned) as stage:
             written = _write(stage, dataset, data_warnings, design, adaptive, formats,
-                             bootstrap=bootstrap, seed=seed, sigmoid=sigmoid)
+                             read_predictions, bootstrap=bootstrap, seed=seed,
+                             sigmoid=sigmoid)
     except OutputPathError as exc:
         raise ReportError(str(exc)) from None
     except OSError as exc:
@@ -151,8 +152,8 @@ def _said_cleaned(names: list[str]) -> None:
                   stacklevel=4)
 
 
-def _write(out: Path, dataset, data_warnings, design: str, adaptive, formats, *,
-           bootstrap: int, seed: int, sigmoid: Sigmoid) -> ReportResult:
+def _write(out: Path, dataset, data_warnings, design: str, adaptive, formats,
+           read_predictions, *, bootstrap: int, seed: int, sigmoid: Sigmoid) -> ReportResult:
     """Analyse ``dataset`` and write every file of the report into ``out`` (the staging
     directory)."""
     jitter_seed, effect_seed, psychometric_seed = np.random.SeedSequence(seed).spawn(3)
