@@ -501,3 +501,31 @@ def test_a_resume_under_other_versions_says_so_and_records_them(sessions, tmp_pa
     runs = json.loads((session / "session.json").read_text())["runs"]
     assert [r["kind"] for r in runs] == ["start", "resume"]
     assert runs[1]["versions"]["numpy"] != "1.0.0"
+
+
+def test_what_a_killed_report_or_export_left_is_removed_and_named(sessions, tmp_path):
+    """A report or an export is written into a staging directory renamed into place; one
+    killed mid-way leaves only that, which the next run removes (its writer's lock is free)
+    and says so, leaving a live writer's alone."""
+    import fcntl
+
+    session = _copy(sessions["complete"], tmp_path / "s")
+    out = tmp_path / "report"
+    dead = tmp_path / ".report.report-999-dead"
+    dead.mkdir()
+    (dead / ".writer").touch()
+    (dead / "stats.json").write_text("{half")
+    live = tmp_path / ".report.report-998-live"
+    live.mkdir()
+    with open(live / ".writer", "w") as held:
+        fcntl.flock(held, fcntl.LOCK_EX)
+        code, _, err = cli("report", session, "--out", out, "--format", "md")
+    assert code == 0, err
+    assert not dead.exists() and live.exists()
+    assert ".report.report-999-dead" in err and "removed what killed reports left" in err
+    assert (out / "stats.json").is_file() and not (out / ".writer").exists()
+    leftover = tmp_path / ".export.export-997-dead"
+    leftover.mkdir()
+    (leftover / ".writer").touch()
+    code, _, err = cli("export", session, "--out", tmp_path / "export")
+    assert code == 0 and not leftover.exists() and "removed what killed exports left" in err
