@@ -187,8 +187,11 @@ def run_session(
 
     check_device_url(url)  # a URL run cannot use is refused before a directory exists
     staging, final = new_session_dir(Path(out), source.name)
+    # the lock is taken in the staging directory and held through its rename (flock holds
+    # the file, whatever its path) until the session ends: no second writer in between
+    lock = SessionLock(staging).__enter__()
     try:
-        with SessionLock(staging), Confined(staging) as root:
+        with Confined(staging) as root:
             resolved = _record_protocol(source, seed, root)
             started = utc_now()
             first = run_entry("start", started)
@@ -201,16 +204,21 @@ def run_session(
                     "participant_ids": ids, "device": url or "simulated",
                     "trials_chain": {"rows": 0, "head_sha256": chain.genesis(HEADER_LINE).hex()}}
             write_meta(root, meta)
+        session_dir = publish_session_dir(staging, final)
     except OSError as exc:
+        lock.__exit__(None, None, None)
         shutil.rmtree(staging, ignore_errors=True)  # nothing was recorded yet
         raise SessionError(f"{final.parent}: cannot create the session ({_fault(exc)}); "
                            f"nothing was recorded") from None
     except BaseException:
+        lock.__exit__(None, None, None)
         shutil.rmtree(staging, ignore_errors=True)
         raise
-    session_dir = publish_session_dir(staging, final)
-    with Confined(session_dir) as root, SessionLock(session_dir):
-        return _guarded(root, meta, lambda: _run(root, resolved, meta, None, **opts))
+    try:
+        with Confined(session_dir) as root:
+            return _guarded(root, meta, lambda: _run(root, resolved, meta, None, **opts))
+    finally:
+        lock.__exit__(None, None, None)
 
 
 def _fault(exc: OSError) -> str:
