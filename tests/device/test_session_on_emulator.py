@@ -114,7 +114,7 @@ def test_a_device_that_breaks_a_rule_aborts_keeps_trials_and_resume_reruns(
 
     with FakeDevice(faults={4: CASES[fault][0]}) as bad:
         with pytest.raises(DeviceError) as exc:
-            run_session(protocol, out=tmp_path, rerun=False, progress=False,
+            run_session(protocol, out=tmp_path, progress=False,
                         device_url=bad.url)
     text = str(exc.value)
     assert "\n" not in text and f"{bad.url}: trial 4: " in text
@@ -123,7 +123,7 @@ def test_a_device_that_breaks_a_rule_aborts_keeps_trials_and_resume_reruns(
     assert json.loads((session / "session.json").read_text())["status"] == "aborted"
     assert len(_rows(session)) == 3 and "nan" not in (session / "trials.csv").read_text()
     with FakeDevice() as good:
-        s = run_session(None, resume=session, rerun=False, progress=False, device_url=good.url)
+        s = run_session(None, resume=session, progress=False, device_url=good.url)
     assert s.status == "complete"
     _same(session, reference)
     assert verify(session).ok
