@@ -15,14 +15,14 @@ is, so such a session is reported per procedure instead:
   Gaussian prior and the recorded (level, response) pairs; the threshold is the posterior mean
   and its 95 % interval the 2.5 and 97.5 % posterior quantiles.
 
-A procedure with ``scale: log10`` (psychoclick/experiment/adaptive/scaled.py; PsychoPy's
+A procedure with ``scale: log10`` (psychoclick/adaptive/scaled.py; PsychoPy's
 convention for QUEST) works on x = log10 of the level presented: its settings, posterior and
 reversals are in log10 units, and every threshold and interval is reported back as a level
 (``10**x``, in the parameter's unit), as is the across-participant summary (a geometric mean).
 
 trials.csv does not hold reversals or posteriors, and :mod:`analysis` imports nothing of
 psychoclick, so both procedures are re-implemented here from their definitions in
-``psychoclick/experiment/adaptive/``; ``tests/analysis/test_adaptive.py`` checks them against
+``psychoclick/adaptive/``; ``tests/analysis/test_adaptive.py`` checks them against
 psychoclick's own classes.
 """
 
@@ -96,7 +96,7 @@ class QuestSpec:
 
 def to_intensity(spec: StaircaseSpec | QuestSpec, levels: Any) -> np.ndarray:
     """The procedure's intensity of presented ``levels``: log10 of them on a log10 scale
-    (psychoclick/experiment/adaptive/scaled.py), the levels themselves otherwise."""
+    (psychoclick/adaptive/scaled.py), the levels themselves otherwise."""
     levels = np.asarray(levels, dtype=float)
     if spec.scale != "log10":
         return levels

@@ -18,8 +18,8 @@ from dataclasses import dataclass
 import numpy as np
 
 from psychoclick.device.trial_spec import apply_level
-from psychoclick.experiment.adaptive import Interleaved
-from psychoclick.experiment.adaptive_design import AdaptiveDesign
+from psychoclick.adaptive import Interleaved
+from psychoclick.adaptive.design import AdaptiveDesign
 from psychoclick.experiment.design import PlannedTrial
 from psychoclick.experiment.study import SEED_BITS, Study, TrialDraw
 from psychoclick.participant.model import Participant

@@ -22,7 +22,7 @@ from pydantic import BaseModel, ValidationError
 
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.experiment.adaptive_design import config_level
+from psychoclick.adaptive.design import config_level
 from psychoclick.experiment.design import max_run_feasible
 from psychoclick.experiment.schema import (
     BOUND_REASONS,

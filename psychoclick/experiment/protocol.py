@@ -25,7 +25,7 @@ import yaml
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import Condition, TrialSpec, apply_level
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
-from psychoclick.experiment.adaptive_design import AdaptiveDesign, config_level
+from psychoclick.adaptive.design import AdaptiveDesign, config_level
 from psychoclick.experiment.checks import (
     Issue,
     ResolvedCondition,
@@ -277,7 +277,7 @@ def _adaptive(model: ProtocolModel, skip: set[str]
     ad = model.design.adaptive
     if ad is None:
         return None, []
-    from psychoclick.experiment.adaptive import procedure_from_config  # scipy: only when needed
+    from psychoclick.adaptive import procedure_from_config  # scipy: only when needed
 
     procedures, problems = {}, []
     for name, cfg in ad.procedures.items():

@@ -22,7 +22,7 @@ from dataclasses import dataclass, field
 
 from psychoclick.device.press_model import PressArrays, PressProfile
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.experiment.adaptive_design import AdaptiveDesign
+from psychoclick.adaptive.design import AdaptiveDesign
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
 from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population

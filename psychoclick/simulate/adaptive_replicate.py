@@ -21,7 +21,7 @@ import pandas as pd
 
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import apply_level
-from psychoclick.experiment.adaptive import Log10Levels, Quest, Staircase
+from psychoclick.adaptive import Log10Levels, Quest, Staircase
 from psychoclick.experiment.adaptive_trials import trials
 from psychoclick.experiment.study import Study, answer, participants
 from psychoclick.simulate.calibration import replicate_seed

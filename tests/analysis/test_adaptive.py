@@ -2,7 +2,7 @@
 
 analysis re-implements the staircase's reversal rule and QUEST's posterior (it imports nothing
 of psychoclick); here, where importing psychoclick is fine, both are checked against
-psychoclick.experiment.adaptive on simulated runs, and a real adaptive session's report is
+psychoclick.adaptive on simulated runs, and a real adaptive session's report is
 checked against a replay of its trials.csv.
 """
 
@@ -27,9 +27,9 @@ from analysis.adaptive import (
 from analysis.adaptive_figures import draw_tracks
 from analysis.errors import ReportError
 from analysis.report import report
-from psychoclick.experiment.adaptive.quest import Quest, QuestSettings, p_yes
-from psychoclick.experiment.adaptive.scaled import Log10Levels
-from psychoclick.experiment.adaptive.staircase import Staircase, StaircaseSettings
+from psychoclick.adaptive.quest import Quest, QuestSettings, p_yes
+from psychoclick.adaptive.scaled import Log10Levels
+from psychoclick.adaptive.staircase import Staircase, StaircaseSettings
 
 STAIRCASES = [
     dict(

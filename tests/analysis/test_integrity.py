@@ -328,8 +328,9 @@ def test_a_bad_session_json(
 
 
 #: what analysis/ may import of psychoclick: the base layer that reads a session's record
-#: (untrusted files, the format) and its errors; nothing that simulates or runs
-BASE = ("psychoclick.record", "psychoclick.errors")
+#: (untrusted files, the format, the protocol's facts), the adaptive procedures that replay
+#: its trials, and its errors; nothing that simulates or runs
+BASE = ("psychoclick.record", "psychoclick.adaptive", "psychoclick.errors")
 
 
 def test_analysis_imports_only_psychoclicks_base_layer() -> None:

@@ -13,7 +13,8 @@ ROOT = Path(__file__).resolve().parents[2]
 #: bottom to top; a module may import its own package and any package of a lower layer
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("psychoclick.errors", "psychoclick.names", "psychoclick.seeds", "psychoclick.components",
-     "psychoclick.progress", "psychoclick.outputs", "psychoclick.yaml_lines", "psychoclick.record"),
+     "psychoclick.progress", "psychoclick.outputs", "psychoclick.yaml_lines",
+     "psychoclick.adaptive", "psychoclick.record"),
     ("psychoclick.seedtree", "analysis"),
     ("psychoclick.physics",),
     ("psychoclick.device",),

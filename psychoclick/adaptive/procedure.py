@@ -37,7 +37,7 @@ class Estimate:
 
 
 class Procedure(Protocol):
-    """What :class:`~psychoclick.experiment.adaptive.Interleaved` and a session runner need
+    """What :class:`~psychoclick.adaptive.Interleaved` and a session runner need
     from an adaptive procedure."""
 
     @property

@@ -20,8 +20,7 @@ from typing import Literal
 
 import numpy as np
 
-from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import (
+from psychoclick.adaptive.checks import (
     as_choice,
     as_history,
     as_int,
@@ -33,7 +32,8 @@ from psychoclick.experiment.adaptive.checks import (
     check_bounds,
     clip,
 )
-from psychoclick.experiment.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.errors import ParameterError
 
 StepType = Literal["lin", "log", "db"]
 

@@ -1,4 +1,4 @@
-"""Tests of psychoclick.experiment.adaptive.staircase: rules, stop rules, convergence, replay,
+"""Tests of psychoclick.adaptive.staircase: rules, stop rules, convergence, replay,
 settings and parity with PsychoPy's StairHandler."""
 
 from __future__ import annotations
@@ -8,12 +8,12 @@ import re
 
 import numpy as np
 import pytest
-from experiment.adaptive.support import N, Y, run, stair, until_finished
+from adaptive.support import N, Y, run, stair, until_finished
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from psychoclick.adaptive import ProcedureFinishedError, Staircase, StaircaseSettings
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive import ProcedureFinishedError, Staircase, StaircaseSettings
 
 # ----------------------------------------------------------------------------- staircase rules
 

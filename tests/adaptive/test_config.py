@@ -1,10 +1,10 @@
-"""Tests of psychoclick.experiment.adaptive.config: procedures from YAML-style mappings."""
+"""Tests of psychoclick.adaptive.config: procedures from YAML-style mappings."""
 
 from __future__ import annotations
 
 import pytest
 
-from psychoclick.experiment.adaptive import Quest, Staircase, procedure_from_config
+from psychoclick.adaptive import Quest, Staircase, procedure_from_config
 
 BRIEF_STAIRCASE = {
     "method": "staircase",

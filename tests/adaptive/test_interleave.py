@@ -1,13 +1,13 @@
-"""Tests of psychoclick.experiment.adaptive.interleave: passes, seeds and replay."""
+"""Tests of psychoclick.adaptive.interleave: passes, seeds and replay."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
-from experiment.adaptive.support import quest, stair
+from adaptive.support import quest, stair
 
+from psychoclick.adaptive import Interleaved, ProcedureFinishedError
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive import Interleaved, ProcedureFinishedError
 
 
 def three_stairs():

@@ -13,8 +13,8 @@ from collections.abc import Sequence
 
 import numpy as np
 
+from psychoclick.adaptive.procedure import Trial
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.procedure import Trial
 
 
 def as_real(name: str, value: object) -> float:

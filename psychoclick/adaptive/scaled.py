@@ -20,9 +20,9 @@ import math
 from dataclasses import dataclass, field
 from typing import Any
 
+from psychoclick.adaptive.checks import as_level, as_response
+from psychoclick.adaptive.procedure import Estimate, Trial
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import as_level, as_response
-from psychoclick.experiment.adaptive.procedure import Estimate, Trial
 
 SCALES = ("linear", "log10")
 

@@ -1,8 +1,8 @@
-"""Helpers shared by the tests of psychoclick.experiment.adaptive."""
+"""Helpers shared by the tests of psychoclick.adaptive."""
 
 from __future__ import annotations
 
-from psychoclick.experiment.adaptive import Quest, QuestSettings, Staircase, StaircaseSettings
+from psychoclick.adaptive import Quest, QuestSettings, Staircase, StaircaseSettings
 
 Y, N = True, False
 

@@ -11,12 +11,12 @@ from dataclasses import dataclass
 from typing import TYPE_CHECKING, Any, Literal
 
 if TYPE_CHECKING:  # the procedures pull scipy; a protocol without them need not
-    from psychoclick.experiment.adaptive import Log10Levels, Quest, Staircase
+    from psychoclick.adaptive import Log10Levels, Quest, Staircase
 
 
 def config_level(config: Mapping[str, Any], value: float) -> float:
     """The level (parameter units) of a procedure setting ``value`` in its intensity units:
-    ``10**value`` for ``scale: log10`` (:mod:`psychoclick.experiment.adaptive.scaled`), inf
+    ``10**value`` for ``scale: log10`` (:mod:`psychoclick.adaptive.scaled`), inf
     where that overflows; ``value`` otherwise. For the checks of ``min_value`` and
     ``max_value``, which run before the procedure is parsed (its parser reports a bad scale)."""
     if config.get("scale") != "log10":

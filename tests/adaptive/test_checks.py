@@ -1,4 +1,4 @@
-"""Tests of psychoclick.experiment.adaptive.checks: what each check accepts and its messages."""
+"""Tests of psychoclick.adaptive.checks: what each check accepts and its messages."""
 
 from __future__ import annotations
 
@@ -7,8 +7,7 @@ import re
 import numpy as np
 import pytest
 
-from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import (
+from psychoclick.adaptive.checks import (
     as_history,
     as_int,
     as_level,
@@ -17,6 +16,7 @@ from psychoclick.experiment.adaptive.checks import (
     check_bounds,
     clip,
 )
+from psychoclick.errors import ParameterError
 
 
 @pytest.mark.parametrize("value", [True, False, np.bool_(True), 0, 1, np.int64(1)])

@@ -13,9 +13,9 @@ from typing import Literal
 
 import numpy as np
 
+from psychoclick.adaptive.checks import as_choice
+from psychoclick.adaptive.procedure import Estimate, Procedure, ProcedureFinishedError
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import as_choice
-from psychoclick.experiment.adaptive.procedure import Estimate, Procedure, ProcedureFinishedError
 
 InterleavedTrial = tuple[str, float, bool]
 """One trial of an interleaved run: (procedure name, level, response)."""

@@ -1,4 +1,4 @@
-"""Tests of psychoclick.experiment.adaptive.scaled: a procedure on log10 of the level."""
+"""Tests of psychoclick.adaptive.scaled: a procedure on log10 of the level."""
 
 from __future__ import annotations
 
@@ -6,9 +6,9 @@ import math
 
 import numpy as np
 import pytest
-from experiment.adaptive.support import N, Y, quest, stair
+from adaptive.support import N, Y, quest, stair
 
-from psychoclick.experiment.adaptive import (
+from psychoclick.adaptive import (
     Interleaved,
     Log10Levels,
     Quest,
@@ -138,7 +138,7 @@ def test_a_protocol_checks_the_levels_of_a_log10_procedures_bounds(tmp_path):
 
     from psychoclick.experiment.protocol import validate_file
 
-    shipped = Path(__file__).resolve().parents[3] / "protocols" / "ub_staircase.yaml"
+    shipped = Path(__file__).resolve().parents[2] / "protocols" / "ub_staircase.yaml"
     path = tmp_path / "p.yaml"
     # 10**1.2 = 15.8 m/s: beyond u_b_m_s's [0, 10] (in log10 units -0.301 is 0.5 m/s)
     path.write_text(shipped.read_text().replace("max_value: -0.301", "max_value: 1.2"))

@@ -18,8 +18,7 @@ from typing import Literal
 import numpy as np
 from scipy import special
 
-from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import (
+from psychoclick.adaptive.checks import (
     as_choice,
     as_history,
     as_level,
@@ -30,7 +29,8 @@ from psychoclick.experiment.adaptive.checks import (
     check_bounds,
     clip,
 )
-from psychoclick.experiment.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.errors import ParameterError
 
 QuestMethod = Literal["quantile", "mean", "mode"]
 Psychometric = Literal["weibull", "normal"]

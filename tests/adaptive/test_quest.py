@@ -1,4 +1,4 @@
-"""Tests of psychoclick.experiment.adaptive.quest: the psychometric function, the posterior,
+"""Tests of psychoclick.adaptive.quest: the psychometric function, the posterior,
 trial placement, stop rules, convergence, replay and settings."""
 
 from __future__ import annotations
@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from experiment.adaptive.support import N, Y, quest, run, until_finished
+from adaptive.support import N, Y, quest, run, until_finished
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from psychoclick.adaptive import ProcedureFinishedError, Quest, QuestSettings, p_yes
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive import ProcedureFinishedError, Quest, QuestSettings, p_yes
 
 # ----------------------------------------------------------------------------- convergence
 

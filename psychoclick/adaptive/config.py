@@ -7,10 +7,10 @@ from collections.abc import Mapping, Sequence
 from dataclasses import MISSING, fields
 from typing import Any
 
+from psychoclick.adaptive.quest import Quest, QuestSettings
+from psychoclick.adaptive.scaled import SCALES, Log10Levels
+from psychoclick.adaptive.staircase import Staircase, StaircaseSettings
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.quest import Quest, QuestSettings
-from psychoclick.experiment.adaptive.scaled import SCALES, Log10Levels
-from psychoclick.experiment.adaptive.staircase import Staircase, StaircaseSettings
 
 _METHODS = ("staircase", "quest")
 
