@@ -354,6 +354,15 @@ class Quest:
             threshold = self.mode()
         return Estimate(threshold=threshold, sd=self.sd(), n=len(self.history))
 
+    def interval(self, confidence: float = 0.95) -> tuple[float, float]:
+        """The central posterior interval of the threshold: its (1 - c)/2 and (1 + c)/2
+        quantiles (the 2.5 and 97.5 % ones for c = 0.95)."""
+        confidence = as_real("confidence", confidence)
+        if not 0.0 < confidence < 1.0:
+            raise ParameterError(f"'confidence' must be in (0, 1) (got confidence={confidence!r})")
+        tail = (1.0 - confidence) / 2
+        return self.quantile(tail), self.quantile(1.0 - tail)
+
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Quest):
             return NotImplemented

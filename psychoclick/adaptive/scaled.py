@@ -91,11 +91,18 @@ class Log10Levels:
         """The procedure's reversal levels, in level units (QUEST has none)."""
         return tuple(to_level("log10", x) for x in self.procedure.reversals)
 
-    def estimate(self) -> Estimate:
+    def estimate(self, **options: Any) -> Estimate:
         """The procedure's estimate as a level: ``10**`` of its threshold; ``sd`` stays in
-        log10 units (a factor of ``10**sd``)."""
-        e = self.procedure.estimate()
+        log10 units (a factor of ``10**sd``). ``options`` go to the procedure's
+        ``estimate`` (QUEST's ``method``, a staircase's ``n_last``)."""
+        e = self.procedure.estimate(**options)
         return Estimate(threshold=to_level("log10", e.threshold), sd=e.sd, n=e.n)
+
+    def interval(self, confidence: float = 0.95) -> tuple[float, float]:
+        """The procedure's interval (:meth:`Quest.interval`, :meth:`Staircase.interval`) as
+        levels: ``10**`` of both ends, so it stays above 0."""
+        low, high = self.procedure.interval(confidence)
+        return to_level("log10", low), to_level("log10", high)
 
     def min_level(self) -> float | None:
         """The lowest level the procedure presents (its ``min_value``), in level units."""

@@ -319,6 +319,32 @@ class Staircase:
         'db', because there the staircase moves symmetrically in log units.
         Raises ParameterError if there is no reversal yet or ``n_last`` is out of range.
         """
+        values = self._step_values(n_last)
+        sd = float(np.std(values, ddof=1)) if values.size > 1 else math.nan
+        return Estimate(threshold=self._from_step(float(np.mean(values))), sd=sd, n=values.size)
+
+    def interval(self, confidence: float = 0.95, n_last: int | None = None) -> tuple[float, float]:
+        """The t interval of :meth:`estimate`'s mean, as levels: mean +- t(1/2 + c/2, n - 1)
+        sd / sqrt(n) over the reversals it averages, in step units (so geometric for 'log'
+        and 'db'); (nan, nan) for a single reversal. Successive reversals are not
+        independent: the interval is a rough guide, narrower than a between-session one."""
+        from scipy import stats  # scipy.stats is slow to import: only when asked
+
+        confidence = as_real("confidence", confidence)
+        if not 0.0 < confidence < 1.0:
+            raise ParameterError(f"'confidence' must be in (0, 1) (got confidence={confidence!r})")
+        values = self._step_values(n_last)
+        if values.size < 2:
+            return math.nan, math.nan
+        centre = float(np.mean(values))
+        half = float(stats.t.ppf(0.5 + confidence / 2, values.size - 1))
+        half *= float(np.std(values, ddof=1))
+        half /= math.sqrt(values.size)
+        return self._from_step(centre - half), self._from_step(centre + half)
+
+    def _step_values(self, n_last: int | None) -> np.ndarray:
+        """The reversal levels an estimate averages, in step units (log10 of them for 'log',
+        20 log10 for 'db')."""
         revs = self.reversals
         if not revs:
             raise ParameterError(
@@ -339,13 +365,15 @@ class Staircase:
         step_type = self.settings.step_type
         if step_type != "lin":
             values = np.log10(values) * (20.0 if step_type == "db" else 1.0)
-        centre = float(np.mean(values))
-        sd = float(np.std(values, ddof=1)) if values.size > 1 else math.nan
-        if step_type == "log":
-            centre = 10.0**centre
-        elif step_type == "db":
-            centre = 10.0 ** (centre / 20.0)
-        return Estimate(threshold=centre, sd=sd, n=len(used))
+        return values
+
+    def _from_step(self, value: float) -> float:
+        """The level of a value in step units."""
+        if self.settings.step_type == "log":
+            return 10.0**value
+        if self.settings.step_type == "db":
+            return 10.0 ** (value / 20.0)
+        return value
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Staircase):

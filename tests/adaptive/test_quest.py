@@ -107,6 +107,14 @@ def test_quest_estimate_methods():
     assert q.reversals == ()
 
 
+def test_quest_interval_is_the_central_posterior_interval():
+    q = run(quest(), [Y, N, Y, Y, N])
+    assert q.interval(0.95) == (q.quantile((1 - 0.95) / 2), q.quantile(1 - (1 - 0.95) / 2))
+    assert q.interval(0.9) == pytest.approx((q.quantile(0.05), q.quantile(0.95)))
+    with pytest.raises(ParameterError, match=r"'confidence' must be in \(0, 1\)"):
+        q.interval(0.0)
+
+
 # ----------------------------------------------------------------------------- from_history
 
 

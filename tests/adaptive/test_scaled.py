@@ -56,6 +56,11 @@ def test_estimate_is_a_level_and_its_sd_in_log10_units():
     estimate = procedure.estimate()
     assert estimate.threshold == 10**inner.threshold and estimate.sd == inner.sd
     assert estimate.n == 8
+    # QUEST's options pass through: the posterior mean, as a level
+    assert procedure.estimate(method="mean").threshold == 10 ** procedure.procedure.mean()
+    low, high = procedure.procedure.interval()
+    assert procedure.interval() == (10**low, 10**high)
+    assert 0 < procedure.interval()[0] < estimate.threshold < procedure.interval()[1]
 
 
 def test_levels_stay_within_the_bounds_and_above_zero():

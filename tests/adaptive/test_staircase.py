@@ -100,6 +100,27 @@ def test_estimate_drops_the_first_two_reversals_by_default():
         stair().estimate()
 
 
+def test_interval_is_the_t_interval_of_the_reversals_it_averages():
+    s = run(stair(step_sizes=(0.1,), n_down=1), [Y, Y, N, Y, N, Y, N])
+    # reversals 0.3 0.4 0.3 0.4 0.3: the last 3 averaged, mean 1/3, sd sqrt(1/300)
+    half = 4.302652729911275 * math.sqrt(1 / 300) / math.sqrt(3)  # t(0.975, 2) sd / sqrt(n)
+    assert s.interval(0.95) == pytest.approx((1 / 3 - half, 1 / 3 + half))
+    assert s.interval(0.95, n_last=2)[0] < 0.35 < s.interval(0.95, n_last=2)[1]
+    one = run(stair(n_down=1), [Y, N])
+    assert len(one.reversals) == 1 and all(math.isnan(v) for v in one.interval())
+    with pytest.raises(ParameterError, match="at least 1 reversal"):
+        stair().interval()
+    with pytest.raises(ParameterError, match=r"'confidence' must be .* \(got confidence=1.0\)"):
+        s.interval(1.0)
+
+
+def test_a_log_interval_is_geometric():
+    s = stair(start=1.0, step_sizes=(1.0,), step_type="db", n_down=1)
+    s = run(s, [Y, N, Y, N, Y, N])  # reversals at 10**(-1/20), 1, 10**(-1/20), 1
+    low, high = s.interval()
+    assert low * high == pytest.approx(s.estimate().threshold ** 2)  # symmetric in dB
+
+
 # ----------------------------------------------------------------------------- stop rules
 
 
