@@ -17,9 +17,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from psychoclick.device.trial_spec import apply_level
 from psychoclick.adaptive import Interleaved
 from psychoclick.adaptive.design import AdaptiveDesign
+from psychoclick.device.trial_spec import apply_level
 from psychoclick.experiment.design import PlannedTrial
 from psychoclick.experiment.study import SEED_BITS, Study, TrialDraw
 from psychoclick.participant.model import Participant

@@ -20,9 +20,9 @@ from typing import Any, Literal, get_args, get_origin
 
 from pydantic import BaseModel, ValidationError
 
+from psychoclick.adaptive.design import config_level
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.adaptive.design import config_level
 from psychoclick.experiment.design import max_run_feasible
 from psychoclick.experiment.schema import (
     BOUND_REASONS,

@@ -22,10 +22,10 @@ from typing import Any
 
 import yaml
 
+from psychoclick.adaptive.design import AdaptiveDesign, config_level
 from psychoclick.device.press_model import PressModel
 from psychoclick.device.trial_spec import Condition, TrialSpec, apply_level
 from psychoclick.errors import ParameterError, PlateFileError, ProtocolError
-from psychoclick.adaptive.design import AdaptiveDesign, config_level
 from psychoclick.experiment.checks import (
     Issue,
     ResolvedCondition,

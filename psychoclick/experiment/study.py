@@ -20,9 +20,9 @@ if TYPE_CHECKING:  # numpy loads where it is used: `psychoclick validate` needs 
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 
+from psychoclick.adaptive.design import AdaptiveDesign
 from psychoclick.device.press_model import PressArrays, PressProfile
 from psychoclick.device.trial_spec import TrialSpec
-from psychoclick.adaptive.design import AdaptiveDesign
 from psychoclick.experiment.design import DesignSettings, PlannedTrial, plan
 from psychoclick.participant.model import Participant
 from psychoclick.participant.population import Population

@@ -19,9 +19,9 @@ from dataclasses import dataclass, replace
 
 import pandas as pd
 
+from psychoclick.adaptive import Log10Levels, Quest, Staircase
 from psychoclick.device.simulated import SimulatedDevice
 from psychoclick.device.trial_spec import apply_level
-from psychoclick.adaptive import Log10Levels, Quest, Staircase
 from psychoclick.experiment.adaptive_trials import trials
 from psychoclick.experiment.study import Study, answer, participants
 from psychoclick.simulate.calibration import replicate_seed
