@@ -100,6 +100,13 @@ def read_text(path: Path, *, what: str, error: type[Exception] = ProtocolError) 
         raise error(f"{name}: cannot read {what} file ({exc.strerror})") from None
     if len(data) > MAX_FILE_BYTES:  # grew since the stat
         raise error(f"{name}: more than the {MAX_FILE_BYTES} bytes (1 MiB) a {what} file may have")
+    return decode_text(data, name=name, what=what, error=error)
+
+
+def decode_text(data: bytes, *, name: str, what: str,
+                error: type[Exception] = ProtocolError) -> str:
+    """The UTF-8 text of a file's bytes, or ``error`` with one line naming the line of the
+    first byte that is not UTF-8 or the first control character YAML does not allow."""
     try:
         text = data.decode("utf-8-sig")
     except UnicodeDecodeError as exc:
@@ -270,18 +277,26 @@ def load_yaml_with_lines(path: Path, *, what: str = "protocol",
     also lists them in ``issues``). ``what`` names the kind of file in the messages."""
     path = Path(path)
     name = shown_path(path)
-    text = read_text(path, what=what, error=error)
+    data, lines = parse_yaml(read_text(path, what=what, error=error), name=name, what=what,
+                             error=error)
+    if data is None and not lines:
+        raise error(f"{name}: the file is empty; a {what} file is a YAML mapping (see the README)")
+    return data, lines
+
+
+def parse_yaml(text: str, *, name: str, what: str = "protocol",
+               error: type[Exception] = ProtocolError) -> tuple[object, dict[Loc, int]]:
+    """(data, {path tuple: line}) of a file's text (:func:`decode_text`) read by the rules
+    of :func:`load_yaml_with_lines`, for a caller that read the bytes itself (a session's
+    file, read confined); (None, {}) for a file without a document (empty, comments)."""
     for i, line in enumerate(text.splitlines(), start=1):
         stripped = line.lstrip(" ")
         if stripped.startswith("\t"):
             raise error(f"{name}:{i}: a tab is used for indentation; YAML needs spaces")
-    empty = f"{name}: the file is empty; a {what} file is a YAML mapping (see the README)"
     if all(ln.strip().startswith("#") or not ln.strip() for ln in text.splitlines()):
-        raise error(empty)
+        return None, {}
     data, lines = _compose_and_build(text, name, f"{what} file", error)
-    if data is None and not lines:
-        raise error(empty)
-    return data, lines
+    return (None, {}) if data is None and not lines else (data, lines)
 
 
 def parse_value(text: str, *, where: str) -> object:
