@@ -26,12 +26,12 @@ import csv
 from datetime import datetime
 from pathlib import Path
 
-import yaml
-
 from psychoclick.errors import SessionError
 from psychoclick.export.source import Session
 from psychoclick.export.target import output_file
+from psychoclick.record.files import SMALL_FILE_BYTES, read_file
 from psychoclick.record.format import PROTOCOL_FILE, TRUE_TEXT
+from psychoclick.record.protocol import parse_protocol
 
 LOOPS = ("practice", "trials")
 COUNTERS = ("thisRepN", "thisTrialN", "thisN", "thisIndex")
@@ -52,8 +52,9 @@ def psychopy_date(utc: str) -> str:
 def condition_order(session: Session) -> list[str]:
     """The conditions in the protocol's order (PsychoPy's conditions-file rows), then any
     other condition of the rows (a parametric level) in order of first appearance."""
-    protocol = yaml.safe_load((session.path / PROTOCOL_FILE).read_text(encoding="utf-8"))
-    listed = [str(c) for c in (protocol.get("conditions") or {})]
+    path = session.path / PROTOCOL_FILE
+    data = read_file(path, max_bytes=SMALL_FILE_BYTES)
+    listed = list(parse_protocol(data, where=str(path)).conditions)
     seen = [r["condition"] for r in session.rows]
     return list(dict.fromkeys([*listed, *seen]))
 

@@ -32,8 +32,7 @@ from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 from pathlib import Path
 
-from psychoclick.errors import PsychoclickError, SessionError
-from psychoclick.names import default_participant_ids
+from psychoclick.errors import ProtocolError, PsychoclickError, SessionError
 from psychoclick.record import chain
 from psychoclick.record.files import SMALL_FILE_BYTES, TRIALS_FILE_BYTES, Confined
 from psychoclick.record.format import (
@@ -45,6 +44,7 @@ from psychoclick.record.format import (
     TRACES_FILE,
     TRIALS_FILE,
 )
+from psychoclick.record.protocol import parse_protocol
 from psychoclick.record.traces import open_traces
 from psychoclick.session.meta import format_version, meta_problems, read_meta
 from psychoclick.session.store import parse_rows, part_keys
@@ -305,8 +305,16 @@ def _check_protocol(root: Confined, meta: Mapping, found: _Findings) -> None:
         found.changed(f"{PROTOCOL_FILE} does not match the sha256 in {SESSION_FILE} "
                       f"(it was changed after the session started)")
         return
-    seed, ids = _protocol_seed_and_ids(data)
-    if seed is not None and seed != meta["seed"]:
+    try:  # the resolved protocol's seed and participants, by the one reader of its facts
+        recorded = parse_protocol(data, where=PROTOCOL_FILE)
+    except ProtocolError as exc:
+        found.changed(_short(exc))  # it names the file and the line
+        return
+    if not recorded.document:
+        found.changed(f"{PROTOCOL_FILE}: not a protocol (an empty YAML file)")
+        return
+    seed, ids = recorded.seed, recorded.participant_ids
+    if isinstance(seed, int) and not isinstance(seed, bool) and seed != meta["seed"]:
         found.changed(f"{SESSION_FILE}: seed {meta['seed']}, but {PROTOCOL_FILE} (the record "
                       f"the session ran) says {seed}")
     listed = meta.get("participant_ids")
@@ -315,29 +323,6 @@ def _check_protocol(root: Confined, meta: Mapping, found: _Findings) -> None:
         if unknown:
             found.changed(f"{SESSION_FILE}: participant(s) {unknown[:5]} are not in "
                           f"{PROTOCOL_FILE}")
-
-
-def _protocol_seed_and_ids(data: bytes) -> tuple[int | None, list[str] | None]:
-    """The resolved protocol's seed and participant ids (it lists them all); None where the
-    text does not say (the YAML is read safely and bounded)."""
-    import yaml
-
-    try:
-        doc = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError, RecursionError):
-        raise SessionError("not readable YAML") from None
-    if not isinstance(doc, dict):
-        raise SessionError("not a protocol (a YAML mapping)")
-    seed = doc.get("seed")
-    seed = seed if isinstance(seed, int) and not isinstance(seed, bool) else None
-    people = doc.get("participants")
-    ids = people.get("ids") if isinstance(people, dict) else None
-    if isinstance(ids, list):
-        return seed, [str(p) for p in ids]
-    count = people.get("count") if isinstance(people, dict) else None
-    if isinstance(count, int) and not isinstance(count, bool) and 0 < count <= 100000:
-        return seed, default_participant_ids(count)
-    return seed, None
 
 
 def _check_complete(root: Confined, meta: Mapping, any_rows: bool, found: _Findings) -> None:

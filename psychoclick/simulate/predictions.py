@@ -10,7 +10,7 @@ give per replication Table 1's median, std and mean success rate of every condit
 written, every replication's value kept, as ``<name>.json`` in the format
 :mod:`analysis.prediction` reads, with the protocol's design fingerprint (the resolved
 protocol a session writes as its protocol.yaml, without seed, description and reference;
-:func:`analysis.prediction.design_fingerprint`), so that ``psychoclick report`` shows a
+:func:`psychoclick.record.protocol.design_fingerprint`), so that ``psychoclick report`` shows a
 session's Table 1 among them exactly when the session ran that protocol.
 
 Replication r depends only on ``replicate_seed(SEED, r)``: the files are reproducible, and
@@ -26,8 +26,6 @@ import argparse
 import json
 import sys
 from pathlib import Path
-
-import yaml
 
 from psychoclick import __version__
 
@@ -50,10 +48,12 @@ DECIMALS = 6
 
 def fingerprint(resolved) -> str:
     """The design fingerprint of a resolved protocol: that of the protocol.yaml a session of
-    it writes (:meth:`ResolvedProtocol.to_yaml`), seed aside."""
-    from analysis.prediction import design_fingerprint
+    it writes (:meth:`ResolvedProtocol.to_yaml`), seed aside, read as the report reads a
+    session's (:mod:`psychoclick.record.protocol`)."""
+    from psychoclick.record.protocol import design_fingerprint, parse_protocol
 
-    return design_fingerprint(yaml.safe_load(resolved.to_yaml(seed=resolved.model.seed)))
+    text = resolved.to_yaml(seed=resolved.model.seed)
+    return design_fingerprint(parse_protocol(text.encode("utf-8"), where="protocol.yaml").document)
 
 
 def predict(protocol: Path | str, *, replicates: int = REPLICATES, seed: int = SEED,

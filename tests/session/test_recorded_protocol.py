@@ -114,3 +114,46 @@ def test_a_file_that_is_not_text_is_refused_with_its_line():
     with pytest.raises(ProtocolError, match=r"^p.yaml:2: not UTF-8 text"):
         parse_protocol(b"name: a\nseed: \xff\n", where="p.yaml")
 
+
+TINY = """name: tiny
+seed: 4
+participants: {count: 2}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+design: {repetitions: 1, order: sequential}
+"""
+
+
+def test_verify_reads_the_seed_and_participants_through_it(tmp_path: Path) -> None:
+    import hashlib
+    import json
+
+    from psychoclick.session.runner import run_session
+    from psychoclick.session.verify import verify
+
+    (tmp_path / "tiny.yaml").write_text(TINY)
+    session = run_session(tmp_path / "tiny.yaml", out=tmp_path / "s", progress=False).path
+    assert verify(session).ok
+
+    def rewrite(old: str, new: str) -> None:
+        # protocol.yaml changed and session.json's sha256 with it: only its facts can tell
+        text = (session / "protocol.yaml").read_text().replace(old, new, 1)
+        (session / "protocol.yaml").write_text(text)
+        meta = json.loads((session / "session.json").read_text())
+        meta["protocol_sha256"] = hashlib.sha256(text.encode()).hexdigest()
+        (session / "session.json").write_text(json.dumps(meta))
+
+    rewrite("seed: 4", "seed: 5")
+    assert verify(session).damage == (
+        "session.json: seed 4, but protocol.yaml (the record the session ran) says 5",)
+    rewrite("seed: 5", "seed: 4")
+    rewrite("count: 2", "count: 1")
+    assert verify(session).damage == ("session.json: participant(s) ['P02'] are not in "
+                                      "protocol.yaml",)
+    rewrite("count: 1", "count: 2")
+    assert verify(session).ok
+    rewrite("catch: true", "catch: maybe")
+    (problem,) = verify(session).damage
+    assert problem.startswith("protocol.yaml:") and problem.endswith(
+        ": 'conditions.C0.catch' must be true or false (got 'maybe')")
