@@ -27,7 +27,6 @@ from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
 
 from analysis.errors import ReportError, ReportWarning
 from analysis.integrity import (
@@ -42,6 +41,7 @@ from analysis.integrity import (
 from analysis.text import cut, shown
 from psychoclick.errors import PsychoclickError
 from psychoclick.record.files import SMALL_FILE_BYTES, TRIALS_FILE_BYTES
+from psychoclick.record.protocol import parse_protocol
 
 # Names of psychoclick.record.format, copied (analysis imports nothing of psychoclick;
 # tests/analysis/test_integrity.py checks that they agree).
@@ -62,18 +62,6 @@ _OPTIONAL_COLUMNS = (
     "rt_s",
 )
 _USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
-
-# Statistics a protocol's `reference` block may give per condition (the Table 1 columns).
-REFERENCE_STATISTICS = (
-    "n_participants",
-    "median_pct",
-    "std_pct",
-    "mean_pct",
-    "q1_pct",
-    "q3_pct",
-    "min_pct",
-    "max_pct",
-)
 
 _TRUE = frozenset({"true", "1", "yes", "y", "t"})
 _FALSE = frozenset({"false", "0", "no", "n", "f"})
@@ -504,81 +492,27 @@ def _present(path: Path) -> bool:
 
 
 def _read_protocol(path: Path) -> _Protocol | None:
+    """The facts of a session's protocol.yaml, by psychoclick's one reader of them
+    (:mod:`psychoclick.record.protocol`); its refusals are ReportError lines."""
     if not _present(path):
         return None
     data = read_input(path, max_bytes=SMALL_FILE_BYTES)
     try:
-        document = yaml.safe_load(data.decode("utf-8"))
-    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
-        raise ReportError(f"{path}: not a readable YAML file ({cut(exc, 200)})") from None
-    if document is None:
-        document = {}
-    if not isinstance(document, Mapping):
-        raise ReportError(f"{path}: must be a mapping (got {type(document).__name__})")
-
-    catch: dict[str, bool] = {}
-    order: list[str] = []
-    for name, spec in _condition_specs(document.get("conditions"), path):
-        order.append(name)
-        if "catch" in spec:
-            if not isinstance(spec["catch"], bool):
-                raise ReportError(
-                    f"{path}: 'conditions.{cut(name)}.catch' must be true or false "
-                    f"(got {shown(spec['catch'])})"
-                )
-            catch[name] = spec["catch"]
-    name = document.get("name")
+        recorded = parse_protocol(data, where=str(path))
+    except PsychoclickError as exc:
+        raise ReportError(str(exc)) from None
+    reference = recorded.reference
     return _Protocol(
         path=path,
-        sha256=hashlib.sha256(data).hexdigest(),
-        name=str(name) if name is not None else None,
-        seed=document.get("seed"),
-        catch=catch,
-        condition_order=tuple(order),
-        reference=_parse_reference(document.get("reference"), path),
+        sha256=recorded.sha256,
+        name=recorded.name,
+        seed=recorded.seed,
+        catch=recorded.catch,
+        condition_order=recorded.conditions,
+        reference=None
+        if reference is None
+        else Reference(source=reference.source, table=reference.table, path=path),
     )
-
-
-def _condition_specs(conditions: Any, path: Path) -> list[tuple[str, Mapping[str, Any]]]:
-    """``conditions`` as (name, spec) pairs; a mapping per the contract, or a list of named specs."""
-    if conditions is None:
-        return []
-    if isinstance(conditions, Mapping):
-        return [(str(k), v if isinstance(v, Mapping) else {}) for k, v in conditions.items()]
-    if isinstance(conditions, list):
-        specs = []
-        for position, spec in enumerate(conditions):
-            if not isinstance(spec, Mapping) or "name" not in spec:
-                raise ReportError(f"{path}: 'conditions[{position}]' needs a 'name' field")
-            specs.append((str(spec["name"]), spec))
-        return specs
-    raise ReportError(f"{path}: 'conditions' must be a mapping of NAME: {{...}}")
-
-
-def _parse_reference(block: Any, path: Path) -> Reference | None:
-    if block is None:
-        return None
-    if not isinstance(block, Mapping) or not isinstance(block.get("table"), Mapping):
-        raise ReportError(f"{path}: 'reference' must be a mapping with a 'table' mapping")
-    table: dict[str, dict[str, float]] = {}
-    for condition, row in block["table"].items():
-        if not isinstance(row, Mapping):
-            raise ReportError(f"{path}: 'reference.table.{cut(condition)}' must be a mapping")
-        parsed: dict[str, float] = {}
-        for key, value in row.items():
-            if key not in REFERENCE_STATISTICS:
-                raise ReportError(
-                    f"{path}: 'reference.table.{cut(condition)}.{cut(key)}' is not a Table 1 "
-                    f"statistic (allowed: {', '.join(REFERENCE_STATISTICS)})"
-                )
-            if isinstance(value, bool) or not isinstance(value, int | float):
-                raise ReportError(
-                    f"{path}: 'reference.table.{cut(condition)}.{key}' must be a number "
-                    f"(got {shown(value)})"
-                )
-            parsed[key] = float(value)
-        table[str(condition)] = parsed
-    return Reference(source=str(block.get("source", "")), table=table, path=path)
 
 
 def _read_session_json(path: Path) -> dict[str, Any] | None:

@@ -15,13 +15,13 @@ A prediction applies to a session when the session ran the protocol it was made 
 *design fingerprint* of the session's ``protocol.yaml`` (every default filled in, the
 population inlined; psychoclick writes it) equals the prediction's. The fingerprint leaves out
 what does not change the simulated study: the seed (replications draw their own), the
-description and the reference table. Only this module's files are read: nothing of
-psychoclick is imported.
+description and the reference table (``psychoclick.record.protocol.design_fingerprint``:
+the writer of a prediction computes it the same way). Only a session's protocol.yaml and this
+module's files are read.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import math
 from collections.abc import Mapping, Sequence
@@ -30,47 +30,32 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
-import yaml
 
 from analysis.errors import ReportError
 from analysis.text import cut, shown
+from psychoclick.errors import PsychoclickError
+from psychoclick.record.files import SMALL_FILE_BYTES
+from psychoclick.record.protocol import parse_protocol
 
 SCHEMA = "psychoclick-prediction/1"
 #: the Table 1 statistics a prediction places, in the order shown
 STATISTICS = ("median_pct", "std_pct", "mean_pct")
 _STATISTIC_NAMES = {"median_pct": "median", "std_pct": "std", "mean_pct": "mean"}
-#: keys of a resolved protocol that do not change the simulated study
-_NOT_IN_FINGERPRINT = ("seed", "description", "reference")
 #: a statistic is outside the predicted range when fewer simulated studies than this are as
 #: extreme on its side (the 5-95 % range)
 TAIL = 0.05
 
 
-def design_fingerprint(document: Mapping[str, Any]) -> str:
-    """sha256 of a resolved protocol's content without its seed, description and reference:
-    canonical JSON (sorted keys) of the parsed YAML, so that formatting and comments do not
-    count. psychoclick computes the same when it writes a prediction."""
-    design = {k: v for k, v in document.items() if k not in _NOT_IN_FINGERPRINT}
-    text = json.dumps(design, sort_keys=True, separators=(",", ":"), allow_nan=False)
-    return hashlib.sha256(text.encode("utf-8")).hexdigest()
-
-
 def protocol_fingerprint(path: Path) -> str | None:
-    """The design fingerprint of a protocol.yaml, or None if it is missing or unreadable
+    """The design fingerprint of a protocol.yaml (psychoclick.record.protocol, which
+    psychoclick uses when it writes a prediction), or None if it is missing or unreadable
     (the loader reports an unreadable protocol itself)."""
-    from analysis.errors import ReportError
     from analysis.io import read_input
-    from psychoclick.record.files import SMALL_FILE_BYTES
 
     try:  # a session's file: read confined and bounded, as every input of the report
-        document = yaml.safe_load(read_input(path, max_bytes=SMALL_FILE_BYTES).decode("utf-8"))
-    except (ReportError, yaml.YAMLError, UnicodeDecodeError, RecursionError):
-        return None
-    if not isinstance(document, Mapping):
-        return None
-    try:
-        return design_fingerprint(document)
-    except (TypeError, ValueError):
+        data = read_input(path, max_bytes=SMALL_FILE_BYTES)
+        return parse_protocol(data, where=str(path)).fingerprint
+    except (ReportError, PsychoclickError):
         return None
 
 

@@ -7,8 +7,9 @@ from collections.abc import Mapping, Sequence
 import numpy as np
 import pandas as pd
 
-from analysis.io import REFERENCE_STATISTICS, natural_key
+from analysis.io import natural_key
 from analysis.stats import wilson_interval
+from psychoclick.record.format import REFERENCE_STATISTICS
 
 RATE_COLUMNS = (
     "participant",

@@ -135,7 +135,7 @@ def test_bad_reference_block_is_an_error(tmp_path: Path) -> None:
     (directory / "protocol.yaml").write_text(
         "reference:\n  table:\n    C1: {median: 30}\n", encoding="utf-8"
     )
-    with pytest.raises(ReportError, match=r"protocol\.yaml: 'reference\.table\.C1\.median'"):
+    with pytest.raises(ReportError, match=r"protocol\.yaml:3: 'reference\.table\.C1\.median'"):
         load_sessions([directory])
 
 

@@ -11,12 +11,12 @@ import pytest
 from analysis.errors import ReportError
 from analysis.prediction import (
     SCHEMA,
-    design_fingerprint,
     matching_prediction,
     protocol_fingerprint,
     read_prediction,
     where_it_stands,
 )
+from psychoclick.record.protocol import design_fingerprint
 
 PROTOCOL = """# resolved from protocols/x.yaml (sha256 0)
 name: x

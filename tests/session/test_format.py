@@ -67,8 +67,8 @@ def test_the_doc_documents_every_column_and_nothing_else():
 
 
 def test_the_report_and_the_protocol_schema_read_the_same_reference_statistics():
-    from analysis.io import REFERENCE_STATISTICS as report_statistics
+    from analysis.table import TABLE1_COLUMNS
     from psychoclick.experiment.schema import ReferenceRow
 
-    assert tuple(report_statistics) == fmt.REFERENCE_STATISTICS
+    assert TABLE1_COLUMNS[1:] == fmt.REFERENCE_STATISTICS
     assert tuple(ReferenceRow.model_fields) == fmt.REFERENCE_STATISTICS
