@@ -5,358 +5,89 @@ procedure (``procedure`` column of trials.csv, ``docs/data-format.md``). A succe
 condition then says how well the procedure hit its target, not how detectable the condition
 is, so such a session is reported per procedure instead:
 
-- staircase (Levitt 1971, PsychoPy ``StairHandler``): the reversals are recomputed by
-  replaying the recorded responses through the protocol's up/down rule, and the threshold is
-  the mean of the reversal levels after the first two (the first ones mostly reflect the start
-  level), in step units (geometric for 'log'/'db' steps), with a t 95 % interval
+- staircase (Levitt 1971, PsychoPy ``StairHandler``): the reversals are those of the
+  recorded responses under the protocol's up/down rule, and the threshold is the mean of the
+  reversal levels after the first two (the first ones mostly reflect the start level), in
+  step units (geometric for 'log'/'db' steps), with a t 95 % interval
   mean +- t(0.975, n - 1) sd / sqrt(n). Successive reversals are not independent, so that
   interval is a rough guide, narrower than a between-session one;
-- QUEST (Watson & Pelli 1983): the posterior on the protocol's grid is recomputed from the
-  Gaussian prior and the recorded (level, response) pairs; the threshold is the posterior mean
-  and its 95 % interval the 2.5 and 97.5 % posterior quantiles.
+- QUEST (Watson & Pelli 1983): the posterior on the protocol's grid, from the Gaussian prior
+  and the recorded (level, response) pairs; the threshold is the posterior mean and its 95 %
+  interval the 2.5 and 97.5 % posterior quantiles.
 
-A procedure with ``scale: log10`` (psychoclick/adaptive/scaled.py; PsychoPy's
-convention for QUEST) works on x = log10 of the level presented: its settings, posterior and
-reversals are in log10 units, and every threshold and interval is reported back as a level
-(``10**x``, in the parameter's unit), as is the across-participant summary (a geometric mean).
+A procedure with ``scale: log10`` (psychoclick/adaptive/scaled.py; PsychoPy's convention for
+QUEST) works on x = log10 of the level presented: its settings, posterior and reversals are
+in log10 units, and every threshold and interval is reported back as a level (``10**x``, in
+the parameter's unit), as is the across-participant summary (a geometric mean).
 
-trials.csv does not hold reversals or posteriors, and :mod:`analysis` imports nothing of
-psychoclick, so both procedures are re-implemented here from their definitions in
-``psychoclick/adaptive/``; ``tests/analysis/test_adaptive.py`` checks them against
-psychoclick's own classes.
+trials.csv does not hold reversals or posteriors. They are recomputed with the procedures the
+session ran (:mod:`psychoclick.adaptive`, psychoclick's base layer), built from the session's
+protocol.yaml by psychoclick's one reader of it (:mod:`psychoclick.record.protocol`) and
+replayed through each participant's recorded trials: one implementation, so the report's
+reversals and posteriors are the session's.
 """
 
 from __future__ import annotations
 
 import math
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pandas as pd
-import yaml
-from scipy import special
 from scipy import stats as scipy_stats
 
 from analysis.errors import ReportError
-from analysis.io import PROTOCOL_FILE
+from analysis.io import PROTOCOL_FILE, read_input
 from analysis.labels import parameter_label
 from analysis.stats import wilson_interval
 from analysis.text import cut, shown
+from psychoclick.adaptive import Log10Levels, Quest, Staircase
+from psychoclick.adaptive.design import AdaptiveDesign
+from psychoclick.errors import PsychoclickError
+from psychoclick.record.files import SMALL_FILE_BYTES
+from psychoclick.record.protocol import parse_protocol
 
 CONFIDENCE = 0.95
 # Reversals left out of a staircase's estimate (psychoclick's Staircase.estimate default).
 SKIPPED_REVERSALS = 2
 
 
-# ------------------------------------------------------------------------------ settings
-
-
-@dataclass(frozen=True, kw_only=True)
-class StaircaseSpec:
-    """An n-up/m-down staircase as the protocol defines it (StaircaseSettings' fields)."""
-
-    start: float
-    step_sizes: tuple[float, ...]
-    step_type: str  # "lin", "log" (steps in log10 units) or "db"
-    n_up: int = 1
-    n_down: int = 3
-    min_value: float | None = None
-    max_value: float | None = None
-    n_trials: int | None = None
-    n_reversals: int | None = None
-    apply_initial_rule: bool = True
-    max_trials: int | None = None
-    scale: str = "linear"  # "log10": the procedure's intensity is log10 of the level
-
-    @property
-    def min_reversals(self) -> int:
-        return len(self.step_sizes) if self.n_reversals is None else self.n_reversals
-
-
-@dataclass(frozen=True, kw_only=True)
-class QuestSpec:
-    """QUEST as the protocol defines it (QuestSettings' fields that shape the posterior)."""
-
-    start_guess: float
-    start_sd: float
-    gamma: float
-    p_threshold: float = 0.82
-    beta: float = 3.5
-    delta: float = 0.01
-    grain: float = 0.01
-    range: float | None = None
-    n_trials: int | None = None
-    stop_interval: float | None = None
-    psychometric: str = "weibull"
-    scale: str = "linear"  # "log10": the procedure's intensity is log10 of the level
-
-
-def to_intensity(spec: StaircaseSpec | QuestSpec, levels: Any) -> np.ndarray:
-    """The procedure's intensity of presented ``levels``: log10 of them on a log10 scale
-    (psychoclick/adaptive/scaled.py), the levels themselves otherwise."""
-    levels = np.asarray(levels, dtype=float)
-    if spec.scale != "log10":
-        return levels
-    with np.errstate(divide="ignore", invalid="ignore"):
-        return np.log10(levels)
-
-
-def to_level(spec: StaircaseSpec | QuestSpec, intensity: float) -> float:
-    """The level of a procedure's ``intensity``: ``10**x`` on a log10 scale."""
-    return 10.0**intensity if spec.scale == "log10" else intensity
-
-
-@dataclass(frozen=True, kw_only=True)
-class AdaptiveDesign:
-    condition: str
-    parameter: str
-    catch_condition: str | None
-    procedures: Mapping[str, StaircaseSpec | QuestSpec]  # in the protocol's order
-
-
 def read_design(path: Path) -> AdaptiveDesign | None:
-    """``design.adaptive`` of a session's protocol.yaml, or None when it has none."""
-    from analysis.io import read_input
-    from psychoclick.record.files import SMALL_FILE_BYTES
-
+    """``design.adaptive`` of a session's protocol.yaml (each procedure built, fresh), or
+    None when it has none or there is no such file."""
     if not (path.exists() or path.is_symlink()):
         return None
     try:
-        text = read_input(path, max_bytes=SMALL_FILE_BYTES).decode("utf-8")
-        document = yaml.safe_load(text) or {}
-    except (yaml.YAMLError, UnicodeDecodeError, RecursionError) as exc:
-        raise ReportError(f"{path}: not a readable YAML file ({cut(exc, 200)})") from None
-    design = document.get("design") if isinstance(document, Mapping) else None
-    block = design.get("adaptive") if isinstance(design, Mapping) else None
-    if block is None:
-        return None
-    if not isinstance(block, Mapping) or not isinstance(block.get("procedures"), Mapping):
-        raise ReportError(f"{path}: 'design.adaptive' must be a mapping with 'procedures'")
-    procedures: dict[str, StaircaseSpec | QuestSpec] = {}
-    for name, config in block["procedures"].items():
-        procedures[str(name)] = _procedure_spec(config, f"design.adaptive.procedures.{name}", path)
-    for key in ("condition", "parameter"):
-        if not isinstance(block.get(key), str):
-            raise ReportError(
-                f"{path}: 'design.adaptive.{key}' must be a string (got {shown(block.get(key))})"
-            )
-    catch = block.get("catch_condition")
-    return AdaptiveDesign(
-        condition=block["condition"],
-        parameter=block["parameter"],
-        catch_condition=None if catch is None else str(catch),
-        procedures=procedures,
-    )
+        return parse_protocol(read_input(path, max_bytes=SMALL_FILE_BYTES), where=str(path)).adaptive
+    except PsychoclickError as exc:
+        raise ReportError(str(exc)) from None
 
 
-def _procedure_spec(config: Any, where: str, path: Path) -> StaircaseSpec | QuestSpec:
-    if not isinstance(config, Mapping) or config.get("method") not in ("staircase", "quest"):
-        method = config.get("method") if isinstance(config, Mapping) else config
-        raise ReportError(
-            f"{path}: '{where}.method' must be staircase or quest (got {shown(method)})"
-        )
-    cls: type = StaircaseSpec if config["method"] == "staircase" else QuestSpec
-    known = set(cls.__dataclass_fields__)
-    kwargs = {k: v for k, v in config.items() if k in known}
-    if cls is StaircaseSpec:
-        steps = kwargs.get("step_sizes")
-        kwargs["step_sizes"] = tuple(steps) if isinstance(steps, list | tuple) else (steps,)
+Procedure = Staircase | Quest | Log10Levels
+
+
+def _parts(procedure: Procedure) -> tuple[Staircase | Quest, str]:
+    """The Staircase or Quest itself (a ``scale: log10`` procedure wraps one) and the scale."""
+    if isinstance(procedure, Log10Levels):
+        return procedure.procedure, "log10"
+    return procedure, "linear"
+
+
+def _replay(
+    procedure: Procedure, levels: np.ndarray, responses: np.ndarray, where: str
+) -> Procedure:
+    """``procedure`` after the recorded trials, as the session's was; a ReportError naming
+    ``where`` for trials it would not have run (more of them than its stop rule allows, a
+    level it cannot take)."""
     try:
-        spec = cls(**kwargs)
-    except TypeError as exc:  # a required field is missing
-        raise ReportError(f"{path}: '{where}': {cut(exc, 200)}") from None
-    if spec.scale not in ("linear", "log10"):
-        raise ReportError(
-            f"{path}: '{where}.scale' must be linear or log10 (got {shown(spec.scale)})"
-        )
-    for name, value in kwargs.items():
-        if name in ("step_type", "psychometric", "apply_initial_rule", "scale"):
-            continue
-        values = value if isinstance(value, tuple) else (value,)
-        if any(
-            v is not None and (isinstance(v, bool) or not isinstance(v, int | float))
-            for v in values
-        ):
-            raise ReportError(f"{path}: '{where}.{name}' must be a number (got {shown(value)})")
-    return spec
-
-
-# ----------------------------------------------------------------------------- staircase
-
-
-@dataclass(frozen=True, kw_only=True)
-class StaircaseReplay:
-    reversal_indices: tuple[int, ...]  # 0-based trial numbers within the procedure
-    reversal_levels: tuple[float, ...]  # as presented
-    finished: bool
-
-
-def replay_staircase(
-    spec: StaircaseSpec, levels: Sequence[float], responses: Sequence[bool]
-) -> StaircaseReplay:
-    """The reversals of a recorded staircase run (PsychoPy's calculateNextIntensity).
-
-    A reversal is a step against the direction of the previous one; the up/down decision
-    follows the run of equal responses (``n_down`` yes: down, ``n_up`` no: up), with the
-    1-up/1-down initial rule until the first reversal. Only the decisions matter here, not the
-    levels stepped to, so clipping at min/max cannot hide a reversal.
-    """
-    run, direction = 0, "start"
-    indices: list[int] = []
-    revs: list[float] = []
-    finished = False
-    for index, (level, yes) in enumerate(zip(levels, responses, strict=True)):
-        run = (run + 1 if run > 0 else 1) if yes else (run - 1 if run < 0 else -1)
-        if spec.apply_initial_rule and not revs:
-            move: str | None = "down" if yes else "up"
-        elif run >= spec.n_down:
-            move = "down"
-        elif run <= -spec.n_up:
-            move = "up"
-        else:
-            move = None
-        if move is not None:
-            if direction not in ("start", move):
-                indices.append(index)
-                revs.append(float(level))
-            direction = move
-            run = 0
-        n_done = index + 1
-        finished = (len(revs) >= spec.min_reversals and n_done >= (spec.n_trials or 0)) or (
-            spec.max_trials is not None and n_done >= spec.max_trials
-        )
-    return StaircaseReplay(
-        reversal_indices=tuple(indices), reversal_levels=tuple(revs), finished=finished
-    )
-
-
-@dataclass(frozen=True, kw_only=True)
-class ThresholdEstimate:
-    threshold: float
-    ci_low: float
-    ci_high: float
-    sd: float  # staircase: of the reversals used, in step units; QUEST: posterior sd
-    n_used: int  # staircase: reversals averaged; QUEST: trials
-
-
-def staircase_estimate(spec: StaircaseSpec, reversal_levels: Sequence[float]) -> ThresholdEstimate:
-    """Mean of the reversal levels after the first :data:`SKIPPED_REVERSALS` (all of them when
-    there are no more), with its t interval; NaN without a reversal."""
-    revs = to_intensity(spec, reversal_levels)
-    used = revs[SKIPPED_REVERSALS:] if revs.size > SKIPPED_REVERSALS else revs
-    if used.size == 0:
-        return ThresholdEstimate(
-            threshold=math.nan, ci_low=math.nan, ci_high=math.nan, sd=math.nan, n_used=0
-        )
-    # In the staircase's step units: it moves symmetrically in log units for 'log' and 'db'
-    # (of its intensity: log10 of the level on a log10 scale).
-    scale = {"lin": None, "log": 1.0, "db": 20.0}[spec.step_type]
-    values = used if scale is None else scale * np.log10(used)
-    centre = float(np.mean(values))
-    sd = float(np.std(values, ddof=1)) if values.size > 1 else math.nan
-    if values.size > 1:
-        half = float(scipy_stats.t.ppf(0.5 + CONFIDENCE / 2, values.size - 1)) * sd
-        half /= math.sqrt(values.size)
-    else:
-        half = math.nan
-
-    def back(v: float) -> float:
-        return to_level(spec, v if scale is None else 10.0 ** (v / scale))
-
-    return ThresholdEstimate(
-        threshold=back(centre),
-        ci_low=back(centre - half),
-        ci_high=back(centre + half),
-        sd=sd,
-        n_used=int(values.size),
-    )
-
-
-# --------------------------------------------------------------------------------- QUEST
-
-
-def quest_grid(spec: QuestSpec) -> tuple[np.ndarray, np.ndarray]:
-    """Threshold grid and log prior (PsychoPy QuestObject.recompute: centred on the guess)."""
-    dim = 500 if spec.range is None else 2 * math.ceil(round(spec.range / spec.grain, 9) / 2.0)
-    x = spec.start_guess + spec.grain * np.arange(-dim // 2, dim // 2 + 1, dtype=float)
-    return x, -0.5 * ((x - spec.start_guess) / spec.start_sd) ** 2
-
-
-def quest_log_likelihood(
-    spec: QuestSpec, level: float, threshold: np.ndarray, yes: bool
-) -> np.ndarray:
-    """log P(response | level, T) of QUEST's psychometric function.
-
-    P(yes) = delta*gamma + (1 - delta)(gamma + (1 - gamma) F(beta (x - T) + u0)), F Weibull
-    (1 - exp(-10**u)) or normal (Phi), u0 solving P(yes | T, T) = p_threshold; P(no) is
-    computed from the survival function so that it does not cancel.
-    """
-    f_target = (spec.p_threshold - spec.gamma) / ((1.0 - spec.gamma) * (1.0 - spec.delta))
-    if spec.psychometric == "weibull":
-        u0 = math.log10(-math.log1p(-f_target))
-    else:
-        u0 = float(special.ndtri(f_target))
-    u = spec.beta * (level - threshold) + u0
-    with np.errstate(divide="ignore", over="ignore"):
-        if spec.psychometric == "weibull":
-            ten_u = np.power(10.0, u)
-            core_f, core_s = -np.expm1(-ten_u), np.exp(-ten_u)
-        else:
-            core_f, core_s = special.ndtr(u), special.ndtr(-u)
-        if yes:
-            return np.log(spec.gamma + (1.0 - spec.gamma) * (1.0 - spec.delta) * core_f)
-        return np.log1p(-spec.gamma) + np.log(spec.delta + (1.0 - spec.delta) * core_s)
-
-
-def quest_posterior(
-    spec: QuestSpec, levels: Sequence[float], responses: Sequence[bool]
-) -> tuple[np.ndarray, np.ndarray]:
-    """(threshold grid, posterior pdf summing to 1) after the recorded trials (Bayes' rule)."""
-    x, log_pdf = quest_grid(spec)
-    for level, yes in zip(levels, responses, strict=True):
-        log_pdf = log_pdf + quest_log_likelihood(spec, float(level), x, bool(yes))
-        log_pdf = log_pdf - np.max(log_pdf)  # keeps the peak at 0: no underflow
-    pdf = np.exp(log_pdf)
-    return x, pdf / np.sum(pdf)
-
-
-def posterior_quantile(x: np.ndarray, pdf: np.ndarray, q: float) -> float:
-    """Psychtoolbox QuestQuantile: interpolate the cumulative sum at its increasing points."""
-    cum = np.cumsum(pdf)
-    index = np.nonzero(np.diff(np.concatenate(([-1.0], cum))))[0]
-    return float(np.interp(q * cum[-1], cum[index], x[index]))
-
-
-def quest_estimate(
-    spec: QuestSpec, levels: Sequence[float], responses: Sequence[bool]
-) -> ThresholdEstimate:
-    """Posterior mean and 2.5-97.5 % quantiles of the threshold, as levels (``10**`` of the
-    log10 ones on a log10 scale: the quantiles map exactly, the mean becomes the level of the
-    mean log); ``sd`` in the procedure's intensity units (log10 units on a log10 scale)."""
-    x, pdf = quest_posterior(spec, to_intensity(spec, levels), responses)
-    mean = float(np.sum(pdf * x))
-    sd = math.sqrt(max(float(np.sum(pdf * (x - mean) ** 2)), 0.0))
-    tail = (1.0 - CONFIDENCE) / 2
-    return ThresholdEstimate(
-        threshold=to_level(spec, mean),
-        ci_low=to_level(spec, posterior_quantile(x, pdf, tail)),
-        ci_high=to_level(spec, posterior_quantile(x, pdf, 1.0 - tail)),
-        sd=sd,
-        n_used=len(levels),
-    )
-
-
-def quest_finished(spec: QuestSpec, levels: Sequence[float], responses: Sequence[bool]) -> bool:
-    if spec.n_trials is not None and len(levels) >= spec.n_trials:
-        return True
-    if spec.stop_interval is None or not levels:
-        return False
-    x, pdf = quest_posterior(spec, to_intensity(spec, levels), responses)
-    width = posterior_quantile(x, pdf, 0.95) - posterior_quantile(x, pdf, 0.05)
-    return width < spec.stop_interval
+        for level, yes in zip(levels, responses, strict=True):
+            procedure = procedure.update(float(level), bool(yes))
+    except PsychoclickError as exc:
+        raise ReportError(f"{where} do not replay through the protocol's procedure: "
+                          f"{cut(exc, 200)}") from None
+    return procedure
 
 
 # ---------------------------------------------------------------------------- sessions
@@ -407,15 +138,18 @@ def analyse_adaptive(
                 f"{trials_csv.parent / PROTOCOL_FILE} (design.adaptive.procedures: "
                 f"{', '.join(design.procedures)})"
             )
-        for name, spec in design.procedures.items():
+        for name, procedure in design.procedures.items():
+            condition = design.procedure_conditions.get(name, design.condition)
             entry = procedures.setdefault(
-                name, _procedure_entry(name, spec, design.parameter, design.condition)
+                name, _procedure_entry(name, procedure, design.parameter, condition)
             )
             chosen = trials[trials["procedure"] == name]
             for (session, participant), track in chosen.groupby(
                 ["session", "participant"], sort=False
             ):
-                entry["tracks"].append(_track(spec, session, participant, track))
+                where = (f"{trials_csv}: the {shown(name)} trials of participant "
+                         f"{shown(participant)}")
+                entry["tracks"].append(_track(procedure, session, participant, track, where))
         catch = trials[trials["is_catch"]]
         for (session, participant), rows in catch.groupby(["session", "participant"], sort=False):
             n, k = len(rows), int(rows["yes"].sum())
@@ -446,11 +180,13 @@ def analyse_adaptive(
 
 
 def _procedure_entry(
-    name: str, spec: StaircaseSpec | QuestSpec, parameter: str, condition: str
+    name: str, procedure: Procedure, parameter: str, condition: str
 ) -> dict[str, Any]:
     label = parameter_label(parameter)
     unit = f" {label.unit}" if label.unit else ""
-    log10 = spec.scale == "log10"
+    inner, scale = _parts(procedure)
+    spec = inner.settings
+    log10 = scale == "log10"
 
     def level(value: float) -> str:
         """A setting in the procedure's intensity units, with its level when they differ."""
@@ -459,7 +195,7 @@ def _procedure_entry(
         return f"{value:.4g} (10**{value:.4g} = {10.0**value:.4g}{unit})"
 
     on = f"log10 {label.symbol}" if log10 else label.axis_label
-    if isinstance(spec, StaircaseSpec):
+    if isinstance(inner, Staircase):
         description = (
             f"{spec.n_up}-up/{spec.n_down}-down staircase on {on} (condition {condition}), "
             f"{spec.step_type} steps {', '.join(map(str, spec.step_sizes))}, from "
@@ -474,7 +210,7 @@ def _procedure_entry(
         )
         method = "staircase"
     else:
-        x, _ = quest_grid(spec)
+        x, _ = inner.posterior()  # the fresh procedure's: its grid, before any trial
         if log10:
             summary = (
                 f"Threshold: 10** the posterior mean of log10 {label.symbol}; interval: 10** "
@@ -505,7 +241,7 @@ def _procedure_entry(
         "parameter": parameter,
         "parameter_label": label.axis_label,
         "unit": label.unit,
-        "scale": spec.scale,
+        "scale": scale,
         "condition": condition,
         "figure": f"adaptive-{name}",
         "description": description,
@@ -514,8 +250,10 @@ def _procedure_entry(
 
 
 def _track(
-    spec: StaircaseSpec | QuestSpec, session: str, participant: str, rows: pd.DataFrame
+    procedure: Procedure, session: str, participant: str, rows: pd.DataFrame, where: str
 ) -> dict[str, Any]:
+    """One participant's run of ``procedure`` (fresh, from the protocol), replayed through
+    the recorded trials (``rows``, in recording order)."""
     levels = rows["stimulus_level"].to_numpy(float)
     responses = rows["yes"].to_numpy(bool)
     track: dict[str, Any] = {
@@ -525,39 +263,45 @@ def _track(
         "levels": levels.tolist(),
         "responses": responses.tolist(),
     }
-    if isinstance(spec, StaircaseSpec):
-        replay = replay_staircase(spec, levels, responses)
-        estimate = staircase_estimate(spec, replay.reversal_levels)
-        if not replay.finished:
+    procedure = _replay(procedure, levels, responses, where)
+    inner, _ = _parts(procedure)
+    spec = inner.settings
+    finished = bool(procedure.finished)
+    if isinstance(inner, Staircase):
+        if procedure.reversals:
+            estimate = procedure.estimate()
+            threshold, sd, n_used = estimate.threshold, estimate.sd, estimate.n
+            low, high = procedure.interval(CONFIDENCE)
+        else:  # no reversal: no estimate
+            threshold = sd = low = high = math.nan
+            n_used = 0
+        if not finished:
             stopped = "not finished"
-        elif len(replay.reversal_indices) >= spec.min_reversals and levels.size >= (
+        elif len(inner.reversal_indices) >= spec.min_reversals and levels.size >= (
             spec.n_trials or 0
         ):
             stopped = f"{spec.min_reversals} reversals"
         else:
             stopped = f"trial cap ({spec.max_trials})"
         track |= {
-            "finished": replay.finished,
+            "finished": finished,
             "stopped_by": stopped,
-            "n_reversals": len(replay.reversal_indices),
-            "reversal_indices": list(replay.reversal_indices),
-            "n_used": estimate.n_used,
+            "n_reversals": len(inner.reversal_indices),
+            "reversal_indices": list(inner.reversal_indices),
+            "n_used": n_used,
         }
-    else:
-        estimate = quest_estimate(spec, levels, responses)
-        track["finished"] = quest_finished(spec, levels, responses)
-        if not track["finished"]:
+    else:  # QUEST: the posterior mean (its estimate() default is the median)
+        estimate = procedure.estimate(method="mean")
+        threshold, sd = estimate.threshold, estimate.sd
+        low, high = procedure.interval(CONFIDENCE)
+        track["finished"] = finished
+        if not finished:
             track["stopped_by"] = "not finished"
         elif spec.n_trials is not None and levels.size >= spec.n_trials:
             track["stopped_by"] = f"{spec.n_trials} trials"
         else:
             track["stopped_by"] = f"interval < {spec.stop_interval}"
-    track |= {
-        "threshold": estimate.threshold,
-        "ci_low": estimate.ci_low,
-        "ci_high": estimate.ci_high,
-        "sd": estimate.sd,
-    }
+    track |= {"threshold": threshold, "ci_low": low, "ci_high": high, "sd": sd}
     return track
 
 

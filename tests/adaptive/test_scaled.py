@@ -12,6 +12,7 @@ from psychoclick.adaptive import (
     Interleaved,
     Log10Levels,
     Quest,
+    QuestSettings,
     p_yes,
     procedure_from_config,
 )
@@ -61,6 +62,26 @@ def test_estimate_is_a_level_and_its_sd_in_log10_units():
     low, high = procedure.procedure.interval()
     assert procedure.interval() == (10**low, 10**high)
     assert 0 < procedure.interval()[0] < estimate.threshold < procedure.interval()[1]
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_log10_quest_interval_stays_above_zero_where_a_linear_one_does_not(seed):
+    # Issue 24 item 6: a 0.08 m/s observer's trials under the shipped QUEST, and the same
+    # trials on a linear U_B axis (the protocol before it), whose interval reaches below 0.
+    procedure = procedure_from_config(SHIPPED_QUEST)
+    rng = np.random.default_rng(seed)
+    while not procedure.finished:
+        level = procedure.next_level()
+        yes = rng.random() < p_yes(procedure.settings, math.log10(level), math.log10(0.08))
+        procedure = procedure.update(level, bool(yes))
+    low, high = procedure.interval()
+    assert 0 < low < 0.08 < high
+    linear = Quest(settings=QuestSettings(
+        start_guess=0.15, start_sd=0.1, gamma=0.03, p_threshold=0.75, beta=3.5, delta=0.01,
+        grain=0.002, range=0.5, psychometric="normal", n_trials=40))
+    for level, yes in procedure.history:
+        linear = linear.update(level, yes)
+    assert linear.interval()[0] < 0
 
 
 def test_levels_stay_within_the_bounds_and_above_zero():
