@@ -67,7 +67,7 @@ def test_a_session_of_the_protocol_is_placed_in_its_prediction(tmp_path):
     document = predictions.predict(protocol, replicates=30, seed=0, workers=1)
     prediction = predictions.write(document, tmp_path / "predictions")
     # Another seed is the same study: the prediction applies.
-    session = run_session(protocol, out=tmp_path / "s", rerun=False, progress=False, seed=5).path
+    session = run_session(protocol, out=tmp_path / "s", progress=False, seed=5).path
     result = report([session], bootstrap=20, predictions=[prediction])
     placed = result.stats["prediction"]
     assert placed["protocol"] == "small_prediction" and placed["replicates"] == 30
@@ -84,7 +84,7 @@ def test_a_session_of_the_protocol_is_placed_in_its_prediction(tmp_path):
     # A session of a changed protocol is not placed in it, and the report says why.
     changed = tmp_path / "changed.yaml"
     changed.write_text(SMALL.replace("conditions:", "stimulus: {f1_n: 0.5}\nconditions:"))
-    other = run_session(changed, out=tmp_path / "o", rerun=False, progress=False).path
+    other = run_session(changed, out=tmp_path / "o", progress=False).path
     result = report([other], bootstrap=20, predictions=[prediction])
     assert result.stats["prediction"] is None
     assert any("differs from the protocol it was made for" in n for n in result.stats["notes"])
