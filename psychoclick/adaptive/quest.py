@@ -18,8 +18,7 @@ from typing import Literal
 import numpy as np
 from scipy import special
 
-from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive.checks import (
+from psychoclick.adaptive.checks import (
     as_choice,
     as_history,
     as_level,
@@ -30,7 +29,8 @@ from psychoclick.experiment.adaptive.checks import (
     check_bounds,
     clip,
 )
-from psychoclick.experiment.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.adaptive.procedure import Estimate, ProcedureFinishedError, Trial
+from psychoclick.errors import ParameterError
 
 QuestMethod = Literal["quantile", "mean", "mode"]
 Psychometric = Literal["weibull", "normal"]
@@ -353,6 +353,15 @@ class Quest:
         else:
             threshold = self.mode()
         return Estimate(threshold=threshold, sd=self.sd(), n=len(self.history))
+
+    def interval(self, confidence: float = 0.95) -> tuple[float, float]:
+        """The central posterior interval of the threshold: its (1 - c)/2 and (1 + c)/2
+        quantiles (the 2.5 and 97.5 % ones for c = 0.95)."""
+        confidence = as_real("confidence", confidence)
+        if not 0.0 < confidence < 1.0:
+            raise ParameterError(f"'confidence' must be in (0, 1) (got confidence={confidence!r})")
+        tail = (1.0 - confidence) / 2
+        return self.quantile(tail), self.quantile(1.0 - tail)
 
     def __eq__(self, other: object) -> bool:
         if not isinstance(other, Quest):

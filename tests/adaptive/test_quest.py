@@ -1,4 +1,4 @@
-"""Tests of psychoclick.experiment.adaptive.quest: the psychometric function, the posterior,
+"""Tests of psychoclick.adaptive.quest: the psychometric function, the posterior,
 trial placement, stop rules, convergence, replay and settings."""
 
 from __future__ import annotations
@@ -7,12 +7,12 @@ import math
 
 import numpy as np
 import pytest
-from experiment.adaptive.support import N, Y, quest, run, until_finished
+from adaptive.support import N, Y, quest, run, until_finished
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from psychoclick.adaptive import ProcedureFinishedError, Quest, QuestSettings, p_yes
 from psychoclick.errors import ParameterError
-from psychoclick.experiment.adaptive import ProcedureFinishedError, Quest, QuestSettings, p_yes
 
 # ----------------------------------------------------------------------------- convergence
 
@@ -105,6 +105,14 @@ def test_quest_estimate_methods():
     assert q.estimate().sd == q.sd() > 0
     assert q.estimate().n == 5
     assert q.reversals == ()
+
+
+def test_quest_interval_is_the_central_posterior_interval():
+    q = run(quest(), [Y, N, Y, Y, N])
+    assert q.interval(0.95) == (q.quantile((1 - 0.95) / 2), q.quantile(1 - (1 - 0.95) / 2))
+    assert q.interval(0.9) == pytest.approx((q.quantile(0.05), q.quantile(0.95)))
+    with pytest.raises(ParameterError, match=r"'confidence' must be in \(0, 1\)"):
+        q.interval(0.0)
 
 
 # ----------------------------------------------------------------------------- from_history
