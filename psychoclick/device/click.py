@@ -39,49 +39,16 @@ class ClickEvents:
     flags: tuple[str, ...]
 
 
-@nb.njit(cache=True, nogil=True)
-def _first_run_kernel(mask, start, length):  # pragma: no cover - compiled
-    run = 0
-    for k in range(start, mask.size):
-        run = run + 1 if mask[k] else 0
-        if run >= length:
-            return k
-    return -1
-
-
-def _first_run(mask: np.ndarray, start: int, length: int) -> int | None:
-    """Index of the last sample of the first run of ``length`` Trues at or after ``start``."""
-    k = _first_run_kernel(np.ascontiguousarray(mask), int(start), int(length))
-    return None if k < 0 else int(k)
-
-
 def detect_events(force_n: np.ndarray, *, f1_n: float, f2_n: float, release_n: float,
                   debounce: int = DEBOUNCE_SAMPLES) -> ClickEvents:
-    """Run the threshold logic on a measured force trace."""
-    flags: list[str] = []
-    k_f1 = _first_run(force_n > f1_n, 0, debounce)
-    k_f2 = k_rel = None
-    if k_f1 is None:
-        flags += ["no_f1", "no_f2"]
-    else:
-        k_rel_candidate = _first_run(force_n < release_n, k_f1 + 1, debounce)
-        k_f2 = _first_run(force_n > f2_n, k_f1, debounce)
-        if k_f2 is not None and k_rel_candidate is not None and k_f2 > k_rel_candidate:
-            k_f2 = None  # released before f2: a new press would be a new trial
-        if k_f2 is None:
-            flags.append("no_f2")
-        k_rel = (_first_run(force_n < release_n, (k_f2 or k_f1) + 1, debounce))
-        if k_rel is None:
-            flags.append("no_release")
-    return ClickEvents(k_f1=k_f1, k_f2=k_f2, k_release=k_rel, flags=tuple(flags))
-
-
-def find_release(force_n: np.ndarray, start: int, release_n: float, offset: int = 0,
-                 debounce: int = DEBOUNCE_SAMPLES) -> int | None:
-    """The release as :func:`detect_events` finds it, searching ``force_n[start:]`` of a
-    trace that begins at sample ``offset``."""
-    k = _first_run(force_n < release_n, start, debounce)
-    return None if k is None else k + offset
+    """Run the threshold logic on a measured force trace: :func:`detect_events_batch` on
+    one trace (the one implementation)."""
+    force = np.ascontiguousarray(force_n, dtype=np.float64)
+    row = detect_events_batch(force, np.zeros(1), np.array([force.size]), f1_n=np.array([f1_n]),
+                              f2_n=np.array([f2_n]), release_n=np.array([release_n]),
+                              debounce=debounce)[0]
+    k = [None if v < 0 else int(v) for v in row[:3]]
+    return ClickEvents(k_f1=k[0], k_f2=k[1], k_release=k[2], flags=flags_from_bits(int(row[3])))
 
 
 def state_trace(ev: ClickEvents, n: int) -> np.ndarray:
@@ -97,37 +64,43 @@ def state_trace(ev: ClickEvents, n: int) -> np.ndarray:
 
 def drive_commands(spec: TrialSpec, ev: ClickEvents, n: int, sample_period_s: float
                    ) -> tuple[np.ndarray, np.ndarray]:
-    """Set-points (n, 4) [U_Bd, U_Bq, U_Ld, U_Lq] and drive enable (n, 2) [B, L]."""
-    at = {"f1": ev.k_f1, "f2": ev.k_f2, "never": None}
-    end = ev.k_release if ev.k_release is not None else n
+    """Set-points (n, 4) [U_Bd, U_Bq, U_Ld, U_Lq] and drive enable (n, 2) [B, L]:
+    :func:`drive_windows` and :func:`fill_drive` on one trial (the one implementation)."""
+    b_on, l_on, inv_at, delay = spec_codes(spec, sample_period_s)
+    win = drive_windows(*(np.array([-1 if k is None else k]) for k in
+                          (ev.k_f1, ev.k_f2, ev.k_release)), np.array([n]), np.array([b_on]),
+                        np.array([l_on]), np.array([inv_at]), np.array([delay]))
+    cmd = np.zeros((1, n, 4))
+    enable = np.zeros((1, n, 2), dtype=np.bool_)
+    fill_drive(win, np.zeros(1), np.array([n]), drive_table(setpoint_rows(spec))[None], cmd,
+               enable)
+    return cmd[0], enable[0]
+
+
+def spec_codes(spec: TrialSpec, sample_period_s: float) -> tuple[int, int, int, int]:
+    """A spec's condition program as :func:`drive_windows` takes it: the threshold codes of
+    the bending and longitudinal switch-on and of the inversion, and the inversion delay in
+    samples."""
     cond = spec.condition
+    return (THRESHOLD_CODES[cond.bending_on], THRESHOLD_CODES[cond.longitudinal_on],
+            THRESHOLD_CODES[cond.invert_bending_at],
+            int(round(spec.inversion_delay_s / sample_period_s)))
+
+
+def setpoint_rows(spec: TrialSpec) -> np.ndarray:
+    """(2, 4): the set-points [U_Bd, U_Bq, U_Ld, U_Lq] while the modes are on, before and
+    after the inversion (U_B * -1)."""
     ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
-    k_on = [at[cond.bending_on], at[cond.longitudinal_on]]
-    k_on = [-1 if k is None or k >= end else k for k in k_on]
-    k_inv = at[cond.invert_bending_at]
-    if k_inv is None or cond.bending_on == "never":
-        k_inv = -1
-    else:
-        k_inv += int(round(spec.inversion_delay_s / sample_period_s))
-        k_inv = k_inv if k_inv < end else -1
-    cmd = np.empty((n, 4))
-    enable = np.empty((n, 2), dtype=np.bool_)
-    _drive_kernel(cmd, enable, k_on[0], k_on[1], end, k_inv, ub.real, ub.imag, ul.real, ul.imag)
-    return cmd, enable
+    return np.array([[ub.real, ub.imag, ul.real, ul.imag],
+                     [ub.real * -1.0, ub.imag * -1.0, ul.real, ul.imag]])
 
 
-@nb.njit(cache=True, nogil=True)
-def _drive_kernel(cmd, enable, k_b, k_l, end, k_inv, ubr, ubi, ulr, uli):  # pragma: no cover
-    for k in range(cmd.shape[0]):
-        on_b = k_b >= 0 and k_b <= k < end
-        on_l = k_l >= 0 and k_l <= k < end
-        sign = -1.0 if (k_inv >= 0 and k >= k_inv and on_b) else 1.0
-        cmd[k, 0] = sign * ubr if on_b else 0.0
-        cmd[k, 1] = sign * ubi if on_b else 0.0
-        cmd[k, 2] = ulr if on_l else 0.0
-        cmd[k, 3] = uli if on_l else 0.0
-        enable[k, 0] = on_b
-        enable[k, 1] = on_l
+def drive_table(rows: np.ndarray) -> np.ndarray:
+    """(8,): :func:`fill_drive`'s drive of a trial from its two rows (:func:`setpoint_rows`,
+    or the open-loop voltages of those rows): per mode the (d, q) command while on and
+    after the inversion."""
+    return np.array([rows[0, 0], rows[0, 1], rows[1, 0], rows[1, 1], rows[0, 2], rows[0, 3],
+                     0.0, 0.0])
 
 
 #: bits of the event flags in the batch functions (the order of ClickEvents.flags)
@@ -141,7 +114,8 @@ def flags_from_bits(bits: int) -> tuple[str, ...]:
 
 @nb.njit(cache=True, inline="always")
 def _first_run_above(x, start, stop, threshold, length):  # pragma: no cover - compiled
-    """_first_run(x > threshold, start, length) on x[:stop], or -1."""
+    """The last index of the first run of ``length`` readings above ``threshold`` in
+    x[start:stop], or -1."""
     run = 0
     for k in range(start, stop):
         run = run + 1 if x[k] > threshold else 0
@@ -162,7 +136,7 @@ def _first_run_below(x, start, stop, threshold, length):  # pragma: no cover - c
 
 @nb.njit(cache=True)
 def _detect_kernel(force, offsets, lengths, f1, f2, release, debounce,
-                   out):  # pragma: no cover - compiled; equal to detect_events (tested)
+                   out):  # pragma: no cover - compiled
     for j in range(offsets.size):
         x = force[offsets[j]:offsets[j] + lengths[j]]
         m = x.size
@@ -211,7 +185,8 @@ def _release_kernel(force, offsets, lengths, release, debounce, out):  # pragma:
 
 def find_release_batch(force_n: np.ndarray, offsets: np.ndarray, lengths: np.ndarray,
                        release_n: np.ndarray, debounce: int = DEBOUNCE_SAMPLES) -> np.ndarray:
-    """:func:`find_release` from the start of each trace (-1 for None, no offset added)."""
+    """The first release (``debounce`` readings below ``release_n``) from the start of each
+    trace (-1 for None)."""
     out = np.empty(len(offsets), dtype=np.int64)
     _release_kernel(force_n, np.ascontiguousarray(offsets, dtype=np.int64),
                     np.ascontiguousarray(lengths, dtype=np.int64),
@@ -221,7 +196,7 @@ def find_release_batch(force_n: np.ndarray, offsets: np.ndarray, lengths: np.nda
 
 @nb.njit(cache=True)
 def _window_kernel(k_f1, k_f2, k_rel, n, b_on, l_on, inv_at, inv_delay,
-                   out):  # pragma: no cover - compiled; equal to drive_commands (tested)
+                   out):  # pragma: no cover - compiled
     for j in range(n.size):
         at0 = k_f1[j]
         at1 = k_f2[j]
