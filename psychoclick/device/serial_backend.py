@@ -26,7 +26,6 @@ import math
 import select
 import time
 from collections import deque
-from collections.abc import Sequence
 from dataclasses import dataclass, field
 from typing import Self
 from urllib.parse import urlsplit
@@ -34,7 +33,7 @@ from urllib.parse import urlsplit
 import numpy as np
 
 from psychoclick.device import click, ranges, stream_checks, wire
-from psychoclick.device.backend import TrialResult, trial_events, trial_result
+from psychoclick.device.backend import BackendBase, TrialResult, trial_events, trial_result
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.ranges import DeviceDataError
 from psychoclick.device.tactile import TactileModel
@@ -246,7 +245,7 @@ def configure_message(spec: TrialSpec, finger: FingerLoad, *, sample_period_s: f
 
 
 @dataclass(kw_only=True, eq=False)
-class SerialDevice:
+class SerialDevice(BackendBase):
     """A device behind the wire protocol (firmware over USB, or ``psychoclick emulate``).
 
     plate: the protocol's plate, checked against the one the device stores (None: no check;
@@ -343,20 +342,11 @@ class SerialDevice:
 
     def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None
                   ) -> TrialResult:
-        return self.run_batch([spec], [press], [seed])[0]
-
-    def run_batch(self, specs: Sequence[TrialSpec], presses: Sequence[PressProfile],
-                  seeds: Sequence[int | None]) -> list[TrialResult]:
-        """The trials one after the other (a device runs one press at a time); seeds drawn
-        as :class:`~psychoclick.device.simulated.SimulatedDevice` draws them."""
-        if self._closed:
-            raise DeviceError("the device is closed: call reset() before running trials")
-        if not (len(specs) == len(presses) == len(seeds)):
-            raise DeviceError(f"run_batch needs as many presses and seeds as specs (got "
-                              f"{len(specs)}, {len(presses)}, {len(seeds)})")
-        seeds = [int(self._rng.integers(2**63)) if s is None else int(s) for s in seeds]
-        return [self._run_one(sp, pr, sd) for sp, pr, sd in zip(specs, presses, seeds,
-                                                               strict=True)]
+        """One trial (a device runs one press at a time: ``run_batch`` is
+        :class:`~psychoclick.device.backend.BackendBase`'s, one trial after the other);
+        a seed drawn as :class:`~psychoclick.device.simulated.SimulatedDevice` draws it."""
+        self.check_open()
+        return self._run_one(spec, press, self.trial_seed(seed))
 
     def _run_one(self, spec: TrialSpec, press: PressProfile, seed: int) -> TrialResult:
         if self.link is None:

@@ -4,6 +4,15 @@
 (:class:`DeviceBackend` and its result classes). The hardware path, :mod:`psychoclick.device.serial_backend`, talks
 to the DSP over the wire protocol of docs/wire-protocol.md; ``psychoclick emulate`` is this
 simulation behind that protocol.
+
+One implementation of each stage, on arrays of trials: the sensor (the true force and its
+noise segments), the click logic (:func:`~psychoclick.device.click.detect_events_batch`),
+the drive (:func:`~psychoclick.device.click.drive_windows`,
+:func:`~psychoclick.device.click.fill_drive`), the plate and controller
+(:func:`~psychoclick.physics.loop.simulate`) and the tactile features
+(:mod:`psychoclick.device.tactile`). :meth:`SimulatedDevice.run_batch` runs them on whole
+presses, a trial being a batch of one; :meth:`SimulatedDevice.feature_arrays` on the part
+of each press the features read.
 """
 
 from __future__ import annotations
@@ -11,24 +20,18 @@ from __future__ import annotations
 from collections.abc import Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
-from typing import Self
 
 import numpy as np
 
 from psychoclick.device import click
 from psychoclick.device.backend import (
+    BackendBase,
     FeatureResult,
     TrialResult,
     trial_events,
     trial_result,
 )
-from psychoclick.device.force import (
-    force_ranges,
-    force_samples,
-    n_samples,
-    read_bounds,
-    sensor_reading,
-)
+from psychoclick.device.force import force_ranges, read_bounds
 from psychoclick.device.press_model import PressArrays, PressModel, PressProfile
 from psychoclick.device.tactile import (
     FEATURE_COLUMNS,
@@ -47,7 +50,7 @@ from psychoclick.seedtree import child_normals, seed_array
 
 
 @dataclass(kw_only=True)
-class SimulatedDevice:
+class SimulatedDevice(BackendBase):
     """The paper's plate, controller, force sensor and DSP logic, simulated.
 
     plate: the true plate; controller_plate: what the controller was tuned on (default the
@@ -65,23 +68,12 @@ class SimulatedDevice:
     #: the same spec, press and seed give the same trial (what a resume relies on to
     #: recompute a missing trace); a hardware backend says False
     reproducible = True
+    #: a session hands it up to 16 trials at once (run in chunks of CHUNK on THREADS)
+    max_batch = 16
     CHUNK = 8
     THREADS = 2
     _rng: np.random.Generator = field(default_factory=np.random.default_rng, repr=False)
     _closed: bool = field(default=False, repr=False)
-
-    def reset(self, *, seed: int | None = None) -> None:
-        self._rng = np.random.default_rng(seed)
-        self._closed = False
-
-    def close(self) -> None:
-        self._closed = True
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(self, *exc) -> None:
-        self.close()
 
     def run_trial(self, spec: TrialSpec, press: PressProfile, *, seed: int | None = None,
                   max_samples: int | None = None) -> TrialResult:
@@ -97,55 +89,71 @@ class SimulatedDevice:
         at a CONFIGURE's max_samples: an hour's hold costs no more than the cut). Every
         stage is causal, so a cut trial's traces are the first samples of the whole one,
         and its events those among them."""
-        if self._closed:
-            raise DeviceError("the device is closed: call reset() before running trials")
-        if not (len(specs) == len(presses) == len(seeds)):
-            raise DeviceError(f"run_batch needs as many presses and seeds as specs (got "
-                              f"{len(specs)}, {len(presses)}, {len(seeds)})")
-        seeds = [int(self._rng.integers(2**63)) if s is None else int(s) for s in seeds]
+        seeds = self.batch_seeds(specs, presses, seeds)
+        period = self.sample_period_s
+        table: dict[TrialSpec, int] = {}
+        si = np.array([table.setdefault(s, len(table)) for s in specs], dtype=np.int64)
+        sp = _spec_table(list(table), self, period)
+        arrays = PressArrays.from_profiles(presses)
+        try:
+            seed_words = seed_array(np.array(seeds, dtype=object))
+        except ValueError as exc:
+            raise DeviceError(str(exc)) from exc
+        bounds = read_bounds(arrays, sp["f2"][si], sp["release"][si],
+                             self.press_model.sensor_noise_n, click.DEBOUNCE_SAMPLES, period)
+        lengths = bounds[:, 0] if max_samples is None else np.minimum(bounds[:, 0], max_samples)
         out: list[TrialResult | None] = [None] * len(specs)
-        groups: dict[tuple, list[int]] = {}
-        for i, s in enumerate(specs):
-            groups.setdefault((s.controller, s.fidelity, s.open_loop), []).append(i)
         # trials of similar length share a chunk (little padding), and each chunk is prepared
         # just before it runs: its arrays are still in cache when the kernels read them
-        lengths = [_cut(n_samples(p, self.sample_period_s), max_samples) for p in presses]
-        groups = {key: sorted(idx, key=lambda i: lengths[i]) for key, idx in groups.items()}
-        chunks = [(key, idx[k:k + self.CHUNK]) for key, idx in groups.items()
+        groups: dict[int, list[int]] = {}
+        for i in range(len(specs)):
+            groups.setdefault(int(sp["group"][si[i]]), []).append(i)
+        groups = {g: sorted(idx, key=lambda i: lengths[i]) for g, idx in groups.items()}
+        chunks = [(g, np.array(idx[k:k + self.CHUNK])) for g, idx in groups.items()
                   for k in range(0, len(idx), self.CHUNK)]
+
         def run_chunk(chunk) -> None:
-            (settings, fidelity, open_loop), idx = chunk
-            prepared = {i: self._prepare(specs[i], presses[i], seeds[i], lengths[i])
-                        for i in idx}
-            n_max = max(prepared[i]["n"] for i in idx)
-            cmd = np.empty((len(idx), n_max, 4))
-            en = np.empty((len(idx), n_max, 2), dtype=bool)
-            force = np.empty((len(idx), n_max))
-            for j, i in enumerate(idx):
-                p = prepared[i]
-                n = p["n"]
-                cmd[j, :n] = p["drive"]
-                en[j, :n] = p["enable"]
-                force[j, :n] = p["force_true"]
-                # padding after a shorter trial: drive off, no force (changes nothing before it)
-                cmd[j, n:] = 0.0
-                en[j, n:] = False
-                force[j, n:] = 0.0
-            drive_hz = np.array([specs[i].drive_frequency_hz for i in idx])
-            res = simulate(self.plate, cmd, enable=en, force_n=force, drive_frequency_hz=drive_hz,
-                           settings=settings, controller_plate=self.controller_plate,
-                           finger=self.finger, fidelity=fidelity, closed_loop=not open_loop,
-                           parallel=False)
-            for j, i in enumerate(idx):
-                p = prepared[i]
-                n = p["n"]
-                # views into the batch arrays: no copy on the hot path
+            g, rows = chunk
+            settings, fidelity, open_loop = sp["groups"][g]
+            ns = lengths[rows]
+            m, w = rows.size, int(ns.max())
+            offsets = np.arange(m, dtype=np.int64) * w
+            # the true force and the sensor's readings, zero after a shorter trial's end
+            true = np.zeros(m * w)
+            force_ranges(arrays, rows, np.zeros(m), ns, offsets, true, period)
+            meas = np.zeros(m * w)
+            sensor_readings(arrays, rows, seed_words, bounds, ns, offsets,
+                            self.press_model.sensor_noise_n, period, meas)
+            ev = click.detect_events_batch(meas, offsets, ns, f1_n=sp["f1"][si[rows]],
+                                           f2_n=sp["f2"][si[rows]],
+                                           release_n=sp["release"][si[rows]])
+            win = click.drive_windows(ev[:, 0], ev[:, 1], ev[:, 2], ns, sp["b_on"][si[rows]],
+                                      sp["l_on"][si[rows]], sp["inv_at"][si[rows]],
+                                      sp["inv_delay"][si[rows]])
+            # padding after a shorter trial: drive off, no force (changes nothing before it)
+            setpoints = np.zeros((m, w, 4))
+            enable = np.zeros((m, w, 2), dtype=bool)
+            click.fill_drive(win, np.zeros(m), ns, sp["drive"][si[rows]], setpoints, enable)
+            cmd = setpoints
+            if open_loop:
+                cmd = np.zeros((m, w, 4))
+                click.fill_drive(win, np.zeros(m), ns, sp["drive_open"][si[rows]], cmd,
+                                 np.zeros((m, w, 2), dtype=bool))
+            res = simulate(self.plate, cmd, enable=enable, force_n=true.reshape(m, w),
+                           drive_frequency_hz=sp["hz"][si[rows]], settings=settings,
+                           controller_plate=self.controller_plate, finger=self.finger,
+                           fidelity=fidelity, closed_loop=not open_loop, parallel=False,
+                           trace_dtype=np.float32)  # the precision of the wire and the record
+            for j, i in enumerate(rows):
+                n, o = int(ns[j]), int(offsets[j])
+                events = click.ClickEvents(
+                    k_f1=_k(ev[j, 0]), k_f2=_k(ev[j, 1]), k_release=_k(ev[j, 2]),
+                    flags=click.flags_from_bits(int(ev[j, 3])))
                 out[i] = trial_result(
-                    spec=specs[i], press=presses[i], seed=seeds[i],
-                    sample_period_s=self.sample_period_s, events=p["events"],
-                    force_true_n=p["force_true"], force_n=p["force_meas"],
-                    setpoints_m_s=p["setpoints"], u_m_s=res.u_m_s[j, :n], v_v=res.v_v[j, :n],
-                    tactile=self.tactile)
+                    spec=specs[i], press=presses[i], seed=seeds[i], sample_period_s=period,
+                    events=events, force_true_n=true[o:o + n], force_n=meas[o:o + n],
+                    setpoints_m_s=setpoints[j, :n], u_m_s=res.u_m_s[j, :n],
+                    v_v=res.v_v[j, :n], tactile=self.tactile)
 
         # two chunks at a time on two threads: the compiled stages release the GIL, and a
         # chunk's arrays stay in its core's cache (numba's own threads inside one chunk lost
@@ -183,9 +191,10 @@ class SimulatedDevice:
             k_release=None if c < 0 else int(c), flags=click.flags_from_bits(int(f))),
             self.sample_period_s)
             for a, b, c, f in zip(fa.k_f1, fa.k_f2, fa.k_release, fa.flags, strict=True)]
+        # the peak force as a trial records it (float32; a press's hold reaches its peak)
         return [FeatureResult(spec=spec, seed=int(seed), events=ev,
                               features=fa.features_of(j, self.sample_period_s),
-                              peak_force_n=float(press.peak_force_n))
+                              peak_force_n=float(np.float32(press.peak_force_n)))
                 for j, (spec, press, seed, ev) in enumerate(zip(specs, presses, seeds, events,
                                                                 strict=True))]
 
@@ -196,8 +205,7 @@ class SimulatedDevice:
         the trials (press bounds, sensor noise, click logic, drive windows, tactile features);
         the plate runs in batches of trials of similar length through
         :func:`~psychoclick.physics.loop.simulate`, as :meth:`run_batch` runs it."""
-        if self._closed:
-            raise DeviceError("the device is closed: call reset() before running trials")
+        self.check_open()
         period = self.sample_period_s
         noise = self.press_model.sensor_noise_n
         si = np.asarray(spec_index, dtype=np.int64)
@@ -261,6 +269,7 @@ class SimulatedDevice:
                                drive_frequency_hz=hz[rows_b], settings=settings,
                                controller_plate=self.controller_plate, finger=self.finger,
                                fidelity=fidelity, closed_loop=not open_loop,
+                               trace_dtype=np.float32,  # as run_batch keeps them
                                voltages=False)  # the features read only the velocities
                 feats[rows_b] = window_features(res.u_m_s, f_win, hz[rows_b], start[rows_b],
                                                 n[rows_b], k_f1[rows_b], k_f2[rows_b], period,
@@ -269,31 +278,15 @@ class SimulatedDevice:
                              features=feats)
 
     def _full_press_events(self, presses, rows, seeds, bounds, f1, f2, rel) -> np.ndarray:
-        """detect_events on the whole sensor trace of the presses ``rows`` (the three noise
-        segments in full, :func:`~psychoclick.device.force.sensor_reading`)."""
-        n_all, k_rise, k_low = bounds[rows, 0], bounds[rows, 1], bounds[rows, 2]
+        """detect_events on the whole sensor trace of the presses ``rows``
+        (:func:`sensor_readings`, as :meth:`run_batch` reads them)."""
+        n_all = bounds[rows, 0]
         off = _offsets(n_all)
         meas = np.empty(int(n_all.sum()))
-        noise = self.press_model.sensor_noise_n
-        for s, (a, b) in enumerate(((0, k_rise), (k_rise, k_low), (k_low, n_all))):
-            child_normals(seeds[rows], s, b - a, off + a, noise, meas)
-        force_ranges(presses, rows, np.zeros_like(n_all), n_all, off, meas,
-                     self.sample_period_s, add=True)
+        sensor_readings(presses, rows, seeds, bounds, n_all, off,
+                        self.press_model.sensor_noise_n, self.sample_period_s, meas)
         return click.detect_events_batch(meas, off, n_all, f1_n=f1[rows], f2_n=f2[rows],
                                          release_n=rel[rows])
-
-    def _prepare(self, spec: TrialSpec, press: PressProfile, seed: int, n: int) -> dict:
-        """The inputs of one trial's first ``n`` samples (the whole press, or its cut)."""
-        f_true = force_samples(press, 0, n, self.sample_period_s)
-        f_meas = sensor_reading(f_true, press, self.press_model.sensor_noise_n, seed,
-                                spec.release_n, self.sample_period_s)
-        ev = click.detect_events(f_meas, f1_n=spec.f1_n, f2_n=spec.f2_n, release_n=spec.release_n)
-        cmd, enable = click.drive_commands(spec, ev, f_true.size, self.sample_period_s)
-        drive = cmd
-        if spec.open_loop:
-            drive = self._open_loop_voltages(spec, cmd)
-        return {"n": f_true.size, "force_true": f_true, "force_meas": f_meas, "events": ev,
-                "setpoints": cmd, "drive": drive, "enable": enable}
 
     def _open_loop_voltages(self, spec: TrialSpec, cmd: np.ndarray) -> np.ndarray:
         """The voltages the (nominal, unloaded) plate needs for the set-points: V = U/steady."""
@@ -327,8 +320,26 @@ class FeatureArrays:
                                t_stimulus_s=None if k2 < 0 else k2 * sample_period_s)
 
 
-def _cut(n: int, max_samples: int | None) -> int:
-    return n if max_samples is None else min(n, max_samples)
+def sensor_readings(presses: PressArrays, rows: np.ndarray, seeds: np.ndarray,
+                    bounds: np.ndarray, ns: np.ndarray, offsets: np.ndarray, noise_n: float,
+                    sample_period_s: float, out: np.ndarray) -> None:
+    """What the force sensor reads for presses ``rows``, samples 0 ... ns[j] - 1, into
+    ``out[offsets[j]:]``: the true force plus the noise of the trial's three segments
+    (:class:`~psychoclick.device.force.SensorNoise`; ``bounds`` of
+    :func:`~psychoclick.device.force.read_bounds`, ``seeds`` as
+    :func:`~psychoclick.seedtree.seed_array` gives them). A press cut before its end reads
+    each segment's first values: a generator's stream does not depend on how much of it is
+    drawn."""
+    ns = np.asarray(ns, dtype=np.int64)
+    edges = [np.zeros_like(ns), bounds[rows, 1], bounds[rows, 2], bounds[rows, 0]]
+    for s in range(3):
+        a, b = np.minimum(edges[s], ns), np.minimum(edges[s + 1], ns)
+        child_normals(seeds[rows], s, b - a, offsets + a, noise_n, out)
+    force_ranges(presses, rows, np.zeros_like(ns), ns, offsets, out, sample_period_s, add=True)
+
+
+def _k(k) -> int | None:
+    return None if k < 0 else int(k)
 
 
 def _offsets(counts: np.ndarray) -> np.ndarray:
@@ -358,31 +369,27 @@ def _buckets(rows: np.ndarray, widths: np.ndarray) -> list[np.ndarray]:
 
 
 def _spec_table(specs: Sequence[TrialSpec], device: SimulatedDevice, period: float) -> dict:
-    """Per distinct spec, the numbers the compiled stages need (click.drive_commands'
-    set-points, and the open-loop voltages of :meth:`SimulatedDevice._open_loop_voltages`)."""
-    codes = click.THRESHOLD_CODES
+    """Per distinct spec, the numbers the compiled stages need: thresholds, the condition
+    program (:func:`~psychoclick.device.click.spec_codes`), the drive of
+    :func:`~psychoclick.device.click.fill_drive` (the set-points of
+    :func:`~psychoclick.device.click.setpoint_rows`, and their open-loop voltages,
+    :meth:`SimulatedDevice._open_loop_voltages`) and the controller group."""
     groups: dict[tuple, int] = {}
     t: dict[str, list] = {k: [] for k in ("f1", "f2", "release", "b_on", "l_on", "inv_at",
                                           "inv_delay", "hz", "group", "drive", "drive_open")}
     for spec in specs:
-        cond = spec.condition
         t["f1"].append(spec.f1_n)
         t["f2"].append(spec.f2_n)
         t["release"].append(spec.release_n)
-        t["b_on"].append(codes[cond.bending_on])
-        t["l_on"].append(codes[cond.longitudinal_on])
-        t["inv_at"].append(codes[cond.invert_bending_at])
-        t["inv_delay"].append(int(round(spec.inversion_delay_s / period)))
+        for key, code in zip(("b_on", "l_on", "inv_at", "inv_delay"),
+                             click.spec_codes(spec, period), strict=True):
+            t[key].append(code)
         t["hz"].append(spec.drive_frequency_hz)
         t["group"].append(groups.setdefault((spec.controller, spec.fidelity, spec.open_loop),
                                             len(groups)))
-        ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
-        # the rows drive_commands writes: U_B, then U_B * -1 after the inversion
-        rows = np.array([[ub.real, ub.imag, ul.real, ul.imag],
-                         [ub.real * -1.0, ub.imag * -1.0, ul.real, ul.imag]])
-        volts = device._open_loop_voltages(spec, rows)
-        for key, r in (("drive", rows), ("drive_open", volts)):
-            t[key].append([r[0, 0], r[0, 1], r[1, 0], r[1, 1], r[0, 2], r[0, 3], 0.0, 0.0])
+        rows = click.setpoint_rows(spec)
+        t["drive"].append(click.drive_table(rows))
+        t["drive_open"].append(click.drive_table(device._open_loop_voltages(spec, rows)))
     out = {k: np.array(v, dtype=np.float64 if k in ("f1", "f2", "release", "hz", "drive",
                                                       "drive_open") else np.int64)
            for k, v in t.items()}

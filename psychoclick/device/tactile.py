@@ -27,6 +27,17 @@ follows the press is no stimulus). Per trial, :func:`features` measures its chan
 the size (largest |F_t(t) - F_t(t_f2 - 1 ms)| within 10 ms after f2), the 10-90 % duration of
 that change, its rate, the friction drop at f2 and the largest one up to 10 ms after f2,
 and the change at f1 (the switch-on: size and 10-90 % duration, measured the same way). Nothing later than 10 ms after f2 enters a feature.
+
+What a trial records, and what the features read (:func:`recorded_traces`): the friction
+coefficient mu and the stimulus F_t, computed from the velocities and the normal force as a
+device's wire delivers them (float32) and rounded to float32, the precision of
+traces.parquet, whose ``friction_coefficient`` and ``lateral_force_n`` columns they are.
+The features are functions of those two float32 traces alone, and every window they look
+at lies inside the stored one (from 20 ms before f1, up to 10 ms after f2, before the
+stored 50 ms after the release; the plate is at rest, mu = mu0 and F_t = 0, before the
+drive starts at f1 or later), so a trial's features are recomputed from traces.parquet
+exactly (:func:`features_from_trace`, :func:`session_features`), and the in-process
+simulation, the emulator and a device's stream give the same numbers for the same samples.
 """
 
 from __future__ import annotations
@@ -81,7 +92,8 @@ class TactileFeatures:
 def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
                    model: TactileModel, *, parallel: bool = True
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """(friction coefficient, lateral force, stimulus tangential force) per sample.
+    """(friction coefficient, lateral force, stimulus tangential force) per sample, in
+    float64 (the formulas of the module docstring).
 
     u_m_s: (T, 4) or (n, T, 4) [U_Bd, U_Bq, U_Ld, U_Lq]; force_n: (T,) or (n, T), the true
     normal force; drive_frequency_hz: scalar or (n,).
@@ -98,6 +110,19 @@ def tactile_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz,
                     model.friction_amplitude_m, model.lateral_gain, model.lateral_amplitude_m,
                     model.shear_coefficient, mu, lat, stim)
     return (mu[0], lat[0], stim[0]) if single else (mu, lat, stim)
+
+
+def recorded_traces(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: float,
+                    model: TactileModel) -> tuple[np.ndarray, np.ndarray]:
+    """What a trial records of the fingertip (module docstring): the friction coefficient
+    and the stimulus tangential force F_t = F_lat + F_rel, float32, from the velocities
+    (T, 4) and the normal force (T,) rounded to float32 first (what a device's wire
+    delivers). These are a trace's ``friction_coefficient`` and ``lateral_force_n``, and
+    all that :func:`features` reads."""
+    mu, _, stim = tactile_traces(np.asarray(u_m_s, dtype=np.float32),
+                                 np.asarray(force_n, dtype=np.float32), drive_frequency_hz,
+                                 model, parallel=False)
+    return mu.astype(np.float32), stim.astype(np.float32)
 
 
 @nb.njit(cache=True, inline="always")
@@ -168,7 +193,7 @@ def _change_at(stim: np.ndarray, k: int | None, period_s: float) -> tuple[float,
     90 % of it."""
     if k is None or k >= stim.size:
         return 0.0, 0.0, -1
-    size, n_dur, i = _change_kernel(np.ascontiguousarray(stim), int(k),
+    size, n_dur, i = _change_kernel(np.ascontiguousarray(stim, dtype=np.float64), int(k),
                                     int(round(PRE_S / period_s)), int(round(WINDOW_S / period_s)))
     return float(size), n_dur * period_s, int(i)
 
@@ -179,34 +204,126 @@ def feature_end(k_f1: int | None, k_f2: int | None, period_s: float) -> int:
     return last + int(round(WINDOW_S / period_s))
 
 
-def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | None,
-             period_s: float, model: TactileModel) -> TactileFeatures:
-    """The per-trial features. They look no further than :func:`feature_end`, so a
-    simulation that stops there gives the same features (``SimulatedDevice.run_features``)."""
-    size, dur, _ = _change_at(stim, k_f2, period_s)
-    onset, onset_dur, _ = _change_at(stim, k_f1, period_s)
-    if k_f2 is not None:
-        k0 = max(k_f2 - int(round(PRE_S / period_s)), 0)
-        k1 = min(k_f2 + int(round(WINDOW_S / period_s)), mu.size - 1)
-        fdrop = float(1 - mu[k0:k1 + 1].min() / mu[k0])
-    else:
-        fdrop = 0.0
-    k_end = min(feature_end(k_f1, k_f2, period_s), mu.size - 1)
-    return TactileFeatures(
-        lateral_step_n=size,
-        lateral_step_duration_s=dur,
-        lateral_step_rate_n_s=size / dur if dur > 0 else (size / period_s if size > 0 else 0.0),
-        friction_drop=max(fdrop, 0.0),
-        max_friction_drop=float(1 - mu[: k_end + 1].min() / model.mu0),
-        onset_step_n=onset,
-        onset_step_duration_s=onset_dur,
-        t_stimulus_s=None if k_f2 is None else k_f2 * period_s,
-    )
-
-
 #: columns of :func:`window_features`' output: the data format's features but the time of
 #: the change at f2, which the events give (psychoclick.record.format.FEATURE_COLUMNS)
 FEATURE_COLUMNS = tuple(c.name for c in FORMAT_FEATURES if c.name != "t_stimulus_s")
+
+
+@nb.njit(cache=True, inline="always")
+def _trace_features(m, s, k_f1, k_f2, period, pre, window, mu0,
+                    out):  # pragma: no cover - compiled
+    """The features of one trial (:data:`FEATURE_COLUMNS` order, into ``out``) from its
+    recorded friction ``m`` and stimulus ``s`` (float64 arrays of float32 values, index 0 the
+    first sample held), k_f1/k_f2 indices into them (-1: none): the one implementation, for
+    a whole trace (:func:`features`), a stored window (:func:`features_from_trace`) and the
+    feature-only path (:func:`window_features`)."""
+    n = s.size
+    # the change at f2 and at f1 (_change_at), the friction drops
+    size = 0.0
+    dur = 0.0
+    if k_f2 >= 0 and k_f2 < n:
+        size, n_dur, _ = _change_kernel(s, k_f2, pre, window)
+        dur = n_dur * period
+    onset = 0.0
+    onset_dur = 0.0
+    if k_f1 >= 0 and k_f1 < n:
+        onset, n_onset, _ = _change_kernel(s, k_f1, pre, window)
+        onset_dur = n_onset * period
+    fdrop = 0.0
+    if k_f2 >= 0:
+        k0 = max(k_f2 - pre, 0)
+        k1 = min(k_f2 + window, n - 1)
+        fdrop = 1 - m[k0:k1 + 1].min() / m[k0]
+    last = k_f2 if k_f2 >= 0 else (k_f1 if k_f1 >= 0 else 0)
+    k_end = min(last + window, n - 1)
+    out[0] = size
+    out[1] = dur
+    out[2] = size / dur if dur > 0 else (size / period if size > 0 else 0.0)
+    out[3] = 0.0 if 0.0 > fdrop else fdrop  # Python's max(fdrop, 0.0)
+    # before the first sample held the plate is at rest (mu = mu0 >= every mu)
+    out[4] = 1 - m[:k_end + 1].min() / mu0
+    out[5] = onset
+    out[6] = onset_dur
+
+
+@nb.njit(cache=True, nogil=True)
+def _features_kernel(m, s, k_f1, k_f2, period, pre, window, mu0, out):  # pragma: no cover
+    _trace_features(m, s, k_f1, k_f2, period, pre, window, mu0, out)
+
+
+def features(mu: np.ndarray, stim: np.ndarray, k_f1: int | None, k_f2: int | None,
+             period_s: float, model: TactileModel, *, first_sample: int = 0
+             ) -> TactileFeatures:
+    """The per-trial features from the recorded friction ``mu`` and stimulus ``stim``
+    (:func:`recorded_traces`; float32 values) whose element 0 is the trial's sample
+    ``first_sample`` (0: the whole trace; a stored window starts later); k_f1/k_f2 are
+    sample indices from the trial start. They look no further than :func:`feature_end`,
+    so a simulation that stops there gives the same features
+    (``SimulatedDevice.run_features``)."""
+    out = np.empty(len(FEATURE_COLUMNS))
+    rel = [-1 if k is None else int(k) - int(first_sample) for k in (k_f1, k_f2)]
+    if min(rel) < -1 or (k_f1 is not None and rel[0] < 0) or (k_f2 is not None and rel[1] < 0):
+        raise ValueError(f"the traces start at sample {first_sample}, after an event (k_f1 "
+                         f"{k_f1}, k_f2 {k_f2}): a stored trace starts 20 ms before f1")
+    _features_kernel(np.ascontiguousarray(mu, dtype=np.float64),
+                     np.ascontiguousarray(stim, dtype=np.float64), rel[0], rel[1],
+                     float(period_s), int(round(PRE_S / period_s)),
+                     int(round(WINDOW_S / period_s)), model.mu0, out)
+    return TactileFeatures(**dict(zip(FEATURE_COLUMNS, out.tolist(), strict=True)),
+                           t_stimulus_s=None if k_f2 is None else k_f2 * period_s)
+
+
+def features_from_trace(trace, t_f1_s: float | None, t_f2_s: float | None, *,
+                        sample_period_s: float, model: TactileModel | None = None
+                        ) -> TactileFeatures:
+    """A trial's features recomputed from its stored trace: ``trace`` maps ``t_s``,
+    ``friction_coefficient`` and ``lateral_force_n`` to arrays (a trace of traces.parquet,
+    as ``Session.traces`` or a ``pandas.DataFrame`` gives it), ``t_f1_s`` / ``t_f2_s`` are
+    the trial's event times (trials.csv; None: not reached). Equal, bit for bit, to the
+    features the trial recorded (tested on whole sessions)."""
+    t_s = np.asarray(trace["t_s"], dtype=np.float64)
+    if t_s.size == 0:
+        raise ValueError("a trace holds at least one sample")
+
+    def k(t):
+        return None if t is None or t != t else int(round(t / sample_period_s))
+
+    return features(np.asarray(trace["friction_coefficient"]),
+                    np.asarray(trace["lateral_force_n"]), k(t_f1_s), k(t_f2_s),
+                    sample_period_s, model or TactileModel(),
+                    first_sample=int(round(t_s[0] / sample_period_s)))
+
+
+def session_features(session_dir, *, sample_period_s: float = 1e-4,
+                     model: TactileModel | None = None):
+    """Every trial's features recomputed from a session's traces.parquet
+    (:func:`features_from_trace`): a ``pandas.DataFrame`` with participant, trial_index and
+    the feature columns of trials.csv, in trials.csv's order. ``model``: the tactile model
+    the session ran with (the default's)."""
+    import pandas as pd
+
+    from psychoclick.errors import SessionError
+    from psychoclick.record.session import read_record
+    from psychoclick.record.traces import open_traces
+
+    model = model or TactileModel()
+    columns = ["t_s", "friction_coefficient", "lateral_force_n"]
+    rows = []
+    with read_record(session_dir) as record, open_traces(record.path, columns) as traces:
+        if record.format_version < 3:
+            raise SessionError(f"{record.path}: written in data format "
+                               f"{record.format_version}, whose lateral_force_n is the lateral "
+                               f"push alone: the features are recomputed from format 3 on")
+        for r in record.trials[["participant", "trial_index", "t_f1_s", "t_f2_s"]].itertuples():
+            trace = traces.read(r.participant, int(r.trial_index))
+            f = features_from_trace({c: trace[c].to_numpy() for c in columns},
+                                    None if pd.isna(r.t_f1_s) else float(r.t_f1_s),
+                                    None if pd.isna(r.t_f2_s) else float(r.t_f2_s),
+                                    sample_period_s=sample_period_s, model=model)
+            rows.append({"participant": r.participant, "trial_index": int(r.trial_index),
+                         **f.to_dict()})
+    return pd.DataFrame(rows, columns=["participant", "trial_index",
+                                       *(c.name for c in FORMAT_FEATURES)])
 
 
 @nb.njit(cache=True)
@@ -226,35 +343,12 @@ def _window_features_kernel(u, force, w, starts, ns, k_f1, k_f2, period, pre, wi
             stim[k] = 0.0
         for k in range(start, n):
             r = k - start
-            mu[k], _, stim[k] = _tactile_sample(u[j, r, 0], u[j, r, 1], u[j, r, 2], u[j, r, 3],
-                                                force[j, r], w[j], mu0, red, a_c, k_lat, a_s, c_s)
-        s = stim[:n]
-        m = mu[:n]
-        # features(): the change at f2 and at f1 (_change_at), the friction drops
-        size = 0.0
-        dur = 0.0
-        if k_f2[j] >= 0 and k_f2[j] < n:
-            size, n_dur, _ = _change_kernel(s, k_f2[j], pre, window)
-            dur = n_dur * period
-        onset = 0.0
-        onset_dur = 0.0
-        if k_f1[j] >= 0 and k_f1[j] < n:
-            onset, n_onset, _ = _change_kernel(s, k_f1[j], pre, window)
-            onset_dur = n_onset * period
-        fdrop = 0.0
-        if k_f2[j] >= 0:
-            k0 = max(k_f2[j] - pre, 0)
-            k1 = min(k_f2[j] + window, n - 1)
-            fdrop = 1 - m[k0:k1 + 1].min() / m[k0]
-        last = k_f2[j] if k_f2[j] >= 0 else (k_f1[j] if k_f1[j] >= 0 else 0)
-        k_end = min(last + window, n - 1)
-        out[j, 0] = size
-        out[j, 1] = dur
-        out[j, 2] = size / dur if dur > 0 else (size / period if size > 0 else 0.0)
-        out[j, 3] = 0.0 if 0.0 > fdrop else fdrop  # Python's max(fdrop, 0.0)
-        out[j, 4] = 1 - m[:k_end + 1].min() / mu0
-        out[j, 5] = onset
-        out[j, 6] = onset_dur
+            m_k, _, s_k = _tactile_sample(u[j, r, 0], u[j, r, 1], u[j, r, 2], u[j, r, 3],
+                                          force[j, r], w[j], mu0, red, a_c, k_lat, a_s, c_s)
+            # recorded_traces: what the record holds is float32
+            mu[k] = np.float64(np.float32(m_k))
+            stim[k] = np.float64(np.float32(s_k))
+        _trace_features(mu[:n], stim[:n], k_f1[j], k_f2[j], period, pre, window, mu0, out[j])
 
 
 def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: np.ndarray,
@@ -263,13 +357,15 @@ def window_features(u_m_s: np.ndarray, force_n: np.ndarray, drive_frequency_hz: 
     """:func:`features` of presses simulated from sample ``starts[j]`` to ``ns[j]``: u_m_s
     (N, W, 4) and force_n (N, W) hold samples start ... n - 1 (the plate is at rest before
     start), k_f1/k_f2 are -1 for None. Returns (N, 7) in :data:`FEATURE_COLUMNS` order, the
-    numbers :func:`tactile_traces` then :func:`features` give on the whole trace."""
+    numbers :func:`recorded_traces` then :func:`features` give on the whole trace (the
+    velocities and force rounded to float32 as a wire delivers them, mu and F_t as the
+    record holds them)."""
     out = np.empty((len(ns), len(FEATURE_COLUMNS)))
     w = 2 * math.pi * np.asarray(drive_frequency_hz, dtype=np.float64)
-    _window_features_kernel(np.ascontiguousarray(u_m_s, dtype=np.float64),
-                            np.ascontiguousarray(force_n, dtype=np.float64),
-                            np.ascontiguousarray(w), *(np.ascontiguousarray(a, dtype=np.int64)
-                                                       for a in (starts, ns, k_f1, k_f2)),
+    wire = [np.asarray(a, dtype=np.float32).astype(np.float64) for a in (u_m_s, force_n)]
+    _window_features_kernel(*wire, np.ascontiguousarray(w),
+                            *(np.ascontiguousarray(a, dtype=np.int64)
+                              for a in (starts, ns, k_f1, k_f2)),
                             float(period_s), int(round(PRE_S / period_s)),
                             int(round(WINDOW_S / period_s)), model.mu0,
                             model.friction_reduction, model.friction_amplitude_m,

@@ -108,12 +108,20 @@ def test_c1_reversal_at_f2(results, device):
 
 
 def test_c2_bending_only_from_f2_no_lateral_force(results):
+    from psychoclick.device.tactile import TactileModel, tactile_traces
+
     r = results["C2"]
     k2 = round(r.events.t_f2_s / T)
     assert np.all(r.v_v[:, 2:] == 0) and np.all(r.u_m_s[:, 2:] == 0)
     assert np.all(r.v_v[:k2] == 0)
     assert np.abs(r.v_v[k2:k2 + 5, :2]).max() > 0
-    assert np.all(r.lateral_force_n == 0)
+    # a standing wave pushes nothing: the recorded tangential force is the released shear
+    m = TactileModel()
+    mu, push, _ = tactile_traces(r.u_m_s, r.force_true_n, r.spec.drive_frequency_hz, m)
+    assert np.all(push == 0)
+    released = m.shear_coefficient * np.asarray(r.force_true_n, float) * (1 - mu / m.mu0)
+    np.testing.assert_allclose(r.lateral_force_n, released, rtol=1e-6, atol=1e-9)
+    assert np.all(r.lateral_force_n[:k2] == 0) and r.lateral_force_n[k2 + 30] > 0.01
     assert r.features.friction_drop > 0.5  # the friction drop releases the stored shear
     assert 0 < r.features.lateral_step_n < results["C1"].features.lateral_step_n
 

@@ -53,11 +53,14 @@ def test_press_figure_structure(result):
         # the released shear drawn is c_s F_N (1 - mu/mu0)
         rel = [ln for ln in axes[ROWS.index("tangential"), 0].get_lines()
                if ln.get_label().startswith("released")][0]
-        from psychoclick.device.tactile import TactileModel
+        from psychoclick.device.tactile import TactileModel, tactile_traces
 
         m = TactileModel()
-        expected = m.shear_coefficient * np.maximum(result.force_true_n, 0) * (
-            1 - result.friction_coefficient / m.mu0) * 1e3
+        # in float64 from the float32 traces (the record's friction is rounded to float32)
+        mu, _, _ = tactile_traces(result.u_m_s, result.force_true_n,
+                                  result.spec.drive_frequency_hz, m)
+        expected = m.shear_coefficient * np.maximum(result.force_true_n.astype(float), 0) * (
+            1 - mu / m.mu0) * 1e3
         np.testing.assert_allclose(rel.get_ydata(), expected, rtol=1e-9, atol=1e-12)
     finally:
         plt.close(fig)

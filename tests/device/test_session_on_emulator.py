@@ -1,5 +1,6 @@
-"""A session runs through the wire protocol exactly as in process (issue 14): the same
-trials.csv (but wall_*, session) and traces equal to float32 rounding, over TCP and a pty;
+"""A session runs through the wire protocol exactly as in process (issue 14; issue 27, item
+5): the same trials.csv, every column as written (but wall_*, session, row_sha256), and the
+same traces.parquet samples, over TCP and a pty;
 a device that dies aborts the session with every finished trial kept, and --resume after
 the device is back gives the files of an uninterrupted run."""
 
@@ -7,7 +8,6 @@ import json
 import subprocess
 import sys
 
-import numpy as np
 import pandas as pd
 import pytest
 from device.emulation import EmulatorProcess
@@ -42,23 +42,17 @@ def reference(protocol, tmp_path_factory):
 
 
 def _rows(session):
-    df = pd.read_csv(session / "trials.csv", keep_default_na=False)
+    df = pd.read_csv(session / "trials.csv", dtype=str, keep_default_na=False)
     return df[seed_columns(df.columns)]
 
 
 def _same(session, reference):
-    a, b = _rows(session), _rows(reference)
-    physical = [c for c in a.columns if c not in ("p_yes", "stimulus_n") and not c.endswith("friction_drop")]
-    pd.testing.assert_frame_equal(a[physical], b[physical])
-    for c in ("p_yes", "stimulus_n", "friction_drop", "max_friction_drop"):
-        np.testing.assert_allclose(pd.to_numeric(a[c]), pd.to_numeric(b[c]), rtol=1e-5, atol=1e-7)
+    """Every column of trials.csv as written (but wall_*, session, the chain) and every
+    trace sample equal: the features and P(yes) come from the float32 traces the wire
+    delivers and traces.parquet holds, in process as through the wire."""
+    pd.testing.assert_frame_equal(_rows(session), _rows(reference))
     ta, tb = pd.read_parquet(session / "traces.parquet"), pd.read_parquet(reference / "traces.parquet")
-    assert list(ta.columns) == list(tb.columns) and len(ta) == len(tb)
-    for c in ta.columns:
-        if c in ("participant", "trial_index", "state", "t_s"):
-            assert (ta[c].to_numpy() == tb[c].to_numpy()).all(), c
-        else:
-            np.testing.assert_allclose(ta[c], tb[c], rtol=2e-6, atol=1e-6, err_msg=c)
+    pd.testing.assert_frame_equal(ta, tb, check_exact=True)
 
 
 @pytest.mark.parametrize("pty", [False, True], ids=["tcp", "pty"])
@@ -114,7 +108,7 @@ def test_a_device_that_breaks_a_rule_aborts_keeps_trials_and_resume_reruns(
 
     with FakeDevice(faults={4: CASES[fault][0]}) as bad:
         with pytest.raises(DeviceError) as exc:
-            run_session(protocol, out=tmp_path, rerun=False, progress=False,
+            run_session(protocol, out=tmp_path, progress=False,
                         device_url=bad.url)
     text = str(exc.value)
     assert "\n" not in text and f"{bad.url}: trial 4: " in text
@@ -123,7 +117,7 @@ def test_a_device_that_breaks_a_rule_aborts_keeps_trials_and_resume_reruns(
     assert json.loads((session / "session.json").read_text())["status"] == "aborted"
     assert len(_rows(session)) == 3 and "nan" not in (session / "trials.csv").read_text()
     with FakeDevice() as good:
-        s = run_session(None, resume=session, rerun=False, progress=False, device_url=good.url)
+        s = run_session(None, resume=session, progress=False, device_url=good.url)
     assert s.status == "complete"
     _same(session, reference)
     assert verify(session).ok

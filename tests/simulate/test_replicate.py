@@ -24,7 +24,7 @@ from psychoclick.device.tactile import (
     FEATURE_COLUMNS,
     TactileModel,
     features,
-    tactile_traces,
+    recorded_traces,
     window_features,
 )
 from psychoclick.device.trial_spec import C0, C1, C2, Condition, TrialSpec
@@ -37,7 +37,8 @@ from psychoclick.simulate.replicate import ReplicationResult, replicate, with_pa
 T = 1e-4
 
 # --- pins: numbers computed by the per-trial full path (SimulatedDevice.run_batch, one
-# participant at a time), with the lateral-force model of the calibrated population ---
+# participant at a time), with the lateral-force model of the calibrated population, the
+# features from the float32 traces a trial records (data format 3) ---
 
 #: success rates (%) of replications 0-2 of paper_study() from seed 0, [C0, C1, C2] x P01..P10
 PINNED_RATES = {
@@ -55,13 +56,13 @@ PINNED_RATES = {
 #: answer uniform, condition index)
 PINNED_TRIALS = {
     (0, 0, 0): ((0.0, 0.0), 0.38013186089609774, 0),
-    (0, 0, 1): ((0.0, 0.02381183995291814), 0.4285842433433067, 2),
-    (0, 3, 7): ((0.0, 0.02266893853572736), 0.7658708244741105, 2),
-    (1, 5, 12): ((0.03638985836295031, 0.0916685970956008), 0.6207684192926269, 1),
-    (2, 9, 29): ((0.0, 0.024590235519957412), 0.9833918927754525, 2),
+    (0, 0, 1): ((0.0, 0.023811839831372104), 0.4285842433433067, 2),
+    (0, 3, 7): ((0.0, 0.02266893879725383), 0.7658708244741105, 2),
+    (1, 5, 12): ((0.036389858940163174, 0.09166859390754853), 0.6207684192926269, 1),
+    (2, 9, 29): ((0.0, 0.024590235763946467), 0.9833918927754525, 2),
     (2, 4, 17): ((0.0, 0.0), 0.12771403697147055, 0),
 }
-PINNED_STIM_SUM = 46.06117611920517  # replications 0-2, both events
+PINNED_STIM_SUM = 46.06117620000164  # replications 0-2, both events
 PINNED_Z = [0.5365303118130409, -0.7991352447227672, 1.3469582195723004, 2.21346298624894]
 
 
@@ -244,7 +245,8 @@ def test_window_features_equal_features():
     u[start:] = rng.normal(0, 0.3, (n - start, 4))
     force = rng.uniform(0.3, 1.0, n)
     for k1, k2 in ((160, 280), (160, None), (None, None), (390, None)):
-        mu, _, stim = tactile_traces(u, force, 34_200.0, model)
+        # what a trial records: float32 friction and stimulus, from float32 velocities
+        mu, stim = recorded_traces(u, force, 34_200.0, model)
         mu[:start], stim[:start] = model.mu0, 0.0
         ref = features(mu, stim, k1, k2, T, model)
         got = window_features(u[None, start:], force[None, start:], np.array([34_200.0]),
@@ -373,10 +375,13 @@ def test_replications_run_on_the_protocols_plate(tmp_path):
     from psychoclick.physics.plate import PlateParameters, save_plate
     from psychoclick.simulate.calibration import build_bank
 
+    # a lighter bending mode (same resonance, bandwidth and gain): the finger's damping
+    # weighs twice as much against the plate's own. (A gain alone would not do: the PI is
+    # tuned on the protocol's plate, which makes the closed loop independent of the gain
+    # to 1e-13 m/s, below the float32 traces' resolution.)
     plate = PlateParameters()
-    weak = plate.__class__(bending=plate.bending.__class__(
-        resonance_hz=plate.bending.resonance_hz, bandwidth_rad_s=plate.bending.bandwidth_rad_s,
-        gain_m_s_per_v=plate.bending.gain_m_s_per_v * 0.9), longitudinal=plate.longitudinal)
+    weak = replace(plate, bending=replace(plate.bending,
+                                          modal_mass_kg=plate.bending.modal_mass_kg * 0.5))
     save_plate(weak, tmp_path / "weak.yaml")
     root = Path(__file__).resolve().parents[2]
     text = (root / "protocols" / "paper.yaml").read_text().replace(
