@@ -9,9 +9,12 @@ backend as a package declaring, in its pyproject.toml::
     [project.entry-points."psychoclick.backends"]
     mylab = "mylab_device:open_device"
 
-An entry point is a callable ``(url, *, plate, finger, **options) -> DeviceBackend``.
-psychoclick's own two are also found when the package runs from a source tree without its
-installed metadata; a lab's entry point may not reuse their names.
+An entry point is a callable ``(url, *, plate, finger, **options) -> DeviceBackend``
+(:mod:`psychoclick.device.backend`: derive the backend from ``BackendBase`` and check it
+with :func:`psychoclick.device.check_backend`); what it returns is refused in one line
+unless it has every member of the contract. psychoclick's own two are also found when
+the package runs from a source tree without its installed metadata; a lab's entry point
+may not reuse their names.
 """
 
 from __future__ import annotations
@@ -77,5 +80,17 @@ def open_backend(url: str | None, *, plate=None, finger=None, **options):
     protocol's, checked against the device's stored one; ``finger``: the controller's
     finger model); another scheme -> that entry point. ``options`` go to the backend (e.g.
     ``timeout_s`` for the serial one)."""
-    factory = find_backend(backend_name(url))
-    return factory(url, plate=plate, finger=finger, **options)
+    from psychoclick.device.backend import require_backend
+
+    name = backend_name(url)
+    factory = find_backend(name)
+    try:
+        backend = factory(url, plate=plate, finger=finger, **options)
+    except DeviceError:
+        raise
+    except Exception as exc:  # a lab's factory: its failure is the device's, in one line
+        text = " ".join(str(exc).split())[:300]
+        raise DeviceError(f"the device backend {name!r} cannot open {url}: "
+                          f"{type(exc).__name__}" + (f": {text}" if text else "")) from exc
+    require_backend(backend, f"the device backend {name!r}")
+    return backend

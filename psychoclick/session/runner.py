@@ -30,7 +30,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from psychoclick.device.backend import DeviceBackend, TrialResult
+from psychoclick.device.backend import CheckedBackend, DeviceBackend, TrialResult
 from psychoclick.device.force import n_samples
 from psychoclick.errors import DeviceError, SessionError
 from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
@@ -317,9 +317,8 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     meta["participant_ids"] = ids
     # a resume may name the device anew (a port can change), else it runs on the session's
     url = device_url or (None if meta.get("device", "simulated") == "simulated" else meta["device"])
-    device = resolved.device(url)
     meta["device"] = url or "simulated"
-    device.reset(seed=meta["seed"])
+    device = _open_device(root, meta, resolved, url)
     people = participants(study, ids)
     plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
     planned = len(plan) if not study.adaptive else None
@@ -383,6 +382,26 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     return SessionSummary(path=session_dir, status=meta["status"],
                           n_trials=len(plan) or writer.rows, table=table,
                           n_practice=n_practice)
+
+
+def _open_device(root: Confined, meta: dict, resolved: ResolvedProtocol, url: str | None
+                 ) -> CheckedBackend:
+    """The session's device, reset with its seed, every answer of it checked against the
+    contract (:class:`~psychoclick.device.backend.CheckedBackend`); a device that cannot be
+    opened, or a backend that is not a DeviceBackend, aborts the session in one line."""
+    device = None
+    try:
+        device = CheckedBackend(resolved.device(url))
+        device.reset(seed=meta["seed"])
+        return device
+    except DeviceError as exc:
+        if device is not None:
+            device.backend.close()
+        meta["status"] = "aborted"
+        meta["ended_utc"] = utc_now()
+        write_meta(root, meta)
+        raise type(exc)(f"{exc}; session aborted with every finished trial kept. Resume "
+                        f"with: psychoclick run --resume {root.path}") from None
 
 
 def batches(lengths: Sequence[int], *, max_trials: int, max_samples: int) -> list[range]:
@@ -478,15 +497,12 @@ class _Run:
             self.recording.add({k: str(csv_value(v)) for k, v in row.items()}, traces)
 
     def model(self, todo, advance, on_trial) -> None:
-        from psychoclick.device.simulated import SimulatedDevice
-
-        # the simulation computes trials in batches (speed); any other device runs and
-        # records one trial at a time, so a failure loses at most the trial in flight
-        if isinstance(self.device, SimulatedDevice):
-            lengths = [n_samples(d.press, self.device.sample_period_s) for _, d in todo]
-            spans = batches(lengths, max_trials=CHUNK, max_samples=BATCH_SAMPLES)
-        else:
-            spans = [range(i, i + 1) for i in range(len(todo))]
+        # as many trials per call as the device computes together (the simulation: 16,
+        # for speed); a device of max_batch 1 runs and records one trial at a time, so a
+        # failure loses at most the trial in flight
+        lengths = [n_samples(d.press, self.device.sample_period_s) for _, d in todo]
+        spans = batches(lengths, max_trials=min(CHUNK, self.device.max_batch),
+                        max_samples=BATCH_SAMPLES)
         for span in spans:
             start, chunk = span.start, todo[span.start:span.stop]
             results = self.device.run_batch([d.spec for _, d in chunk], [d.press for _, d in chunk],

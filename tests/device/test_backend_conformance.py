@@ -1,66 +1,64 @@
-"""Every DeviceBackend passes the same checks (issue 14, item 4): the in-process simulation
-and the serial backend talking to ``psychoclick emulate --speed max`` on 127.0.0.1; and the
-paper's trials through the wire equal the in-process ones (traces to float32 rounding)."""
+"""Every DeviceBackend passes the same checks (issue 14, item 4; issue 27, item 3): the
+conformance check a lab runs on its own backend, psychoclick.device.check_backend, on the
+in-process simulation, the serial backend talking to ``psychoclick emulate --speed max`` on
+127.0.0.1 (given the host's press: reproducible; drawing its own, as hardware with a real
+finger: not), and a lab's backend derived from BackendBase; and the paper's trials through
+the wire equal the in-process ones, every trace, event and feature bit for bit."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
+from psychoclick.device import check_backend
 from psychoclick.device.backend import DeviceBackend, TrialResult
 from psychoclick.device.backends import open_backend
 from psychoclick.device.press_model import PressProfile
 from psychoclick.device.serial_backend import SerialDevice
 from psychoclick.device.simulated import SimulatedDevice
-from psychoclick.device.trial_spec import C0, C1, C2, TrialSpec
+from psychoclick.device.trial_spec import C1, TrialSpec
 from psychoclick.errors import DeviceError
 
 PRESS = PressProfile(peak_force_n=1.5, press_rate_n_s=5.0, hold_s=0.3, release_rate_n_s=8.0)
-FLOAT32_STREAMED = ("force_n", "force_true_n", "u_m_s", "v_v")
-EXACT = ("state", "setpoints_m_s")
+TRACES = ("force_n", "force_true_n", "u_m_s", "v_v", "state", "setpoints_m_s",
+          "friction_coefficient", "lateral_force_n")
 
 
-@pytest.fixture(params=["simulated", "serial"])
-def make_backend(request):
-    """A factory of fresh backends of one kind."""
+@pytest.fixture(params=["simulated", "serial", "serial, own press", "lab"])
+def backend(request):
+    """A fresh backend of one kind, and whether it says it is reproducible."""
     if request.param == "simulated":
-        return SimulatedDevice
+        return SimulatedDevice(), True
+    if request.param == "lab":
+        from device.lab_device import BenchRig
+
+        return BenchRig("bench://rig"), True
     url = request.getfixturevalue("max_emulator").url
-    return lambda: SerialDevice(url=url)
+    own = request.param == "serial, own press"
+    return SerialDevice(url=url, simulate_press=not own), not own
 
 
-def test_backend_conformance(make_backend):
-    """Protocol, context manager, seeded reset, frozen results, same seed same result,
-    batch equals one at a time, a closed device refuses work and reset reopens it."""
-    with make_backend() as dev:
-        assert isinstance(dev, DeviceBackend) and isinstance(dev.name, str)
-        assert dev.reproducible  # both: the same spec, press and seed, the same trial
-        dev.reset(seed=5)
-        r1 = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
-        r2 = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
-        assert isinstance(r1, TrialResult) and r1.equals(r2)
-        with pytest.raises(AttributeError):
-            r1.seed = 4  # frozen
-        df = r1.to_pandas()
-        assert {"t_s", "force_n", "state", "u_bq_m_s", "v_bq_v", "ref_bq_m_s",
-                "friction_coefficient", "lateral_force_n"} <= set(df.columns)
-        assert len(df) == r1.force_n.size and r1.sample_period_s == 1e-4
-        assert r1.events.t_f1_s is not None and r1.events.t_f2_s is not None
-        dev.reset(seed=5)
-        a = dev.run_trial(TrialSpec(condition=C0), PRESS)
-        dev.reset(seed=5)
-        b = dev.run_trial(TrialSpec(condition=C0), PRESS)
-        assert a.equals(b)
-        specs = [TrialSpec(condition=c) for c in (C0, C1, C2)]
-        batch = dev.run_batch(specs, [PRESS] * 3, [7, 8, 9])
-        for spec, seed, r in zip(specs, (7, 8, 9), batch, strict=True):
-            assert r.equals(dev.run_trial(spec, PRESS, seed=seed))
-        with pytest.raises(DeviceError, match="as many presses and seeds"):
-            dev.run_batch(specs, [PRESS], [1])
+def test_backend_conformance(backend):
+    """check_backend: members, seeded reset, run_trial and run_batch results (shapes,
+    float32 traces, events in order and those of the force, the features of the traces),
+    the claims of reproducible, close and the context manager, errors as DeviceError."""
+    dev, reproducible = backend
+    assert isinstance(dev, DeviceBackend)
+    report = check_backend(dev)
+    assert report.reproducible is reproducible
+    assert report.checks == ("members", "reset", "run_trial", "run_batch",
+                             *(("reproducible",) if reproducible else ()), "close",
+                             "context manager")
+    # check_backend leaves it closed; reset reopens
     with pytest.raises(DeviceError, match="closed"):
         dev.run_trial(TrialSpec(condition=C1), PRESS, seed=1)
     dev.reset(seed=0)
-    assert dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3).equals(r1)
+    r = dev.run_trial(TrialSpec(condition=C1), PRESS, seed=3)
+    assert isinstance(r, TrialResult) and r.sample_period_s == 1e-4 and r.seed == 3
+    df = r.to_pandas()
+    assert {"t_s", "force_n", "state", "u_bq_m_s", "v_bq_v", "ref_bq_m_s",
+            "friction_coefficient", "lateral_force_n"} <= set(df.columns)
+    assert len(df) == r.force_n.size
     dev.close()
 
 
@@ -73,11 +71,10 @@ def _paper_trials(n: int):
     return [d.spec for d in draws], [d.press for d in draws], [d.device_seed for d in draws]
 
 
-def _f32(a: np.ndarray) -> np.ndarray:
-    return a.astype(np.float32).astype(np.float64)
-
-
 def test_paper_trials_through_the_emulator_equal_the_simulation(max_emulator):
+    """The wire delivers float32 traces, and the in-process simulation keeps its traces at
+    float32 and computes friction, tangential force and features from them: the same
+    numbers, bit for bit."""
     specs, presses, seeds = _paper_trials(20)
     assert {s.condition.name for s in specs} == {"C0", "C1", "C2"}
     expected = SimulatedDevice().run_batch(specs, presses, seeds)
@@ -85,20 +82,12 @@ def test_paper_trials_through_the_emulator_equal_the_simulation(max_emulator):
         got = dev.run_batch(specs, presses, seeds)
     for e, g in zip(expected, got, strict=True):
         assert g.spec == e.spec and g.seed == e.seed and g.press == e.press
-        assert g.events == e.events
-        for name in FLOAT32_STREAMED:
-            assert np.array_equal(getattr(g, name), _f32(getattr(e, name))), name
-        for name in EXACT:
-            assert np.array_equal(getattr(g, name), getattr(e, name)), name
-        # computed by the host from the float32 traces, with tactile.py
-        np.testing.assert_allclose(g.friction_coefficient, e.friction_coefficient, atol=1e-6)
-        np.testing.assert_allclose(g.lateral_force_n, e.lateral_force_n, atol=1e-6)
-        fe, fg = e.features.to_dict(), g.features.to_dict()
-        assert fg["t_stimulus_s"] == fe["t_stimulus_s"]
-        assert fg["lateral_step_duration_s"] == fe["lateral_step_duration_s"]
-        for name, value in fe.items():
-            if value is not None:
-                assert fg[name] == pytest.approx(value, rel=1e-5, abs=1e-7), name
+        assert g.events == e.events and g.features == e.features
+        assert g.peak_force_n == e.peak_force_n
+        for name in TRACES:
+            a, b = getattr(g, name), getattr(e, name)
+            assert a.dtype == b.dtype and np.array_equal(a, b), name
+        assert g.equals(e)
 
 
 def test_open_backend_by_url(max_emulator):
