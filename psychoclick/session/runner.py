@@ -24,6 +24,7 @@ columns). A session directory is never overwritten. Ctrl-C marks it aborted, kee
 
 from __future__ import annotations
 
+import contextlib
 import hashlib
 import shutil
 from collections.abc import Callable, Sequence
@@ -330,7 +331,7 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     missing = verify(session_dir, meta=meta).missing_traces if record is not None else ()
     _drop_unrecorded_parts(root, done)
     if missing:
-        if not getattr(device, "reproducible", False):
+        if not device.reproducible:
             raise SessionError(f"{session_dir}: {len(missing)} recorded trial(s) have "
                                f"no traces, and {meta['device']} cannot recompute them (a real "
                                f"press): {list(missing[:10])}")
@@ -396,7 +397,8 @@ def _open_device(root: Confined, meta: dict, resolved: ResolvedProtocol, url: st
         return device
     except DeviceError as exc:
         if device is not None:
-            device.backend.close()
+            with contextlib.suppress(DeviceError):
+                device.close()
         meta["status"] = "aborted"
         meta["ended_utc"] = utc_now()
         write_meta(root, meta)
