@@ -183,11 +183,34 @@ def test_read_bounds_equal_the_scalar_scans():
     np.testing.assert_array_equal(out[100:], force_samples(presses[6], 4000, 4200, T))
 
 
-def test_detect_events_batch_equals_detect_events():
+def _reference_events(x, f1, f2, release, d=click.DEBOUNCE_SAMPLES):
+    """The threshold logic as docs/wire-protocol.md section 4 states it, sample by sample."""
+    def first_run(past, start):
+        run = 0
+        for k in range(start, len(x)):
+            run = run + 1 if past(x[k]) else 0
+            if run >= d:
+                return k
+        return -1
+
+    k1 = first_run(lambda v: v > f1, 0)
+    if k1 < 0:
+        return [-1, -1, -1], ("no_f1", "no_f2")
+    released = first_run(lambda v: v < release, k1 + 1)
+    k2 = first_run(lambda v: v > f2, k1)
+    if k2 >= 0 and 0 <= released < k2:
+        k2 = -1  # released before f2
+    kr = first_run(lambda v: v < release, (k2 if k2 >= 0 else k1) + 1)
+    return [k1, k2, kr], (("no_f2",) if k2 < 0 else ()) + (("no_release",) if kr < 0 else ())
+
+
+def test_detect_events_follow_the_documented_logic():
+    """The click logic (one implementation: detect_events is detect_events_batch on one
+    trace) against the rule written plainly, on noisy presses and on traces that dip below
+    the release threshold before f2."""
     presses = _presses(40, seed=3)
     traces = [sensor_reading(force_trace(p, sample_period_s=T), p, 0.05, s, 0.2, T)
               for s, p in enumerate(presses)]
-    # plus traces that dip below the release threshold before f2
     traces += [np.r_[np.zeros(10), np.full(5, 0.5), np.zeros(5), np.full(10, 0.8)],
                np.r_[np.full(3, 0.5), np.full(3, 0.75), np.zeros(4)], np.zeros(1)]
     flat = np.concatenate(traces)
@@ -197,44 +220,53 @@ def test_detect_events_batch_equals_detect_events():
     got = click.detect_events_batch(flat, offsets, lengths, f1_n=np.full(n, 0.4),
                                     f2_n=np.full(n, 0.7), release_n=np.full(n, 0.2))
     for t, row in zip(traces, got, strict=True):
+        ks, flags = _reference_events(t, 0.4, 0.7, 0.2)
+        assert row[:3].tolist() == ks and click.flags_from_bits(int(row[3])) == flags
         ev = click.detect_events(t, f1_n=0.4, f2_n=0.7, release_n=0.2)
-        assert [-1 if k is None else k for k in (ev.k_f1, ev.k_f2, ev.k_release)] == row[:3].tolist()
-        assert click.flags_from_bits(int(row[3])) == ev.flags
+        assert [-1 if k is None else k for k in (ev.k_f1, ev.k_f2, ev.k_release)] == ks
 
 
-def test_drive_windows_equal_drive_commands():
+def test_drive_commands_follow_the_documented_program():
+    """The drive (one implementation: drive_commands is drive_windows + fill_drive on one
+    trial) against the condition program written plainly: a mode is driven at its set-point
+    from its switch-on event until the release, U_B inverted from the inversion sample
+    (its event + the delay) while bending is on; else 0 and off."""
     late = Condition(name="late", bending_on="f1", longitudinal_on="f1", invert_bending_at="f2")
     conds = [C0, C1, C2, late, Condition(name="L", longitudinal_on="f2"),
              Condition(name="B1", bending_on="f1")]
     events = [click.ClickEvents(k_f1=a, k_f2=b, k_release=c, flags=())
               for a, b, c in ((100, 300, 900), (100, None, 250), (None, None, None),
                               (100, 300, 320), (5, 8, None))]
-    codes = click.THRESHOLD_CODES
+    n = 420
+    k = np.arange(n)
     for cond in conds:
         for delay in (0.0, 0.003):
             spec = TrialSpec(condition=cond, inversion_delay_s=delay, ellipse_phase_deg=60)
             ub, ul = spec.bending_setpoint, spec.longitudinal_setpoint
-            drive = np.array([[ub.real, ub.imag, ub.real * -1.0, ub.imag * -1.0, ul.real, ul.imag,
-                               0.0, 0.0]])
             for ev in events:
-                n = 420
+                at = {"f1": ev.k_f1, "f2": ev.k_f2, "never": None}
+                end = ev.k_release if ev.k_release is not None else n
+
+                def on(event, end=end):
+                    return np.zeros(n, bool) if event is None else (event <= k) & (k < end)
+
+                on_b, on_l = on(at[cond.bending_on]), on(at[cond.longitudinal_on])
+                inv = at[cond.invert_bending_at]
+                inverted = np.zeros(n, bool) if inv is None or cond.bending_on == "never" \
+                    else on_b & (k >= inv + round(delay / T))
+                sign = np.where(inverted, -1.0, 1.0)
+                want = np.stack([np.where(on_b, sign * ub.real, 0.0),
+                                 np.where(on_b, sign * ub.imag, 0.0),
+                                 np.where(on_l, ul.real, 0.0), np.where(on_l, ul.imag, 0.0)], 1)
                 cmd, en = click.drive_commands(spec, ev, n, T)
-                win = click.drive_windows(*(np.array([-1 if k is None else k]) for k in
-                                            (ev.k_f1, ev.k_f2, ev.k_release)), np.array([n]),
-                                          np.array([codes[cond.bending_on]]),
-                                          np.array([codes[cond.longitudinal_on]]),
-                                          np.array([codes[cond.invert_bending_at]]),
-                                          np.array([round(delay / T)]))
-                on = np.flatnonzero(en.any(axis=1))
-                start = max(int(on[0]) - 1, 0) if on.size else n
-                assert win[0, 4] == start
-                if start < n:
-                    c2 = np.zeros((1, n - start, 4))
-                    e2 = np.zeros((1, n - start, 2), dtype=bool)
-                    click.fill_drive(win, np.array([start]), np.array([n]), drive, c2, e2)
-                    np.testing.assert_array_equal(e2[0], en[start:])
-                    np.testing.assert_array_equal(c2[0][e2[0].repeat(2, axis=1)],
-                                                  cmd[start:][en[start:].repeat(2, axis=1)])
+                np.testing.assert_array_equal(en, np.stack([on_b, on_l], 1))
+                np.testing.assert_array_equal(cmd, want)
+                # the feature path simulates from one sample before the first drive sample
+                win = click.drive_windows(*(np.array([-1 if x is None else x]) for x in (
+                    ev.k_f1, ev.k_f2, ev.k_release)), np.array([n]),
+                    *(np.array([c]) for c in click.spec_codes(spec, T)))
+                driven = np.flatnonzero(on_b | on_l)
+                assert win[0, 4] == (max(int(driven[0]) - 1, 0) if driven.size else n)
 
 
 def test_window_features_equal_features():
