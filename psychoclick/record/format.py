@@ -178,7 +178,8 @@ TRACE_COLUMNS: tuple[Column, ...] = (
     *(_c(n, "float", "m/s", f"measured U_{c[0].upper()}{c[1]}") for n, c in zip(VELOCITY_COLUMNS, COMPONENTS, strict=True)),
     *(_c(n, "float", "V", f"voltage V_{c[0].upper()}{c[1]}") for n, c in zip(VOLTAGE_COLUMNS, COMPONENTS, strict=True)),
     _c("friction_coefficient", "float", "", "the finger's friction coefficient"),
-    _c("lateral_force_n", "float", "N", "tangential force on the finger"),
+    _c("lateral_force_n", "float", "N", "tangential stimulus force on the finger: the ellipse's "
+                                        "push plus the shear the friction drop releases"),
 )
 TRACE_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRACE_COLUMNS)
 

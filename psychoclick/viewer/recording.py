@@ -40,7 +40,7 @@ clicking a row puts the cursor on its trial)::
     /velocity/measured          Scalars [U_Bd, U_Bq, U_Ld, U_Lq] (m/s)
     /velocity/setpoint          Scalars [ref_*] (change points, step interpolation)
     /voltage                    Scalars [V_Bd, V_Bq, V_Ld, V_Lq] (V)
-    /lateral_force              Scalars [F_lat] (N)
+    /lateral_force              Scalars [F_t: push + released shear] (N)
     /friction                   Scalars [mu]
     /dq/velocity/phasors        Arrows2D: U_B, U_L and their set-points (m/s)
     /dq/voltage/phasors         Arrows2D: V_B, V_L (V)
