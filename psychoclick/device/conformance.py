@@ -3,8 +3,8 @@
 Like Gymnasium's ``utils.env_checker.check_env``, which a third party runs on its own
 environment, :func:`check_backend` exercises the contract of
 :class:`~psychoclick.device.backend.DeviceBackend` that a session relies on, on the backend
-itself (a hardware backend runs real trials: press the plate for each, about six without
-``reproducible``, thirteen with it):
+itself (a hardware backend runs real trials: press the plate for each, six without
+``reproducible``, twelve with it):
 
 * **members**: every member of the Protocol, with its type (``name`` a non-empty string,
   ``reproducible`` a bool, ``sample_period_s`` a number > 0, ``max_batch`` an int >= 1);
@@ -71,7 +71,7 @@ class BackendReport:
     reproducible: bool
     #: the checks that ran, in order
     checks: tuple[str, ...]
-    #: trials the check ran on the device
+    #: trials the check ran on the device (a press each, on hardware)
     trials: int
 
 
@@ -237,9 +237,9 @@ def _close(c: _Checker, seed: int) -> None:
     b = c.backend
     ok, _ = c.call("close", "close")
     if ok:
-        c.trials += 1
         ok, r = c.call("close", "run_trial", c.spec, c.press, seed=seed + 1)
         if ok:
+            c.trials += 1
             c.fail("close", "a closed backend ran a trial: it must raise DeviceError")
     ok, err = c.call("close", "reset", seed=seed)
     if not ok:
@@ -254,9 +254,9 @@ def _close(c: _Checker, seed: int) -> None:
                                   f"the backend")
     ok, _ = c.call("context manager", "__exit__", None, None, None)
     if ok:
-        c.trials += 1
         ok, _ = c.call("context manager", "run_trial", c.spec, c.press, seed=seed + 1)
         if ok:
+            c.trials += 1
             c.fail("context manager", "the backend ran a trial after its with block: "
                                       "__exit__ must close it")
 

@@ -46,6 +46,7 @@ def test_backend_conformance(backend):
     assert isinstance(dev, DeviceBackend)
     report = check_backend(dev)
     assert report.reproducible is reproducible
+    assert report.trials == (12 if reproducible else 6)  # presses, on hardware
     assert report.checks == ("members", "reset", "run_trial", "run_batch",
                              *(("reproducible",) if reproducible else ()), "close",
                              "context manager")

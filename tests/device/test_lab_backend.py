@@ -82,7 +82,7 @@ def _status(session: Path) -> str:
 
 def test_the_lab_backend_passes_check_backend():
     report = check_backend(BenchRig("bench://rig-1"))
-    assert report.name == "bench" and report.reproducible
+    assert report.name == "bench" and report.reproducible and report.trials == 12
     assert report.checks == ("members", "reset", "run_trial", "run_batch", "reproducible",
                              "close", "context manager")
 
