@@ -1,11 +1,13 @@
 """The closed-loop kernel against closed forms and invariants (issue 2)."""
 
+import json
 import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from physics import kernel_digests
 from scipy.linalg import expm
 
 from psychoclick.physics import kernel
@@ -210,3 +212,17 @@ def test_the_parallel_kernel_is_not_the_serial_one_from_the_cache(tmp_path):
     out = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     assert out == ["0", "0", "True"], out
+
+
+def test_every_switch_setting_gives_the_pinned_traces_bit_for_bit():
+    """The 36 settings of the switches (both fidelities) give the traces pinned in
+    kernel_digests.json (sha256 of the serial float64 batch): what the kernel computed before
+    issue 27 (the pins were made then), and must keep computing while only the way it is
+    compiled changes. The digests hold for one CPU and compiler (fused multiply-adds);
+    elsewhere ``python tests/physics/kernel_digests.py`` prints them, to compare before and
+    after a change."""
+    pins = json.loads(kernel_digests.PINS.read_text())
+    if pins["host"] != kernel_digests.host():
+        pytest.skip("the digests were made on another CPU or with another numba, llvmlite or "
+                    "numpy")
+    assert kernel_digests.digests() == pins["digests"]
