@@ -36,9 +36,16 @@ Storing the traces is a large batch's main cost beyond the loop (issue 15): 300 
 (1.2-2.4x the loop alone on the 2-core development machine, depending on its load). So they
 are stored at the caller's precision (float32 is what a session file keeps; the loop itself
 always runs in float64, so only the stored values are rounded) and only the traces the
-caller reads are stored at all (``keep_u``, ``keep_v``). The switches (closed loop,
-decoupling, ..., which traces to store) are compile-time constants: :func:`_batch_kernel`
-builds one kernel per setting that a process uses, cached on disk by numba. (Running both
+caller reads are stored at all (``keep_u``, ``keep_v``). Most switches (closed loop,
+decoupling, load compensation, fidelity, which traces to store; serial or parallel) are
+compile-time constants: :func:`_batch_kernel` builds one kernel per setting that a process
+uses, numba caches it on disk, and ``psychoclick warmup`` (run by ``tasks.py`` at install)
+compiles the settings the shipped protocols use. The computation delay and the anti-windup
+are tested at run time: they cost nothing measurable there (10.0-10.2 vs 10.2-10.5 ns per
+mode-step, serial, best of 80 runs of 10 trials on the 2-core development machine), and
+each would double the variants. Decoupling and load compensation at run time cost 3-7 %
+and the stores -3 to +7 % in the same runs (1.4x in issue 15 with every switch at run
+time), so they stay constants. (Running both
 modes of a trial block by block, so that the second mode finds the block's arrays in cache,
 was tried and measured no faster: the second pass hits the 36 MB L3. So were two
 independent loops interleaved in one pass, for instruction-level parallelism, and the
@@ -111,14 +118,14 @@ def _run_mode(
     finger-load model the controller believes in, for the load compensation. cmd is the set-point (closed loop) or the
     voltage (open loop), enable the drive's on/off, force the normal force in N.
     """
-    # every switch is a compile-time constant: each setting gets its own machine code with
-    # the dead branches gone (issue 15: with them tested at run time in the loop, the batch
-    # ran 1.4x slower and twice as slow serially, 31.8 vs 14.7 ns per mode and step)
+    # these switches are compile-time constants: each setting gets its own machine code with
+    # the dead branches gone (issue 15: with every switch tested at run time in the loop, the
+    # batch ran 1.4x slower and twice as slow serially, 31.8 vs 14.7 ns per mode and step).
+    # delay and anti_windup are run-time flags: a branch each that costs nothing measurable
+    # (module docstring), and half as many variants to compile for each
     nb.literally(closed_loop)
     nb.literally(decouple)
     nb.literally(load_comp)
-    nb.literally(delay)
-    nb.literally(anti_windup)
     nb.literally(carrier)
     nb.literally(store_u)
     nb.literally(store_v)
@@ -355,10 +362,10 @@ _run_mode_jit = nb.njit(cache=True, nogil=True, error_model="numpy",
 # error_model="numpy": no zero-division checks on the hot path (no divisor here is ever 0:
 # masses, damping and alpha^2 + dw^2 > 0), identical results otherwise
 @functools.cache
-def _batch_kernel(closed_loop, decouple, load_comp, delay, anti_windup, carrier, store_u,
-                  store_v, parallel):
-    """All trials x both modes for one setting of the switches, compiled with them as
-    constants (and trials on numba's threads if ``parallel``). Shapes: cmd (n, T, 4) with
+def _batch_kernel(closed_loop, decouple, load_comp, carrier, store_u, store_v, parallel):
+    """All trials x both modes for one setting of the compile-time switches, compiled with
+    them as constants (and trials on numba's threads if ``parallel``); ``delay`` and
+    ``anti_windup`` are the kernel's run-time arguments. Shapes: cmd (n, T, 4) with
     components [bd, bq, ld, lq]; u_out/v_out (n, T, 4) when stored (any (n, ., 4) array
     otherwise); u_end (n, 4); enable (n, T, 2); force (n, T); w_drive (n,); plate_true
     (2, 4) [w0, mass, damping, ffac]; finger (3,) [b1_B, b1_L, exponent]; gains (n, 2, 4)
@@ -370,8 +377,8 @@ def _batch_kernel(closed_loop, decouple, load_comp, delay, anti_windup, carrier,
     # first for both (so the "parallel" batch could run on one thread)
     trials = nb.prange if parallel else range
 
-    def run(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, vmax, period,
-            u_out, v_out, u_end):  # pragma: no cover - compiled
+    def run(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, delay,
+            anti_windup, vmax, period, u_out, v_out, u_end):  # pragma: no cover - compiled
         for i in trials(cmd.shape[0]):
             for m in range(2):
                 _run_mode_jit(
@@ -408,12 +415,11 @@ def run_batch(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctr
                                         for x in (decouple, load_comp, anti_windup))
     # one trial has nothing to share out: waking numba's threads for it costs more than the
     # trial (tens of ms when the machine is busy)
-    kern = _batch_kernel(closed_loop, decouple, load_comp, bool(delay), anti_windup,
-                         bool(carrier), bool(keep_u), bool(keep_v),
-                         bool(parallel and cmd.shape[0] > 1))
+    kern = _batch_kernel(closed_loop, decouple, load_comp, bool(carrier), bool(keep_u),
+                         bool(keep_v), bool(parallel and cmd.shape[0] > 1))
     u_end = np.empty((cmd.shape[0], 4))
-    kern(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, float(vmax),
-         float(period), u, v, u_end)
+    kern(cmd, enable, force, w_drive, plate_true, finger, gains, finger_ctrl, bool(delay),
+         anti_windup, float(vmax), float(period), u, v, u_end)
     return (u if keep_u else None), (v if keep_v else None)
 
 

@@ -178,9 +178,10 @@ SWITCHES = ("closed_loop", "decouple", "load_comp", "delay", "anti_windup")
 
 @pytest.mark.parametrize("flipped", [None, *SWITCHES])
 def test_each_switch_setting_gives_the_interpreter_twins_traces(flipped):
-    """Each setting of the switches is its own compiled kernel (the switches are compile-time
-    constants): each one flipped from the run's setting, serial and parallel, agrees with the
-    plain-Python twin of the same code. (One at a time: every setting costs a compilation.)"""
+    """Each setting of the compile-time switches is its own compiled kernel, and delay and
+    anti-windup are run-time flags of it: each switch flipped from the run's setting, serial
+    and parallel, agrees with the plain-Python twin of the same code. (One at a time: every
+    setting of a compile-time switch costs a compilation.)"""
     a, kw = _kernel_inputs("averaged", steps=600)
     if flipped:
         kw = {**kw, flipped: not kw[flipped]}
@@ -198,7 +199,7 @@ from psychoclick.physics.loop import kernel_arguments, simulate
 from psychoclick.physics.plate import PlateParameters
 simulate(PlateParameters(), np.zeros((1, 10, 4)))  # the serial build, compiled and cached
 simulate(PlateParameters(), np.zeros((2, 10, 4)))  # the parallel build: must not load it
-flags = (True, False, False, False, True, False, True, True)
+flags = (True, False, False, False, True, True)  # closed loop, averaged, u and v stored
 serial, parallel = kernel._batch_kernel(*flags, False), kernel._batch_kernel(*flags, True)
 print(sum(serial.stats.cache_hits.values()), sum(parallel.stats.cache_hits.values()),
       parallel.targetoptions.get("parallel"))
