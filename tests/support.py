@@ -10,6 +10,11 @@ from collections.abc import Iterator
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
+#: the one wall-clock limit of the tests: a guard against a hang, not a speed check, so far
+#: above any normal run time (a command of a few seconds alone, under a minute on a loaded
+#: 2-core machine) that only a hang reaches it (issue 27 item 7; speed is measured in
+#: benchmarks/, never asserted in a test)
+HANG_S = 600
 #: git-ignored: what the test setup installs (npm packages) and its locks
 CACHE = ROOT / ".cache"
 #: what the test setup installs when it is missing: Debian's Chromium for the report page

@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 
 import pytest
-from support import CHROMIUM_PACKAGE, install_lock
+from support import CHROMIUM_PACKAGE, HANG_S, install_lock
 
 
 @pytest.fixture(scope="session")
@@ -67,7 +67,8 @@ def browser(chromium):
     )
     with sync_api.sync_playwright() as p:
         launched = p.chromium.launch(
-            executable_path=chromium, args=["--headless=new", "--no-sandbox"]
+            executable_path=chromium, args=["--headless=new", "--no-sandbox"],
+            timeout=HANG_S * 1000,  # playwright: 30 s unless told
         )
         yield launched
         launched.close()

@@ -11,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import pytest
+from support import HANG_S
 
 from analysis.report import report
 from analysis.synthetic import session_rows, write_session
@@ -38,6 +39,7 @@ def adaptive_report(adaptive_session: Path, tmp_path_factory) -> Path:
 
 def _inspect(browser, page_path: Path, width_px: int) -> dict:
     page = browser.new_page(viewport={"width": width_px, "height": 900})
+    page.set_default_timeout(HANG_S * 1000)  # playwright: 30 s per action unless told
     errors: list[str] = []
     page.on("console", lambda m: errors.append(m.text) if m.type == "error" else None)
     page.on("pageerror", lambda e: errors.append(str(e)))

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
+from support import HANG_S
 
 from analysis import integrity, io
 from analysis.cli import main
@@ -282,7 +283,7 @@ def test_usage_errors_in_a_real_process_end_in_one_line(session: Path) -> None:
     for option in (["--seed", "-1"], ["--bootstrap", "100000000"]):
         out = subprocess.run(
             [sys.executable, "-m", "analysis", str(session), *option],
-            capture_output=True, text=True, cwd=ROOT, timeout=20,
+            capture_output=True, text=True, cwd=ROOT, timeout=HANG_S,
         )
         assert out.returncode == 2 and "Traceback" not in out.stderr
         assert out.stderr.strip().splitlines()[-1].startswith("psychoclick report: error: ")

@@ -10,6 +10,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from support import HANG_S
 
 from psychoclick.cli import main as cli
 from psychoclick.errors import ParameterError
@@ -38,7 +39,7 @@ print("\\n" + json.dumps({"code": code, "modules": sorted(sys.modules)}))
 
 def _probe(args: list[str]) -> tuple[int, str, list[str]]:
     out = subprocess.run([sys.executable, "-c", PROBE, json.dumps(args)], capture_output=True,
-                         text=True, cwd=ROOT, timeout=120)
+                         text=True, cwd=ROOT, timeout=HANG_S)
     assert out.returncode == 0, out.stderr
     text, _, last = out.stdout.rstrip("\n").rpartition("\n")
     result = json.loads(last)

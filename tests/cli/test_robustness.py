@@ -19,7 +19,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 import pytest
-from support import FUZZ
+from support import FUZZ, HANG_S
 
 from psychoclick.cli import arguments
 from psychoclick.errors import OutputPathError
@@ -27,7 +27,6 @@ from psychoclick.outputs import check_out_dir, inside, make_out_dir, output_file
 
 ROOT = Path(__file__).resolve().parents[2]
 PROTOCOL = str(ROOT / "protocols" / "paper.yaml")
-TIMEOUT_S = 20
 
 BINARY = b"\x00\x01\xff\xfe\x89PNG\r\n"
 
@@ -250,7 +249,7 @@ def test_bad_input_is_one_line_and_writes_nothing(case: Case, tmp_path: Path):
     kind = "command-line flags and output paths"
     try:
         out = subprocess.run([sys.executable, "-m", "psychoclick", *argv], capture_output=True,
-                             text=True, cwd=cwd, timeout=TIMEOUT_S)
+                             text=True, cwd=cwd, timeout=HANG_S)
     except subprocess.TimeoutExpired:
         FUZZ.tried(kind, "hang")
         raise

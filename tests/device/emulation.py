@@ -14,9 +14,12 @@ import time
 from contextlib import contextmanager
 from pathlib import Path
 
+from support import HANG_S
+
 ROOT = Path(__file__).resolve().parents[2]
-#: start-up (imports and the kernels' warm-up) takes ~2.5 s alone, more on a busy machine
-START_TIMEOUT_S = 60.0
+#: start-up (imports and the kernels' warm-up) takes ~2.5 s alone, more on a busy machine,
+#: and a minute or more if the kernels are not compiled yet: a hang guard
+START_TIMEOUT_S = HANG_S
 
 
 class EmulatorProcess:
@@ -49,7 +52,7 @@ class EmulatorProcess:
     def kill(self) -> None:
         if self.proc.poll() is None:
             self.proc.kill()
-        self.proc.wait(timeout=30)
+        self.proc.wait(timeout=HANG_S)
         for stream in (self.proc.stdout, self.proc.stderr):
             stream.close()
 
@@ -76,12 +79,12 @@ def thread_emulator(**faults: int):
     thread = threading.Thread(target=serve_tcp, args=("127.0.0.1", 0, settings, announce),
                               kwargs={"stop": stop}, daemon=True)
     thread.start()
-    assert ready.wait(30), "the emulator thread did not start"
+    assert ready.wait(HANG_S), "the emulator thread did not start"
     try:
         yield urls[0]
     finally:
         stop.set()
-        thread.join(timeout=30)
+        thread.join(timeout=HANG_S)
 
 
 class Pair:
@@ -99,11 +102,11 @@ class Pair:
         self.thread.start()
         host.settimeout(0)
         self.host = host
-        self.link = Link(SocketPort(host), timeout_s=5.0)
+        self.link = Link(SocketPort(host), timeout_s=HANG_S)
 
     def close(self):
         self.host.close()
-        self.thread.join(timeout=10)
+        self.thread.join(timeout=HANG_S)
         self.dev_sock.close()
 
 

@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from support import HANG_S
 
 from psychoclick.device.backend import DeviceBackend, TrialResult
 from psychoclick.device.backends import open_backend
@@ -110,7 +111,7 @@ def test_open_backend_by_url(max_emulator):
         dev = open_backend(url, plate=PlateParameters(), finger=finger)
         assert isinstance(dev, SimulatedDevice) and dev.finger == finger
     with open_backend(max_emulator.url, plate=PlateParameters(), finger=finger,
-                      timeout_s=2.0) as dev:
+                      timeout_s=HANG_S) as dev:
         assert isinstance(dev, SerialDevice) and dev.finger == finger and dev.reproducible
     # without the host's press an emulator draws its own, as hardware has a real finger
     with open_backend(max_emulator.url, simulate_press=False) as dev:

@@ -10,6 +10,7 @@ import time
 
 import pytest
 from device.emulation import thread_emulator
+from support import HANG_S
 
 from psychoclick.cli import main as cli
 from psychoclick.device.press_model import PressProfile
@@ -38,7 +39,7 @@ def test_emulator_killed_mid_trial(emulators):
     killed = threading.Event()
 
     def kill_once_streaming():
-        deadline = time.monotonic() + 30
+        deadline = time.monotonic() + HANG_S
         while dev.link is None or dev.link.bytes_in < 40_000:  # ~0.1 s of samples
             if time.monotonic() > deadline:
                 return
@@ -92,7 +93,7 @@ def test_stalled_device_times_out():
         t0 = time.monotonic()
         _one_line_error(url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
                         r"trial 1: the device stalled: no frame for 0.3 s")
-        assert time.monotonic() - t0 < 10
+        assert time.monotonic() - t0 < HANG_S  # a hang guard; the stall is the 0.3 s
         dev.close()
 
 

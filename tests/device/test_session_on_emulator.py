@@ -11,6 +11,7 @@ import numpy as np
 import pandas as pd
 import pytest
 from device.emulation import EmulatorProcess
+from support import HANG_S
 
 from psychoclick.errors import DeviceError
 from psychoclick.record.format import seed_columns
@@ -67,7 +68,7 @@ def test_the_session_through_the_emulator_equals_in_process(protocol, reference,
     try:
         r = subprocess.run([sys.executable, "-m", "psychoclick", "run", str(protocol), "--out",
                             str(tmp_path), "--no-rerun", "--device", emulator.url],
-                           capture_output=True, text=True, timeout=300)
+                           capture_output=True, text=True, timeout=HANG_S)
     finally:
         emulator.kill()
     assert r.returncode == 0, r.stderr

@@ -18,7 +18,7 @@ from pathlib import Path
 
 import pytest
 from experiment.fuzz_corpus import CASES
-from support import FUZZ
+from support import FUZZ, HANG_S
 
 from psychoclick.cli.main import main
 from psychoclick.errors import PsychoclickError
@@ -81,7 +81,7 @@ def test_a_malformed_file_is_refused_in_one_line_per_problem(tmp_path, capsys, m
     f = _write(tmp_path, name, content)
     outcome = "traceback"
     try:
-        with deadline(20):
+        with deadline(HANG_S):
             if kind == "protocol":
                 code = main(["validate", str(f)])
                 captured = capsys.readouterr()
@@ -113,7 +113,7 @@ def test_the_worst_cases_in_a_real_process(tmp_path, name):
     content, words = next((c, w) for n, c, w in CASES if n == name)
     f = _write(tmp_path, name, content)
     r = subprocess.run([sys.executable, "-m", "psychoclick", "validate", str(f)], cwd=ROOT,
-                       capture_output=True, text=True, timeout=30)
+                       capture_output=True, text=True, timeout=HANG_S)
     assert r.returncode == 1 and "Traceback" not in r.stderr
     _check_lines(r.stderr.strip().splitlines()[:-1], f, words)
 
@@ -123,7 +123,7 @@ def test_a_fifo_does_not_hang_validate(tmp_path, capsys):
 
     fifo = tmp_path / "p.yaml"
     os.mkfifo(fifo)
-    with deadline(10):
+    with deadline(HANG_S):
         assert main(["validate", str(fifo)]) == 1
         with pytest.raises(PsychoclickError, match="not a regular file"):
             load_plate(fifo)

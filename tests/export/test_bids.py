@@ -9,6 +9,7 @@ import subprocess
 import numpy as np
 import pyarrow.parquet as pq
 import pytest
+from support import HANG_S
 
 from psychoclick.cli import main as cli
 from psychoclick.export.labels import labels
@@ -24,7 +25,7 @@ def _tsv(path):
 
 def _validate(validator, dataset) -> dict:
     done = subprocess.run([str(validator), str(dataset), "--json"], capture_output=True,
-                          text=True, timeout=120)
+                          text=True, timeout=HANG_S)
     report = json.loads(done.stdout)
     errors = report["issues"]["errors"]
     assert done.returncode == 0 and errors == [], json.dumps(errors, indent=1)[:4000]

@@ -19,6 +19,7 @@ from types import SimpleNamespace
 
 import pandas as pd
 import pytest
+from support import HANG_S
 
 from psychoclick.session.responders import Response, TerminalResponder, as_response
 from psychoclick.session.runner import run_session
@@ -124,7 +125,7 @@ def test_answers_piped_in_and_the_output_piped_out(tmp_path):
     protocol.write_text(TINY)
     out = tmp_path / "out"
     done = subprocess.run(_run_args(protocol, out), input="y\nwhat\nN\nyes\nn\ny\n",
-                          capture_output=True, text=True, timeout=300, cwd=tmp_path, env=_env())
+                          capture_output=True, text=True, timeout=HANG_S, cwd=tmp_path, env=_env())
     assert done.returncode == 0, done.stderr
     assert "\x1b" not in done.stdout and "\x1b" not in done.stderr
     assert done.stdout.count(TerminalResponder.PROMPT) == N_TRIALS + 1
@@ -134,7 +135,7 @@ def test_answers_piped_in_and_the_output_piped_out(tmp_path):
     df = _rows(out)
     assert list(df.response_key) == ["y", "N", "yes", "n", "y"]
     assert list(df.response) == ["yes", "no", "yes", "no", "yes"]
-    assert all(0 <= float(t) < 300 for t in df.rt_s)
+    assert all(0 <= float(t) < HANG_S for t in df.rt_s)
 
 
 # ---------------------------------------------------------------- a real terminal
@@ -152,7 +153,7 @@ class Screen:
 
     def _tmux(self, *args: str) -> str:
         return subprocess.run(["tmux", "-S", self.socket, *args], check=True, capture_output=True,
-                              text=True, env=_env(), timeout=30).stdout
+                              text=True, env=_env(), timeout=HANG_S).stdout
 
     def text(self) -> str:
         return self._tmux("capture-pane", "-p")
@@ -160,7 +161,7 @@ class Screen:
     def keys(self, *keys: str) -> None:
         self._tmux("send-keys", *keys)
 
-    def wait(self, predicate, what: str, timeout_s: float = 240.0) -> str:
+    def wait(self, predicate, what: str, timeout_s: float = HANG_S) -> str:
         """The screen once ``predicate(screen)`` holds (the program needs time to start
         and to simulate each press; on a loaded machine, many seconds)."""
         end = time.monotonic() + timeout_s
@@ -171,13 +172,14 @@ class Screen:
             time.sleep(0.1)
         raise AssertionError(f"timed out waiting for {what}; the screen:\n{self.text()}")
 
-    def exit_code(self, timeout_s: float = 240.0) -> int:
+    def exit_code(self, timeout_s: float = HANG_S) -> int:
         self.wait(lambda _: self.status.exists() and self.status.read_text().strip() != "",
                   "the program to end", timeout_s)
         return int(self.status.read_text())
 
     def close(self) -> None:
-        subprocess.run(["tmux", "-S", self.socket, "kill-server"], capture_output=True, timeout=30)
+        subprocess.run(["tmux", "-S", self.socket, "kill-server"], capture_output=True,
+                       timeout=HANG_S)
         shutil.rmtree(self.dir, ignore_errors=True)
 
 
@@ -241,7 +243,7 @@ def test_on_a_terminal_the_prompt_stays_visible_and_ctrl_c_keeps_the_session(tmp
     assert json.loads((session / "session.json").read_text())["status"] == "aborted"
     before = _rows(out)
     assert list(before.response_key) == ["Y", "n"]
-    assert all(0 < float(t) < 240 for t in before.rt_s)
+    assert all(0 < float(t) < HANG_S for t in before.rt_s)
 
     # resumed: the same person answers the rest; the recorded answers are kept as they were
     screen.close()

@@ -9,7 +9,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from support import interrupt_after
+from support import HANG_S, interrupt_after
 
 from psychoclick.errors import SessionError
 from psychoclick.record.files import Confined
@@ -39,7 +39,7 @@ def protocol(tmp_path):
     return f
 
 
-def _cli(*args, timeout=120):
+def _cli(*args, timeout=HANG_S):
     return subprocess.run([sys.executable, "-m", "psychoclick", *map(str, args)],
                           capture_output=True, text=True, timeout=timeout)
 
@@ -107,7 +107,7 @@ def test_two_resumes_at_once_write_each_trial_once(protocol, tmp_path, reference
     cmd = [sys.executable, "-m", "psychoclick", "run", "--resume", str(session), "--no-rerun"]
     procs = [subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
              for _ in range(2)]
-    codes = sorted(p.wait(timeout=120) for p in procs)
+    codes = sorted(p.wait(timeout=HANG_S) for p in procs)
     assert codes[0] == 0 and codes[1] in (0, 1)
     if codes[1] == 0:  # the second started after the first finished: "already complete"
         pass

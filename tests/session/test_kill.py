@@ -13,7 +13,7 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pytest
-from support import FUZZ
+from support import FUZZ, HANG_S
 
 from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
@@ -55,7 +55,7 @@ def _kill_after(cmd, seconds: float) -> str:
         proc.wait(timeout=seconds)
     except subprocess.TimeoutExpired:
         os.kill(proc.pid, signal.SIGKILL)
-        proc.wait(timeout=30)
+        proc.wait(timeout=HANG_S)
     return "killed" if proc.returncode == -signal.SIGKILL else "finished"
 
 
@@ -66,7 +66,7 @@ def setup(tmp_path_factory):
     protocol.write_text(SMALL)
     t0 = time.monotonic()
     r = subprocess.run(_cmd("run", protocol, "--out", tmp / "ref"), capture_output=True,
-                       timeout=300)
+                       timeout=HANG_S)
     assert r.returncode == 0, r.stderr
     (ref,) = (tmp / "ref").glob("small-*")
     return protocol, ref, time.monotonic() - t0
@@ -91,7 +91,7 @@ def test_kill_9_at_a_random_instant_then_resume(setup, tmp_path, fraction):
     if status != "complete" or not verify(session).ok:
         _kill_after(_cmd("run", "--resume", session), 0.5 * fraction * wall_s)
         r = subprocess.run(_cmd("run", "--resume", session), capture_output=True, text=True,
-                           timeout=300)
+                           timeout=HANG_S)
         if r.returncode != 0:
             assert "already complete (and verifies)" in r.stderr, r.stderr
     after = _rows(session)

@@ -10,7 +10,7 @@ from pathlib import Path
 
 import pandas as pd
 import pytest
-from support import interrupt_after
+from support import HANG_S, interrupt_after
 
 from psychoclick.record.format import seed_columns
 from psychoclick.session.runner import run_session
@@ -119,7 +119,7 @@ def test_kill_9_loses_at_most_the_trial_in_flight_and_resume_equals_uninterrupte
     out = tmp_path / "k"
     cmd = [sys.executable, "-m", "psychoclick.cli.main", "run", str(protocol), "--out", str(out), "--no-rerun"]
     proc = subprocess.Popen(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.monotonic() + 120
+    deadline = time.monotonic() + HANG_S
     session = None
     while time.monotonic() < deadline:
         dirs = list(out.glob("small-*")) if out.exists() else []
@@ -159,7 +159,7 @@ def test_human_responder_through_a_pseudo_terminal(protocol, tmp_path):
     out = tmp_path / "h"
     child = pexpect.spawn(sys.executable, ["-m", "psychoclick.cli.main", "run", str(protocol), "--out",
                                            str(out), "--participants", "P01", "--participant",
-                                           "human", "--no-rerun"], timeout=60, encoding="utf-8")
+                                           "human", "--no-rerun"], timeout=HANG_S, encoding="utf-8")
     prompt = r"felt a click\?"
     child.expect(prompt)
     child.sendline("y")  # practice trial 0

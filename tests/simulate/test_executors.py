@@ -13,6 +13,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from support import HANG_S
 
 from psychoclick.errors import ParameterError
 from psychoclick.simulate.executors import (
@@ -183,8 +184,9 @@ def test_a_scheduler_that_does_not_answer_is_one_line_within_seconds(tmp_path, c
     assert err.count("\n") == 1, err
     assert err.startswith(f"psychoclick replicate: error: cannot reach the Dask scheduler at "
                           f"{address} within 5 s")
-    # a hang guard, not a speed test: without the 5 s timeout this waits for minutes
-    assert elapsed < 60
+    # not a speed test: the 5 s is the message's, and open_executor's timeout is checked
+    # below (0.5 s); this bound only catches a command that never gave up
+    assert elapsed < HANG_S
     assert not (tmp_path / "out").exists()  # nothing written
 
 

@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import rerun as rr
 from rerun.chunk import RrdReader
+from support import HANG_S
 
 from psychoclick.cli import replay as replay_command
 from psychoclick.cli.main import command_parser
@@ -135,7 +136,7 @@ def test_web_prints_a_url_that_serves_the_viewer(
     listening: list[set[str]] = []
 
     def visit() -> None:  # stands in for "serve until Ctrl-C"
-        with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=10) as page:
+        with urllib.request.urlopen(f"http://127.0.0.1:{web_port}/", timeout=HANG_S) as page:
             pages.append(page.status)
         listening.append(_listening_addresses({web_port, grpc_port}))
 

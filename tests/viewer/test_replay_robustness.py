@@ -15,6 +15,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from support import HANG_S
 
 from psychoclick.cli import replay as replay_command
 from psychoclick.cli.main import command_parser
@@ -68,7 +69,7 @@ def _free_port() -> int:
 
 def test_a_display_is_usable_only_if_it_answers(tmp_path: Path, listener: socket.socket) -> None:
     def problem(environ: dict[str, str]) -> str | None:
-        return display.display_problem(environ, "linux", x11_dir=tmp_path, timeout_s=1.0)
+        return display.display_problem(environ, "linux", x11_dir=tmp_path, timeout_s=HANG_S)
 
     assert "neither DISPLAY nor WAYLAND_DISPLAY" in problem({})
     assert display.display_problem({}, "darwin") is None
@@ -91,7 +92,7 @@ def test_a_display_is_usable_only_if_it_answers(tmp_path: Path, listener: socket
 
 def test_wayland_needs_its_socket(tmp_path: Path) -> None:
     def problem(environ: dict[str, str]) -> str | None:
-        return display.display_problem(environ, "linux", x11_dir=tmp_path, timeout_s=1.0)
+        return display.display_problem(environ, "linux", x11_dir=tmp_path, timeout_s=HANG_S)
 
     wayland = {"WAYLAND_DISPLAY": "wayland-3", "XDG_RUNTIME_DIR": str(tmp_path)}
     assert "names no running compositor" in problem(wayland)
@@ -136,7 +137,7 @@ def test_a_dead_display_ends_the_real_command_within_seconds(session_dir: Path) 
     env.pop("WAYLAND_DISPLAY", None)
     out = subprocess.run(
         [sys.executable, "-m", "psychoclick", "replay", str(session_dir), "--trial", "1"],
-        capture_output=True, text=True, cwd=ROOT, env=env, timeout=20,
+        capture_output=True, text=True, cwd=ROOT, env=env, timeout=HANG_S,
     )
     assert out.returncode == 2 and "Traceback" not in out.stderr
     assert out.stderr.count("\n") == 1 and "no usable display" in out.stderr
