@@ -75,6 +75,9 @@ COMMANDS: tuple[Command, ...] = (
             help="be the device: the simulated plate behind the wire protocol, on TCP or a pty"),
     Command(name="device", module="psychoclick.cli.device",
             help="ask a device (hardware or psychoclick emulate) who it is: its hello"),
+    Command(name="warmup", module="psychoclick.cli.warmup",
+            help="compile the simulation for these protocols now (numba caches it), not in "
+                 "their first run"),
 )
 
 _BY_NAME = {c.name: c for c in COMMANDS}
