@@ -22,14 +22,16 @@ from collections.abc import Callable, Iterable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
+from support import HANG_S
 
 from psychoclick.device import wire
 from psychoclick.device.emulator.trials import CAPABILITIES, compute_trial, spec_from_config
 from psychoclick.device.serial_backend import plate_tuple
 from psychoclick.physics.plate import PlateParameters
 
-#: a host that takes nothing for this long is gone
-SEND_TIMEOUT_S = 20.0
+#: a host that takes nothing for this long is gone (a hang guard: a host may compile the
+#: simulation for a minute on a loaded machine)
+SEND_TIMEOUT_S = HANG_S
 
 
 @dataclass(frozen=True)
@@ -83,7 +85,7 @@ class FakeDevice:
 
     def close(self) -> None:
         self._stop.set()
-        self._thread.join(timeout=30)
+        self._thread.join(timeout=HANG_S)
         self._server.close()
 
     def __enter__(self) -> FakeDevice:

@@ -25,7 +25,7 @@ import numpy as np
 import pytest
 from device.emulation import EmulatorProcess
 from device.fake_device import Bytes, FakeDevice, Raw, samples
-from support import FUZZ
+from support import FUZZ, HANG_S
 
 from psychoclick.device import wire
 from psychoclick.device.press_model import PressProfile
@@ -40,8 +40,6 @@ from psychoclick.device.trial_spec import C1, C2, TrialSpec
 from psychoclick.errors import DeviceError
 from psychoclick.physics.finger import FingerLoad
 
-#: far from any normal wait (a trial of 600000 samples streams in ~2 s at max speed)
-HANG_S = 120.0
 NAN, INF = math.nan, math.inf
 BAND = (33959.943650079134, 34370.00282709129)  # the paper's plate (docs: [33959.94, 34370])
 PRESS = PressProfile(peak_force_n=1.5, press_rate_n_s=5.0, hold_s=0.3, release_rate_n_s=8.0)
@@ -383,7 +381,7 @@ def test_the_emulator_answers_every_fuzzed_frame_as_documented(emulator):
     with SerialDevice(url=url) as dev:  # and it still runs a trial as the simulation does
         assert dev.run_trial(TrialSpec(condition=C2), PRESS, seed=3).events.t_f2_s is not None
     emulator.proc.kill()
-    emulator.proc.wait(timeout=30)
+    emulator.proc.wait(timeout=HANG_S)
     err = emulator.proc.stderr.read()
     if "Traceback" in err:
         FUZZ.tried(EmulatorFuzz.KIND, "traceback")

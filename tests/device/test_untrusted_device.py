@@ -22,6 +22,7 @@ from device.fake_device import (
     with_summary,
     without,
 )
+from support import HANG_S
 
 from psychoclick.device import wire
 from psychoclick.device.press_model import PressProfile
@@ -244,8 +245,10 @@ def expected():
 @pytest.mark.parametrize("case", list(CASES))
 def test_a_device_that_breaks_a_rule_fails_its_trial_in_one_line(case, expected):
     fault, pattern = CASES[case]
+    # the link's stall limit is what a stall case tests; elsewhere a hang guard
+    stall_s = 0.5 if "stalled" in pattern else HANG_S
     with FakeDevice(faults={1: fault}) as fake, SerialDevice(url=fake.url,
-                                                             timeout_s=0.5) as dev:
+                                                             timeout_s=stall_s) as dev:
         with pytest.raises(DeviceError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
         _one_line(exc.value, fake.url, pattern)
@@ -259,7 +262,7 @@ def test_a_device_that_breaks_a_rule_fails_its_trial_in_one_line(case, expected)
 
 def test_a_device_that_never_ends_its_trial_is_aborted_at_max_samples():
     with FakeDevice(faults={1: _never_ends}) as fake, SerialDevice(
-            url=fake.url, timeout_s=0.5, max_trial_s=0.5) as dev:
+            url=fake.url, timeout_s=HANG_S, max_trial_s=0.5) as dev:
         with pytest.raises(DeviceDataError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
         _one_line(exc.value, fake.url, r"the device streamed past max_samples = 5000 samples "
@@ -282,7 +285,7 @@ def test_a_release_after_the_trials_end_is_refused():
     """Decimated by 5, the last record covers samples past n_samples: an event there is
     after the trial's end."""
     with FakeDevice(faults={1: _release_after_the_end}) as fake, SerialDevice(
-            url=fake.url, timeout_s=0.5, decimation=5) as dev:
+            url=fake.url, timeout_s=HANG_S, decimation=5) as dev:
         with pytest.raises(DeviceDataError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
         _one_line(exc.value, fake.url, r"event release at sample 13642 lies after the trial's "
@@ -295,7 +298,7 @@ def test_press_over_only_from_an_emulator():
     caps = wire.CAP_LIVE_SETPOINT | wire.CAP_OPEN_LOOP
     with FakeDevice(hello={"capabilities": caps},
                     faults={1: lambda fr, t: with_summary(fr, end_reason=wire.END_PRESS_OVER)}
-                    ) as fake, SerialDevice(url=fake.url, timeout_s=0.5) as dev:
+                    ) as fake, SerialDevice(url=fake.url, timeout_s=HANG_S) as dev:
         with pytest.raises(DeviceDataError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
         _one_line(exc.value, fake.url, r"SUMMARY end reason press over from a device without "

@@ -23,7 +23,7 @@ from collections.abc import Callable
 from pathlib import Path
 
 import pytest
-from support import FUZZ
+from support import FUZZ, HANG_S
 
 from psychoclick.cli.main import main
 from psychoclick.session.runner import run_session
@@ -39,8 +39,9 @@ conditions:
   C2: {bending_on: f2}
 design: {repetitions: 2, order: random, practice: [C1]}
 """
-#: a hang guard, far above a case's normal time (well under a second)
-DEADLINE_S = 60
+#: a hang guard, far above a case's normal time (well under a second; a minute on a loaded
+#: machine that compiles the simulation first)
+DEADLINE_S = HANG_S
 
 
 class Hang(Exception):
@@ -456,7 +457,8 @@ def test_a_persons_session_resumes_as_a_persons_with_the_printed_line(tmp_path):
     protocol.write_text(SMALL.replace("count: 3", "count: 1"))
     run = [sys.executable, "-m", "psychoclick", "run", str(protocol), "--out", str(tmp_path),
            "--participant", "human", "--no-rerun"]
-    first = subprocess.run(run, input="y\nn\ny\n", capture_output=True, text=True, timeout=300)
+    first = subprocess.run(run, input="y\nn\ny\n", capture_output=True, text=True,
+                           timeout=HANG_S)
     assert first.returncode == 130, first.stderr
     printed = first.stderr.strip().splitlines()[-1].strip()
     assert printed.startswith("psychoclick run --resume "), first.stderr
@@ -467,7 +469,7 @@ def test_a_persons_session_resumes_as_a_persons_with_the_printed_line(tmp_path):
     assert code == 1 and "a resume cannot change who answers" in err
     argv = printed.split()[1:]
     rest = subprocess.run([sys.executable, "-m", "psychoclick", *argv],
-                          input="y\n" * 20, capture_output=True, text=True, timeout=300)
+                          input="y\n" * 20, capture_output=True, text=True, timeout=HANG_S)
     assert rest.returncode == 0, rest.stderr
     rows = pd.read_csv(session / "trials.csv", keep_default_na=False, dtype=str)
     assert set(rows["responder"]) == {"human"} and (rows["p_yes"] == "").all()
