@@ -51,8 +51,7 @@ def warm_up(py: Path) -> None:
     key = warm_key()
     if WARM_STAMP.exists() and WARM_STAMP.read_text() == key:
         return
-    protocols = [str(p.relative_to(ROOT)) for p in sorted((ROOT / "protocols").glob("*.yaml"))]
-    code = run(str(py), "-m", "psychoclick", "warmup", *protocols)
+    code = run(str(py), "-m", "psychoclick", "warmup")  # the shipped protocols: protocols/
     if code:
         sys.exit(f"psychoclick warmup failed (exit {code})")
     WARM_STAMP.write_text(key)

@@ -2,13 +2,13 @@
 
 The simulation is numba code, compiled on first use and cached on disk (``NUMBA_CACHE_DIR``,
 else ``__pycache__`` next to psychoclick's sources): the first ``psychoclick run`` of a fresh
-install spent about two thirds of its time compiling, the seed tree's draws, the press, the
-click logic, the tactile features and the closed-loop kernel of each controller setting it
-meets. ``warmup`` runs each of those once on one tiny trial, through the code a session runs
-(:meth:`~psychoclick.device.simulated.SimulatedDevice.run_batch`), so that their cache
-entries exist before the first session; ``tasks.py`` runs it at install for the shipped
-protocols. A second warmup loads the cache and compiles nothing. tests/cli/test_warmup.py
-checks that a session after a warmup compiles nothing.
+install spent 70 % of its time compiling (issue 27: 52 s against 17 s warm), the seed tree's
+draws, the press, the click logic, the tactile features and the closed-loop kernel of each
+controller setting it meets. ``warmup`` runs each of those once on one tiny trial, through
+the code a session runs (:meth:`~psychoclick.device.simulated.SimulatedDevice.run_batch`), so
+that their cache entries exist before the first session; ``tasks.py`` runs it at install. A
+second warmup loads the cache and compiles nothing; tests/cli/test_warmup.py checks that a
+session after a warmup needs nothing it did not load.
 """
 
 from __future__ import annotations
@@ -21,60 +21,48 @@ from pathlib import Path
 HELP = "compile the simulation for these protocols now (numba caches it), not in their first run"
 EXAMPLES = """examples:
   psychoclick warmup
-  psychoclick warmup protocols/paper.yaml protocols/ub_staircase.yaml
+  psychoclick warmup my_study.yaml
 """
+
+#: the protocols psychoclick ships (package data: psychoclick/protocols is protocols/)
+SHIPPED = Path(__file__).resolve().parents[1] / "protocols"
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("protocols", nargs="*", metavar="PROTOCOL",
-                        help="protocol YAML files (default: the designs `psychoclick init` "
-                             "writes: paper, constant-stimuli, staircase)")
+                        help="protocol YAML files (default: the protocols psychoclick ships: "
+                             "paper, paper_psychoclick_controller, ub_staircase, ub_threshold)")
 
 
 def run(args: argparse.Namespace) -> int:
-    import tempfile
-
     from psychoclick.experiment.protocol import validate_file
 
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix="psychoclick-warmup-") as tmp:
-        paths = [Path(p) for p in args.protocols] or _templates(Path(tmp))
-        loaded = []
-        for path in paths:
-            resolved, errors, _ = validate_file(path)
-            if errors:
-                for line in errors:
-                    print(line, file=sys.stderr)
-                print(f"psychoclick warmup: error: {path} is not a valid protocol "
-                      f"(psychoclick validate {path})", file=sys.stderr)
-                return 1
-            loaded.append((path, resolved))
-        print(f"compiling the simulation for {len(loaded)} protocol(s), once per install "
-              f"(numba caches it on disk)", flush=True)
-        done: set[str] = set()
-        for path, resolved in loaded:
-            for label, step in steps(resolved):
-                if label in done:  # compiled for another protocol in this process
-                    continue
-                done.add(label)
-                t0 = time.perf_counter()
-                print(f"  {path.name}: {label} ...", end="", flush=True)
-                step()
-                print(f" {time.perf_counter() - t0:.1f} s", flush=True)
+    paths = [Path(p) for p in args.protocols] or sorted(SHIPPED.glob("*.yaml"))
+    loaded = []
+    for path in paths:
+        resolved, errors, _ = validate_file(path)
+        if errors:
+            for line in errors:
+                print(line, file=sys.stderr)
+            print(f"psychoclick warmup: error: {path} is not a valid protocol "
+                  f"(psychoclick validate {path})", file=sys.stderr)
+            return 1
+        loaded.append((path, resolved))
+    print(f"compiling the simulation for {len(loaded)} protocol(s), once per install "
+          f"(numba caches it on disk)", flush=True)
+    done: set[str] = set()
+    for path, resolved in loaded:
+        for label, step in steps(resolved):
+            if label in done:  # compiled for another protocol in this process
+                continue
+            done.add(label)
+            t0 = time.perf_counter()
+            print(f"  {path.name}: {label} ...", end="", flush=True)
+            step()
+            print(f" {time.perf_counter() - t0:.1f} s", flush=True)
     print(f"warmup done in {time.perf_counter() - started:.1f} s")
     return 0
-
-
-def _templates(tmp: Path) -> list[Path]:
-    """The designs of ``psychoclick init``, written as init writes them."""
-    from psychoclick.cli.init import DESIGNS, protocol_text
-
-    paths = []
-    for design in DESIGNS:
-        path = tmp / f"{design}.yaml"
-        path.write_text(protocol_text("warmup", design, path.name), encoding="utf-8")
-        paths.append(path)
-    return paths
 
 
 def steps(resolved) -> list[tuple[str, object]]:

@@ -31,7 +31,7 @@ def dispatched():
             and d.py_func.__module__.startswith("psychoclick") for sig in d.overloads}
 
 out, protocols = sys.argv[1], sys.argv[2:]
-assert main(["warmup", *protocols]) == 0
+assert main(["warmup"]) == 0  # the shipped protocols
 warm = dispatched()
 for protocol in protocols:
     assert main(["run", protocol, "--participants", "P01", "--no-rerun", "--out", out]) == 0
@@ -40,8 +40,9 @@ print("\\n" + json.dumps(sorted(dispatched() - warm)))
 
 
 def test_a_session_after_a_warmup_compiles_nothing(tmp_path):
-    """Every shipped protocol, the adaptive one (trial by trial) included: the warmup has
-    compiled (or loaded) every kernel variant and compiled stage their sessions run."""
+    """Every shipped protocol, the adaptive one (trial by trial) included: the warmup (of
+    the shipped protocols, by default) has compiled (or loaded) every kernel variant and
+    compiled stage their sessions run."""
     out = subprocess.run([sys.executable, "-c", PROBE, str(tmp_path), *PROTOCOLS],
                          capture_output=True, text=True, cwd=ROOT, timeout=HANG_S)
     assert out.returncode == 0, out.stderr
