@@ -1,11 +1,13 @@
 """The closed-loop kernel against closed forms and invariants (issue 2)."""
 
+import json
 import os
 import subprocess
 import sys
 
 import numpy as np
 import pytest
+from physics import kernel_digests
 from scipy.linalg import expm
 
 from psychoclick.physics import kernel
@@ -176,9 +178,10 @@ SWITCHES = ("closed_loop", "decouple", "load_comp", "delay", "anti_windup")
 
 @pytest.mark.parametrize("flipped", [None, *SWITCHES])
 def test_each_switch_setting_gives_the_interpreter_twins_traces(flipped):
-    """Each setting of the switches is its own compiled kernel (the switches are compile-time
-    constants): each one flipped from the run's setting, serial and parallel, agrees with the
-    plain-Python twin of the same code. (One at a time: every setting costs a compilation.)"""
+    """Each setting of the compile-time switches is its own compiled kernel, and delay and
+    anti-windup are run-time flags of it: each switch flipped from the run's setting, serial
+    and parallel, agrees with the plain-Python twin of the same code. (One at a time: every
+    setting of a compile-time switch costs a compilation.)"""
     a, kw = _kernel_inputs("averaged", steps=600)
     if flipped:
         kw = {**kw, flipped: not kw[flipped]}
@@ -196,7 +199,7 @@ from psychoclick.physics.loop import kernel_arguments, simulate
 from psychoclick.physics.plate import PlateParameters
 simulate(PlateParameters(), np.zeros((1, 10, 4)))  # the serial build, compiled and cached
 simulate(PlateParameters(), np.zeros((2, 10, 4)))  # the parallel build: must not load it
-flags = (True, False, False, False, True, False, True, True)
+flags = (True, False, False, False, True, True)  # closed loop, averaged, u and v stored
 serial, parallel = kernel._batch_kernel(*flags, False), kernel._batch_kernel(*flags, True)
 print(sum(serial.stats.cache_hits.values()), sum(parallel.stats.cache_hits.values()),
       parallel.targetoptions.get("parallel"))
@@ -210,3 +213,17 @@ def test_the_parallel_kernel_is_not_the_serial_one_from_the_cache(tmp_path):
     out = subprocess.run([sys.executable, "-c", _CACHE_PROBE], env=env, check=True,
                          capture_output=True, text=True).stdout.split()
     assert out == ["0", "0", "True"], out
+
+
+def test_every_switch_setting_gives_the_pinned_traces_bit_for_bit():
+    """The 36 settings of the switches (both fidelities) give the traces pinned in
+    kernel_digests.json (sha256 of the serial float64 batch): what the kernel computed before
+    issue 27 (the pins were made then), and must keep computing while only the way it is
+    compiled changes. The digests hold for one CPU and compiler (fused multiply-adds);
+    elsewhere ``python tests/physics/kernel_digests.py`` prints them, to compare before and
+    after a change."""
+    pins = json.loads(kernel_digests.PINS.read_text())
+    if pins["host"] != kernel_digests.host():
+        pytest.skip("the digests were made on another CPU or with another numba, llvmlite or "
+                    "numpy")
+    assert kernel_digests.digests() == pins["digests"]
