@@ -75,6 +75,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--sigmoid", choices=SIGMOIDS, default=DEFAULT_SIGMOID,
                         help="psychometric function for parametric protocols "
                              "(default: %(default)s)")
+    parser.add_argument("--allow-repeated-seeds", action="store_true",
+                        help="pool sources whose trials have the same seeds (the same session "
+                             "run twice), which is refused otherwise: their presses are the "
+                             "same, and would count twice")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -86,7 +90,8 @@ def run(args: argparse.Namespace) -> int:
         warnings.showwarning = _one_line_warnings(ReportWarning, warnings.showwarning)
         try:
             result = report(args.session_dirs, out=args.out, formats=args.format,
-                            bootstrap=args.bootstrap, seed=args.seed, sigmoid=args.sigmoid)
+                            bootstrap=args.bootstrap, seed=args.seed, sigmoid=args.sigmoid,
+                            allow_repeated_seeds=args.allow_repeated_seeds)
         except ReportError as exc:
             print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
             return 1

@@ -1,11 +1,17 @@
-"""Within-subject inference across conditions: omnibus test, pairwise tests, GEE logistic model.
+"""Within-subject inference across conditions beside the GLMM: omnibus test, pairwise tests,
+GEE logistic model.
 
-The participant is the unit of replication (the paper: 10 participants x 10 presentations).
-The omnibus and McNemar tests follow the paper's design when it is balanced (every participant
-saw every condition equally often): trials are matched by participant and repetition, Cochran's
-Q across conditions, exact McNemar per pair. When it is not, the matching is undefined, so
-the tests move to the participants' success rates: Friedman, and Wilcoxon signed-rank per pair.
-The Wilcoxon test and its effect sizes are reported in both cases.
+The participant is the unit of replication (the paper: 10 participants x 10 presentations),
+and the report's primary test is the mixed model's (:mod:`analysis.mixed_model`). Here: the
+Wilcoxon signed-rank test on the participants' success rates per pair, with its effect sizes,
+the robust non-parametric check at the participant level; and, when the design is balanced
+(every participant saw every condition equally often), the per-presentation statistics on
+trials matched by participant and repetition, Cochran's Q across conditions and the exact
+McNemar test per pair. Those count the presentations as independent, which they are not
+(ten of them come from each person), so they describe the presentations and test nothing
+about people. When the design is not balanced, the omnibus test is Friedman's on the rates.
+The report passes the stimulus conditions only: a catch trial's success is a correct
+rejection, a stimulus trial's a hit, and the two are not compared as successes.
 """
 
 from __future__ import annotations
@@ -173,7 +179,6 @@ PAIRWISE_COLUMNS = (
     "mcnemar_b_only",
     "mcnemar_p",
     "mcnemar_p_holm",
-    "primary_test",
 )
 
 
@@ -191,8 +196,8 @@ def pairwise_tests(
     Per pair, on the participants who saw both: the paired mean difference of success rates
     (a - b) with its t interval, the Wilcoxon signed-rank test with the matched-pairs
     rank-biserial r and its percentile bootstrap interval over participants and, if the design
-    is balanced, the exact McNemar test on trials matched by participant x repetition.
-    ``primary_test`` is the one that follows the omnibus test.
+    is balanced, the exact McNemar test on trials matched by participant x repetition (a
+    per-presentation statistic: module docstring).
     """
     matrix = rate_matrix(rates, conditions)
     blocks = None
@@ -229,7 +234,6 @@ def pairwise_tests(
             "mcnemar_a_only": 0,
             "mcnemar_b_only": 0,
             "mcnemar_p": np.nan,
-            "primary_test": MCNEMAR if balanced else WILCOXON,
         }
         if blocks is not None:
             x = blocks[[a, b]].to_numpy(dtype=bool)

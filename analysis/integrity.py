@@ -6,6 +6,10 @@
   session copied: refused;
 * :func:`check_unique_trials`: a (session, participant, trial_index) recorded twice, in one
   file or across files, is refused, naming how many and the first few;
+* :func:`check_repeated_seeds`: two sources whose trials carry the same device seeds (the
+  ``seed`` column: each trial's own seed, drawn from the session's seed tree) are the same
+  session run twice, whatever the session names: refused unless asked for
+  (``--allow-repeated-seeds``), since the second run repeats the first one's presses;
 * :func:`session_problems`: a session whose ``session.json`` says ``complete`` promises
   every planned row and its traces; what breaks that promise is listed (the caller warns).
 
@@ -15,6 +19,7 @@ Only ``trials.csv`` and ``session.json`` are read here, plus a few bytes of
 
 from __future__ import annotations
 
+import itertools
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
@@ -89,6 +94,36 @@ def trial_keys(raw: pd.DataFrame, directory_name: str) -> pd.DataFrame:
         }
     )
     return keys[(keys["participant"] != "") & (keys["trial_index"] != "")]
+
+
+def trial_seeds(raw: pd.DataFrame) -> frozenset[str]:
+    """The non-empty trial seeds of a raw trials.csv (empty without a ``seed`` column)."""
+    if "seed" not in raw:
+        return frozenset()
+    seeds = raw["seed"].str.strip()
+    return frozenset(seeds[seeds != ""])
+
+
+def check_repeated_seeds(seeds: Sequence[frozenset[str]], trials_csvs: Sequence[Path], *,
+                         allow: bool = False) -> list[str]:
+    """Refuse two sources that share trial seeds (module docstring), naming both; with
+    ``allow``, return one note per such pair instead."""
+    notes = []
+    for i, j in itertools.combinations(range(len(seeds)), 2):
+        shared = seeds[i] & seeds[j]
+        if not shared:
+            continue
+        what = (f"{trials_csvs[i]} and {trials_csvs[j]} share {len(shared)} trial seed(s) "
+                f"(of {len(seeds[i])} and {len(seeds[j])})")
+        if not allow:
+            raise ReportError(
+                f"{what}: the same session run twice repeats its presses, and pooling them "
+                f"would count each twice; pass one of them, or --allow-repeated-seeds to "
+                f"pool them anyway"
+            )
+        notes.append(f"{what}: pooled as asked (--allow-repeated-seeds); the trials with the "
+                     f"same seeds are the same presses, counted twice")
+    return notes
 
 
 def check_unique_trials(keys: Sequence[pd.DataFrame], trials_csvs: Sequence[Path]) -> None:

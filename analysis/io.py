@@ -32,10 +32,12 @@ from analysis.errors import ReportError, ReportWarning
 from analysis.integrity import (
     check_distinct_contents,
     check_distinct_sources,
+    check_repeated_seeds,
     check_unique_trials,
     describe_problems,
     session_problems,
     trial_keys,
+    trial_seeds,
     trials_path,
 )
 from analysis.provenance import sha256_file
@@ -57,6 +59,8 @@ _OPTIONAL_COLUMNS = (
     "stimulus_parameter",
     "stimulus_level",
     "procedure",
+    # each trial's device seed: two sources sharing them are one session run twice
+    "seed",
 )
 _USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
 
@@ -178,12 +182,13 @@ def natural_key(text: str) -> tuple[Any, ...]:
     )
 
 
-def load_sessions(paths: Sequence[Path | str]) -> Dataset:
+def load_sessions(paths: Sequence[Path | str], *, allow_repeated_seeds: bool = False) -> Dataset:
     """Read and pool the sources in ``paths`` (session directories or ``trials.csv`` files).
 
     Participants with the same id in different sources are the same person (e.g. several days
     of one study) and are pooled. Raises :class:`ReportError` naming the file for a missing,
-    empty or malformed input, and for one counted twice (module docstring).
+    empty or malformed input, and for one counted twice (module docstring); two sources
+    with the same trial seeds too, unless ``allow_repeated_seeds`` (then a warning says so).
     """
     if not paths:
         raise ReportError("no session directory given: pass at least one SESSION_DIR")
@@ -191,17 +196,21 @@ def load_sessions(paths: Sequence[Path | str]) -> Dataset:
     sources: list[SessionSource] = []
     frames: list[pd.DataFrame] = []
     keys: list[pd.DataFrame] = []
+    seeds: list[frozenset[str]] = []
     protocols: list[_Protocol] = []
     for index, path in enumerate(paths):
-        source, frame, protocol, source_keys = _load_source(Path(path), index)
+        source, frame, protocol, source_keys, source_seeds = _load_source(Path(path), index)
         sources.append(source)
         frames.append(frame)
         keys.append(source_keys)
+        seeds.append(source_seeds)
         if protocol is not None:
             protocols.append(protocol)
     given = [trials_path(Path(p)) for p in paths]
     check_distinct_contents(given, [s.trials_sha256 for s in sources])
     check_unique_trials(keys, given)
+    for note in check_repeated_seeds(seeds, given, allow=allow_repeated_seeds):
+        warnings.warn(note, ReportWarning, stacklevel=2)
     # After the checks above: a session counted twice is an error, whatever else it lacks.
     for source in sources:
         if source.problems:
@@ -235,8 +244,9 @@ def load_sessions(paths: Sequence[Path | str]) -> Dataset:
 
 def _load_source(
     path: Path, index: int
-) -> tuple[SessionSource, pd.DataFrame, _Protocol | None, pd.DataFrame]:
-    """One source: what was read, its analysed trials, its protocol and its trial keys."""
+) -> tuple[SessionSource, pd.DataFrame, _Protocol | None, pd.DataFrame, frozenset[str]]:
+    """One source: what was read, its analysed trials, its protocol, its trial keys and
+    its trial seeds."""
     trials_csv = trials_path(path)
     directory = trials_csv.parent
     if not directory.exists():
@@ -269,7 +279,7 @@ def _load_source(
         problems=tuple(problems),
         **counts,
     )
-    return source, frame, protocol, trial_keys(raw, directory.name)
+    return source, frame, protocol, trial_keys(raw, directory.name), trial_seeds(raw)
 
 
 def _read_trials_csv(path: Path) -> pd.DataFrame:

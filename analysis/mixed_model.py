@@ -99,16 +99,6 @@ def cells(counts: Counts, *, slopes: bool) -> glmm.Cells:
                       random_names=names if slopes else (INTERCEPT,))
 
 
-def merged(base: glmm.Cells, groups: Sequence[Sequence[int]]) -> glmm.Cells:
-    """The same model with the conditions of each group sharing one log-odds (cell-means
-    columns; a deviance does not depend on how the fixed effects are coded)."""
-    k = base.y.shape[-1]
-    x = np.zeros((k, len(groups)))
-    for j, group in enumerate(groups):
-        x[list(group), j] = 1.0
-    return base.replace(x=x, fixed_names=tuple(f"group{j}" for j in range(len(groups))))
-
-
 def pairs(conditions: Sequence[str]) -> list[tuple[str, str]]:
     return list(itertools.combinations(conditions, 2))
 
@@ -134,8 +124,55 @@ class ConditionTests:
     omnibus_statistic: np.ndarray
     omnibus_p: np.ndarray
     separated: np.ndarray  # (B, K): a condition whose trials are all 'yes' or all 'no'
-    full: dict[str, glmm.Fit]  # the final full fits, by structure, of the rows chosen
-    rows: dict[str, np.ndarray]  # which rows of the batch each structure holds
+
+
+@dataclass(frozen=True, kw_only=True)
+class _Fitted:
+    deviance: np.ndarray  # (B,)
+    singular: np.ndarray  # (B,)
+    converged: np.ndarray  # (B,)
+
+
+def _fit_grouped(counts: Counts, groups: Sequence[Sequence[int]], rows: np.ndarray, *,
+                 slopes: bool, n_agq: int) -> _Fitted:
+    """The model whose conditions in each group share one log-odds, on data sets ``rows``.
+
+    A group whose trials are all 'yes' (or all 'no') in a data set is separated: its
+    log-odds' maximum-likelihood estimate is infinite, where its trials contribute nothing
+    to the deviance, and the supremum of the likelihood is the model of the other groups
+    (with their random effects: a Gaussian's margin is Gaussian). So each data set is fitted
+    without its separated groups, which is that supremum, instead of walking its estimates
+    off to infinity (and is what the likelihood-ratio tests need)."""
+    yes, n = counts.yes[rows], counts.n[rows]
+    total_yes = np.stack([yes[..., list(g)].sum((-1, -2)) for g in groups], -1)
+    total_n = np.stack([n[..., list(g)].sum((-1, -2)) for g in groups], -1)
+    separated = (total_n > 0) & ((total_yes == 0) | (total_yes == total_n))
+    deviance = np.zeros(len(rows))
+    singular = np.zeros(len(rows), dtype=bool)
+    converged = np.ones(len(rows), dtype=bool)
+    patterns, inverse = np.unique(separated, axis=0, return_inverse=True)
+    for k, pattern in enumerate(patterns):
+        idx = np.flatnonzero(inverse.ravel() == k)
+        kept_groups = [list(g) for g, s in zip(groups, pattern, strict=True) if not s]
+        if not kept_groups:
+            continue  # every group separated: the saturated model, deviance 0
+        kept = sorted(c for g in kept_groups for c in g)
+        x = np.zeros((len(kept), len(kept_groups)))
+        for j, g in enumerate(kept_groups):
+            x[[kept.index(c) for c in g], j] = 1.0
+        if slopes and len(kept) > 1:
+            z = np.zeros((len(kept), len(kept)))
+            z[:, 0] = 1.0
+            z[np.arange(1, len(kept)), np.arange(1, len(kept))] = 1.0
+        else:
+            z = np.ones((len(kept), 1))
+        model = glmm.Cells(y=yes[idx][..., kept], n=n[idx][..., kept], x=x, z=z,
+                           fixed_names=tuple(f"group{j}" for j in range(len(kept_groups))),
+                           random_names=tuple(f"re{j}" for j in range(z.shape[1])))
+        fitted = glmm.fit(model, n_agq if z.shape[1] == 1 else 1)
+        deviance[idx], singular[idx] = fitted.deviance, fitted.singular
+        converged[idx] = fitted.converged
+    return _Fitted(deviance=deviance, singular=singular, converged=converged)
 
 
 def condition_tests(counts: Counts) -> ConditionTests:
@@ -143,74 +180,51 @@ def condition_tests(counts: Counts) -> ConditionTests:
     (each a pure function of its own counts, whatever the batch)."""
     k = len(counts.conditions)
     batch = counts.yes.shape[0]
+    every = np.arange(batch)
     family = list(itertools.combinations(range(k), 2))
     total_yes, total_n = counts.yes.sum(1), counts.n.sum(1)
     separated = (total_n > 0) & ((total_yes == 0) | (total_yes == total_n))
-    intercept = cells(counts, slopes=False)
-    laplace = glmm.fit(intercept, 1)
+    each = [[c] for c in range(k)]
+    laplace = _fit_grouped(counts, each, every, slopes=False, n_agq=1)
     structure = np.full(batch, INTERCEPT_ONLY, dtype=object)
     slope_stat = np.full(batch, np.nan)
     slope_p = np.full(batch, np.nan)
     slope_singular = np.zeros(batch, dtype=bool)
     slope_fit = None
     if k >= 2:
-        slopes = cells(counts, slopes=True)
-        slope_fit = glmm.fit(slopes, 1)
-        extra = glmm.n_theta(k) - 1
-        slope_stat, slope_p = glmm.likelihood_ratio(slope_fit, laplace, extra)
+        slope_fit = _fit_grouped(counts, each, every, slopes=True, n_agq=1)
+        slope_stat = np.maximum(laplace.deviance - slope_fit.deviance, 0.0)
+        slope_p = stats.chi2.sf(slope_stat, glmm.n_theta(k) - 1)
         slope_singular = slope_fit.singular
         keep = slope_fit.converged & ~slope_singular & (slope_p < SLOPE_ALPHA)
         structure[keep] = SLOPES
     pair_stat = np.full((batch, len(family)), np.nan)
     omnibus_stat = np.full(batch, np.nan)
-    full: dict[str, glmm.Fit] = {}
-    rows: dict[str, np.ndarray] = {}
     for name in (INTERCEPT_ONLY, SLOPES):
         chosen = np.flatnonzero(structure == name)
         if not len(chosen):
             continue
-        base = intercept if name == INTERCEPT_ONLY else cells(counts, slopes=True)
-        base = base.subset(chosen)
-        n_agq = N_AGQ if name == INTERCEPT_ONLY else 1
-        if name == SLOPES:
-            best = _take(slope_fit, chosen, base)
+        slopes = name == SLOPES
+        n_agq = 1 if slopes else N_AGQ
+        if slopes:
+            best = slope_fit.deviance[chosen]
         else:
-            best = glmm.fit(base, n_agq)
-        full[name], rows[name] = best, chosen
-        start_theta = best.theta
+            best = _fit_grouped(counts, each, chosen, slopes=False, n_agq=n_agq).deviance
         for j, (a, b) in enumerate(family):
             groups = [[a, b]] + [[c] for c in range(k) if c not in (a, b)]
-            null = glmm.fit(merged(base, groups), n_agq,
-                            start=(start_theta, _merged_start(best, groups)))
-            pair_stat[chosen, j] = glmm.likelihood_ratio(best, null, 1)[0]
+            null = _fit_grouped(counts, groups, chosen, slopes=slopes, n_agq=n_agq)
+            pair_stat[chosen, j] = np.maximum(null.deviance - best, 0.0)
         if k >= 2:
-            null = glmm.fit(merged(base, [list(range(k))]), n_agq,
-                            start=(start_theta, _merged_start(best, [list(range(k))])))
-            omnibus_stat[chosen] = glmm.likelihood_ratio(best, null, k - 1)[0]
+            null = _fit_grouped(counts, [list(range(k))], chosen, slopes=slopes, n_agq=n_agq)
+            omnibus_stat[chosen] = np.maximum(null.deviance - best, 0.0)
     pair_p = stats.chi2.sf(pair_stat, 1)
-    pair_p_holm = holm_rows(pair_p)
     return ConditionTests(
         structure=structure, slope_statistic=slope_stat, slope_p=slope_p,
         slope_singular=slope_singular, intercept_singular=laplace.singular,
-        pair_statistic=pair_stat, pair_p=pair_p, pair_p_holm=pair_p_holm,
+        pair_statistic=pair_stat, pair_p=pair_p, pair_p_holm=holm_rows(pair_p),
         omnibus_statistic=omnibus_stat, omnibus_p=stats.chi2.sf(omnibus_stat, max(k - 1, 1)),
-        separated=separated, full=full, rows=rows,
+        separated=separated,
     )
-
-
-def _take(fit: glmm.Fit, rows: np.ndarray, base: glmm.Cells) -> glmm.Fit:
-    """The rows of a batch's fit (the data sets of one structure)."""
-    return glmm.Fit(cells=base, n_agq=fit.n_agq, theta=fit.theta[rows], beta=fit.beta[rows],
-                    deviance=fit.deviance[rows], hessian=fit.hessian[rows],
-                    modes=fit.modes[rows], iterations=fit.iterations[rows],
-                    converged=fit.converged[rows])
-
-
-def _merged_start(best: glmm.Fit, groups: Sequence[Sequence[int]]) -> np.ndarray:
-    """A start for a merged model: each group's mean of the full model's cell log-odds."""
-    x = best.cells.x
-    cell = best.beta @ x.T  # (B, K) log-odds per condition
-    return np.stack([cell[:, list(g)].mean(-1) for g in groups], -1)
 
 
 def holm_rows(p: np.ndarray) -> np.ndarray:
@@ -254,18 +268,29 @@ def analyse_conditions(trials: pd.DataFrame, conditions: Sequence[str],
     counts = Counts.from_trials(trials, stimulus, present)
     tests = condition_tests(counts)
     chosen = str(tests.structure[0])
-    best = tests.full[chosen]
-    n_agq = best.n_agq
     z_crit = stats.norm.ppf(0.5 + confidence / 2)
     separated = [c for c, s in zip(stimulus, tests.separated[0], strict=True) if s]
-    model = cells(counts, slopes=chosen == SLOPES)
+    # the estimates: the chosen model on the conditions that are not separated (module
+    # docstring); a separated condition's log-odds are infinite
+    kept = [c for c in stimulus if c not in separated]
+    if not kept:
+        return base | {"reason": f"every stimulus condition is separated (all its trials "
+                                 f"have the same answer): {', '.join(separated)}",
+                       "separated": separated}
+    columns = [stimulus.index(c) for c in kept]
+    counts_kept = Counts(yes=counts.yes[..., columns], n=counts.n[..., columns],
+                         conditions=tuple(kept))
+    slopes = chosen == SLOPES and len(kept) > 1
+    model = cells(counts_kept, slopes=slopes)
+    n_agq = 1 if slopes else N_AGQ
+    best = glmm.fit(model, n_agq)
     se = best.std_error[0]
     fixed = []
     for i, name in enumerate(model.fixed_names):
         estimate = float(best.beta[0, i])
         # a term whose log-odds walk off to infinity (a separated condition) has no finite
         # estimate: infinite, its Wald numbers meaningless
-        unbounded = abs(estimate) > glmm.SEPARATED_ETA or not np.isfinite(se[i])
+        unbounded = not np.isfinite(se[i])
         low, high = glmm.profile_interval(model, best, i, n_agq=n_agq, confidence=confidence)
         z = estimate / se[i] if np.isfinite(se[i]) and se[i] > 0 else np.nan
         fixed.append({
@@ -282,9 +307,11 @@ def analyse_conditions(trials: pd.DataFrame, conditions: Sequence[str],
     contrasts = []
     x = model.x
     for j, (a, b) in enumerate(family):
-        vector = x[stimulus.index(a)] - x[stimulus.index(b)]
-        estimate, error = (float(v[0]) for v in glmm.wald(best, vector))
         unbounded = a in separated or b in separated
+        estimate = error = np.nan
+        if not unbounded:
+            vector = x[kept.index(a)] - x[kept.index(b)]
+            estimate, error = (float(v[0]) for v in glmm.wald(best, vector))
         contrasts.append({
             "condition_a": a, "condition_b": b,
             "log_odds_ratio": None if unbounded else estimate,
@@ -301,8 +328,12 @@ def analyse_conditions(trials: pd.DataFrame, conditions: Sequence[str],
     probabilities = []
     vcov = best.vcov[0]
     for i, c in enumerate(stimulus):
-        eta = float(x[i] @ best.beta[0])
-        error = float(np.sqrt(x[i] @ vcov @ x[i]))
+        if c in separated:
+            eta, error = (np.inf if counts.yes[0, :, i].sum() else -np.inf), np.nan
+        else:
+            row = x[kept.index(c)]
+            eta = float(row @ best.beta[0])
+            error = float(np.sqrt(row @ vcov @ row))
         finite = c not in separated and np.isfinite(error)
         probabilities.append({
             "condition": c,
@@ -322,11 +353,20 @@ def analyse_conditions(trials: pd.DataFrame, conditions: Sequence[str],
     ]
     k = len(stimulus)
     singular = bool(best.singular[0])
+    for c in separated:
+        fixed.append({
+            "term": f"{c} (separated)", "estimate": float(probabilities[stimulus.index(c)]
+                                                          ["p_yes"] * 2 - 1) * np.inf,
+            "std_error": None, "z_value": None, "p_value": None, "ci_low": None,
+            "ci_high": None, "method": "separated: all trials the same answer",
+            "wald_ci_low": None, "wald_ci_high": None,
+        })
     return base | {
         "computed": True,
         "reason": "",
-        "formula": formula(stimulus, chosen),
-        "structure": chosen,
+        "reference": kept[0],
+        "formula": formula(kept, SLOPES if slopes else INTERCEPT_ONLY),
+        "structure": SLOPES if slopes else INTERCEPT_ONLY,
         "family": "binomial (logit link)",
         "n_agq": int(n_agq),
         "approximation": (f"adaptive Gauss-Hermite quadrature, {n_agq} points" if n_agq > 1

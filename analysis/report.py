@@ -26,10 +26,11 @@ from analysis.errors import ReportError
 from analysis.figures import figure13, figure13_order, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
 from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
+from analysis.mixed_model import analyse_conditions, glmm_table
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
-from analysis.sdt import sdt_description, sdt_summary, sdt_table
+from analysis.sdt import false_alarm_summary, sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
 from analysis.text import cut, shown
@@ -62,6 +63,7 @@ def report(
     bootstrap: int = DEFAULT_BOOTSTRAP,
     seed: int = 0,
     sigmoid: Sigmoid = "normal",
+    allow_repeated_seeds: bool = False,
 ) -> ReportResult:
     """Analyse and pool ``session_dirs`` and write the report into ``out``.
 
@@ -71,7 +73,8 @@ def report(
     from ``seed`` (a non-negative integer). Raises :class:`ReportError` for missing or
     malformed input, or an ``out`` that cannot be a directory, before writing anything;
     dropped trials raise a :class:`~analysis.errors.ReportWarning` and are counted in
-    ``stats.json``.
+    ``stats.json``. Two sources whose trials have the same seeds (one session run twice) are
+    refused unless ``allow_repeated_seeds``.
     """
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
@@ -100,7 +103,7 @@ def report(
         raise ReportError(f"{out}: exists and is not a directory (the report needs a directory)")
 
     with _forwarded_warnings() as caught:
-        dataset = load_sessions(list(session_dirs))
+        dataset = load_sessions(list(session_dirs), allow_repeated_seeds=allow_repeated_seeds)
     data_warnings = tuple(caught)
     designs = [read_design(source.directory / PROTOCOL_FILE) for source in dataset.sources]
     adaptive_sources = [
@@ -225,7 +228,9 @@ def _analyse(
     """Every number of the report, as a mapping, plus the tables written as CSV.
 
     ``between_conditions=False`` (adaptive-only data: the procedures chose the levels) leaves
-    out the tests between conditions (omnibus, pairwise, d', GEE): ``None`` in the mapping.
+    out the tests between conditions (GLMM, omnibus, pairwise, d', GEE): ``None`` in the
+    mapping. The GLMM, the omnibus and the pairwise tests compare the stimulus conditions
+    among themselves; the catch conditions enter through d' (their false-alarm rate).
     """
     trials, conditions = dataset.trials, dataset.conditions
     notes: list[str] = []
@@ -233,11 +238,20 @@ def _analyse(
     rates = participant_rates(trials, conditions)
     summary = table1(rates, conditions)
     balanced = is_balanced(rates, dataset.participants, conditions)
-    omnibus = pairwise = sdt = gee = None
+    omnibus = pairwise = sdt = gee = mixed = None
+    stimulus = [c for c in conditions if c not in dataset.catch_conditions]
     if between_conditions:
-        omnibus = omnibus_test(trials, rates, dataset.participants, conditions)
+        mixed = analyse_conditions(
+            trials, conditions, dataset.catch_conditions, dataset.participants,
+            confidence=CONFIDENCE,
+        )
+        stimulus_balanced = is_balanced(
+            rates[rates["condition"].isin(stimulus)], dataset.participants, stimulus
+        )
+        omnibus = omnibus_test(trials, rates, dataset.participants, stimulus)
         pairwise = pairwise_tests(
-            trials, rates, conditions, balanced=balanced, rng=effect_rng, n_bootstrap=bootstrap
+            trials, rates, stimulus, balanced=stimulus_balanced, rng=effect_rng,
+            n_bootstrap=bootstrap,
         )
         sdt = sdt_table(rates, conditions, dataset.catch_conditions)
         gee = gee_logistic(trials, conditions, dataset.catch_conditions)
@@ -324,6 +338,7 @@ def _analyse(
         "per_participant": rates,
         "table1": summary,
         "reference": reference,
+        "glmm": mixed,
         "omnibus": omnibus,
         "pairwise": pairwise,
         "sdt": None
@@ -332,6 +347,7 @@ def _analyse(
             "reason": sdt_description(sdt, conditions, dataset.catch_conditions),
             "per_participant": sdt,
             "summary": sdt_summary(sdt, conditions),
+            "false_alarms": false_alarm_summary(rates, dataset.catch_conditions),
         },
         "gee": gee,
         "psychometric": None
@@ -341,7 +357,7 @@ def _analyse(
     }
     tables = {"table1.csv": summary, "per_participant.csv": rates}
     if between_conditions:
-        tables |= {"pairwise.csv": pairwise, "sdt.csv": sdt}
+        tables |= {"glmm.csv": glmm_table(mixed), "pairwise.csv": pairwise, "sdt.csv": sdt}
     if parametric is not None:
         # A CSV cell holds text: the list of non-identified parameters is written as
         # at_bound is, ';'-separated (stats.json keeps the list).

@@ -132,3 +132,27 @@ def sdt_description(
         "hits: 'yes' on each stimulus condition; false alarms: 'yes' on "
         f"{', '.join(catch_conditions)}; log-linear correction (Hautus 1995)"
     )
+
+
+def false_alarm_summary(rates: pd.DataFrame, catch_conditions: Sequence[str]) -> dict | None:
+    """The catch condition(s) as what they measure: the false-alarm rate ('yes' with no
+    stimulus), raw (not corrected), across participants (mean with its t interval, median)
+    and pooled; ``None`` without catch trials."""
+    noise = rates[rates["condition"].isin(catch_conditions)]
+    if noise.empty:
+        return None
+    per = noise.groupby("participant").agg(yes=("n_yes", "sum"), n=("trials", "sum"))
+    rate = (per["yes"] / per["n"]).to_numpy(float)
+    mean = mean_t_interval(rate)
+    return {
+        "conditions": list(catch_conditions),
+        "n_participants": int(len(per)),
+        "false_alarms": int(per["yes"].sum()),
+        "trials": int(per["n"].sum()),
+        "pooled_rate": float(per["yes"].sum() / per["n"].sum()),
+        "mean_rate": mean.mean,
+        "mean_rate_ci_low": mean.low,
+        "mean_rate_ci_high": mean.high,
+        "median_rate": float(np.median(rate)),
+        "participants_with_false_alarms": int((per["yes"] > 0).sum()),
+    }

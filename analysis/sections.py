@@ -96,15 +96,17 @@ def outline(stats: Mapping[str, Any]) -> Outline:
         sections.append(Section("adaptive", "Adaptive procedures", tuple(_adaptive(stats))))
     if not adaptive_only:
         sections.append(Section("table1", "Table 1: success rate per condition", _table1(stats)))
-    sections.append(
-        Section("participants", "Success per participant and condition", _participants(stats))
-    )
-    if not adaptive_only:
+        if stats.get("glmm"):
+            sections.append(Section("glmm", "Mixed model: conditions compared", _glmm(stats)))
         sections += [
-            Section("inference", "Within-subject inference", _inference(stats)),
+            Section("inference", "Participant-level check and per-presentation statistics",
+                    _inference(stats)),
             Section("sdt", "Signal detection: d' and criterion c", _sdt(stats)),
             Section("gee", "GEE logistic model", _gee(stats)),
         ]
+    sections.append(
+        Section("participants", "Success per participant and condition", _participants(stats))
+    )
     if stats["psychometric"] is not None:
         sections.append(Section("psychometric", "Psychometric functions", _psychometric(stats)))
     sections.append(Section("provenance", "Provenance", _provenance(stats)))
@@ -145,7 +147,7 @@ def _summary(stats: Mapping[str, Any]) -> list[Block]:
             Paragraph(
                 "Every stimulus trial's level was chosen by an adaptive procedure, so a success "
                 "rate per condition reflects the procedure's target, not the condition: Table 1, "
-                "Figure 13 and the between-condition tests (omnibus, pairwise, d', GEE) are not "
+                "Figure 13 and the between-condition tests (GLMM, omnibus, pairwise, d', GEE) are not "
                 "computed. The thresholds are in 'Adaptive procedures'."
             )
         )
@@ -345,33 +347,156 @@ def _participants(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     )
 
 
-def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
-    omnibus = stats["omnibus"]
-    blocks: list[Block] = []
-    if omnibus["method"] is None:
-        blocks.append(Paragraph(f"Omnibus test not computed: {omnibus['reason']}."))
-    else:
+def _glmm(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    g = stats["glmm"]
+    catch = ", ".join(g["catch_conditions"])
+    scope = (
+        f"P('yes') on the stimulus conditions {', '.join(g['conditions'])}"
+        + (f"; the catch condition {catch} is not a stimulus, and its 'yes' (a false alarm) "
+           f"is treated by signal detection below" if catch else "")
+    )
+    if not g["computed"]:
+        return (Paragraph(f"Binomial GLMM of {scope}: not computed ({g['reason']})."),)
+    blocks: list[Block] = [
+        Paragraph(
+            f"The primary between-condition inference: a binomial generalized linear mixed "
+            f"model (logit link; Moscatelli, Mezzetti and Lacquaniti 2012) of {scope}. "
+            f"{g['formula']}, fitted by maximum likelihood ({g['approximation']}, as lme4's "
+            f"glmer with nAGQ = {g['n_agq']}) to {g['n_observations']} trials from "
+            f"{g['n_participants']} participants; log-likelihood "
+            f"{fixed(g['log_likelihood'], 3)}. Participants are the random effects, so the "
+            f"tests generalise to people, not to presentations."
+        )
+    ]
+    selection = g["selection"]
+    if selection is not None:
+        kept = selection["chosen"] == "slopes"
+        singular = " (singular fit)" if selection["slopes_singular"] else ""
         blocks.append(
             Paragraph(
-                f"Omnibus test used: {omnibus['method']} ({omnibus['reason']}). "
-                f"Statistic {number(omnibus['statistic'], 4)}, df {number(omnibus['df'])}, "
-                f"{p_clause(omnibus['p_value'])}, over {omnibus['n_blocks']} blocks; "
-                f"effect size {omnibus['effect_size_name']} = {number(omnibus['effect_size'])}."
+                f"Random effects: {selection['slopes_formula']}{singular} against "
+                f"{selection['intercept_formula']} (both Laplace): likelihood ratio "
+                f"{fixed(selection['statistic'])}, df {selection['df']}, "
+                f"{p_clause(selection['p_value'])}. The random condition effects are "
+                + ("kept: the fit is not singular and p < " if kept else "dropped: ")
+                + (f"{selection['alpha']:g} (Matuschek et al. 2017)." if kept else
+                   ("the fit is singular (a variance or a correlation on its boundary)."
+                    if selection["slopes_singular"] else
+                    f"p >= {selection['alpha']:g} (Matuschek et al. 2017)."))
             )
         )
+    if g["singular"]:
+        blocks.append(
+            Paragraph(
+                "Singular fit: a random-effect variance is estimated at 0 (or a correlation "
+                "at +-1); the data do not tell the participants apart on it."
+            )
+        )
+    if g["separated"]:
+        blocks.append(
+            Paragraph(
+                f"Complete separation: every trial of {', '.join(g['separated'])} has the same "
+                f"answer, so its log-odds are infinite (shown as inf, without a Wald interval); "
+                f"the likelihood-ratio tests stand."
+            )
+        )
+    if g["contrasts"]:
+        blocks.append(
+            Table(
+                "Pairwise contrasts of stimulus conditions: odds ratio of 'yes' a / b "
+                "(Wald 95 % CI) and the likelihood-ratio test (primary), Holm over the pairs",
+                ("a", "b", "Odds ratio", "OR 95 % CI", "LR chi2(1)", "p", "p (Holm)"),
+                tuple(
+                    (
+                        c["condition_a"],
+                        c["condition_b"],
+                        number(c["odds_ratio"]),
+                        interval(c["odds_ratio_ci_low"], c["odds_ratio_ci_high"]),
+                        fixed(c["lrt_statistic"]),
+                        p_value(c["p_value"]),
+                        p_value(c["p_holm"]),
+                    )
+                    for c in g["contrasts"]
+                ),
+            )
+        )
+    lrt = g["condition_lrt"]
+    if lrt is not None and len(g["contrasts"]) > 1:
+        blocks.append(
+            Paragraph(
+                f"Condition as a whole: likelihood ratio {fixed(lrt['statistic'])}, df "
+                f"{lrt['df']}, {p_clause(lrt['p_value'])}."
+            )
+        )
+    blocks.append(
+        Table(
+            f"Fixed effects (log-odds of 'yes'; reference {g['reference']}): Wald z and "
+            f"95 % intervals, profile likelihood and Wald",
+            ("Term", "Estimate", "SE", "z", "p", "Profile CI", "Wald CI"),
+            tuple(
+                (
+                    t["term"],
+                    fixed(t["estimate"], 3),
+                    fixed(t["std_error"], 3),
+                    fixed(t["z_value"]),
+                    p_value(t["p_value"]),
+                    interval(t["ci_low"], t["ci_high"], lambda v: fixed(v)),
+                    interval(t["wald_ci_low"], t["wald_ci_high"], lambda v: fixed(v)),
+                )
+                for t in g["fixed_effects"]
+            ),
+        )
+    )
+    blocks.append(
+        Table(
+            "P('yes') per condition: observed (all trials) and the model's for a participant "
+            "whose random effects are 0 (Wald 95 % CI)",
+            ("Condition", "Observed (%)", "Model (%)", "95 % CI (%)"),
+            tuple(
+                (
+                    r["condition"],
+                    percent(r["observed"]),
+                    percent(r["p_yes"]),
+                    interval(r["ci_low"], r["ci_high"], percent),
+                )
+                for r in g["probabilities"]
+            ),
+        )
+    )
+    random = "; ".join(
+        f"{r['term']} SD {fixed(r['sd'], 3)}" for r in g["random_effects"]
+    )
+    correlations = "; ".join(
+        f"correlation {c['term_a']} / {c['term_b']} {fixed(c['correlation'])}"
+        for c in g["correlations"]
+    )
+    blocks.append(
+        Paragraph(
+            f"Random effects (log-odds, between participants): {random}"
+            + (f"; {correlations}" if correlations else "")
+            + "."
+        )
+    )
+    return tuple(blocks)
+
+
+def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    omnibus = stats["omnibus"]
     pairs = stats["pairwise"]
+    blocks: list[Block] = []
     if pairs:
         blocks.append(
             Paragraph(
-                f"Pairwise tests, Holm-corrected within each family (Wilcoxon; McNemar); "
-                f"primary test: {pairs[0]['primary_test']}. Difference = a - b of participants' "
-                f"success rates (percentage points, t 95 % CI); effect r = matched-pairs "
-                f"rank-biserial correlation (percentile bootstrap 95 % CI over participants)."
+                "The robust non-parametric check, on the participants' success rates: the "
+                "Wilcoxon signed-rank test per pair of stimulus conditions, Holm-corrected "
+                "over the pairs. Difference = a - b of participants' success rates (percentage "
+                "points, t 95 % CI); effect r = matched-pairs rank-biserial correlation "
+                "(percentile bootstrap 95 % CI over participants)."
             )
         )
         blocks.append(
             Table(
-                "Pairwise comparisons",
+                "Wilcoxon signed-rank test per pair of stimulus conditions",
                 (
                     "a",
                     "b",
@@ -379,12 +504,9 @@ def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                     "Difference (pp)",
                     "Difference 95 % CI",
                     "Wilcoxon p",
-                    "Wilcoxon p (Holm)",
+                    "p (Holm)",
                     "effect r",
                     "r 95 % CI",
-                    "McNemar a-only / b-only",
-                    "McNemar p",
-                    "McNemar p (Holm)",
                 ),
                 tuple(
                     (
@@ -401,13 +523,44 @@ def _inference(stats: Mapping[str, Any]) -> tuple[Block, ...]:
                         rank_biserial_interval(
                             r["rank_biserial_ci_low"], r["rank_biserial_ci_high"]
                         ),
-                        f"{r['mcnemar_a_only']} / {r['mcnemar_b_only']}"
-                        if r["mcnemar_p"] is not None
-                        else MISSING,
+                    )
+                    for r in pairs
+                ),
+            )
+        )
+    else:
+        blocks.append(Paragraph("No pair of stimulus conditions to compare."))
+    per_presentation = omnibus["method"] == "Cochran's Q"
+    if omnibus["method"] is None:
+        blocks.append(Paragraph(f"Omnibus test not computed: {omnibus['reason']}."))
+    else:
+        blocks.append(
+            Paragraph(
+                ("Per presentation (descriptive: counts presentations as independent, which "
+                 "ten presentations from each person are not): " if per_presentation else "")
+                + f"omnibus {omnibus['method']} ({omnibus['reason']}). "
+                f"Statistic {number(omnibus['statistic'], 4)}, df {number(omnibus['df'])}, "
+                f"{p_clause(omnibus['p_value'])}, over {omnibus['n_blocks']} blocks; "
+                f"effect size {omnibus['effect_size_name']} = {number(omnibus['effect_size'])}."
+            )
+        )
+    if pairs and any(r["mcnemar_p"] is not None for r in pairs):
+        blocks.append(
+            Table(
+                "Per presentation (descriptive): exact McNemar test on the trials matched by "
+                "participant x repetition, Holm over the pairs",
+                ("a", "b", "Blocks", "a-only / b-only", "McNemar p", "p (Holm)"),
+                tuple(
+                    (
+                        r["condition_a"],
+                        r["condition_b"],
+                        number(r["mcnemar_n_blocks"]),
+                        f"{r['mcnemar_a_only']} / {r['mcnemar_b_only']}",
                         p_value(r["mcnemar_p"]),
                         p_value(r["mcnemar_p_holm"]),
                     )
                     for r in pairs
+                    if r["mcnemar_p"] is not None
                 ),
             )
         )
@@ -418,8 +571,24 @@ def _sdt(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     sdt = stats["sdt"]
     if not sdt["per_participant"]:
         return (Paragraph(f"Not computed: {sdt['reason']}."),)
+    blocks: list[Block] = [Paragraph(sdt["reason"] + ".")]
+    alarms = sdt.get("false_alarms")
+    if alarms:
+        blocks.append(
+            Paragraph(
+                f"The catch condition ({', '.join(alarms['conditions'])}) measures the "
+                f"false-alarm rate, 'yes' with no stimulus: {alarms['false_alarms']} of "
+                f"{alarms['trials']} catch trials ({percent(alarms['pooled_rate'])} %), from "
+                f"{alarms['participants_with_false_alarms']} of {alarms['n_participants']} "
+                f"participants; mean across participants {percent(alarms['mean_rate'])} % "
+                f"(t 95 % CI "
+                f"{interval(alarms['mean_rate_ci_low'], alarms['mean_rate_ci_high'], percent)}"
+                f"), median {percent(alarms['median_rate'])} %. d' and c below set each "
+                f"stimulus condition's hit rate against it."
+            )
+        )
     return (
-        Paragraph(sdt["reason"] + "."),
+        *blocks,
         Table(
             "Across participants (t 95 % CI)",
             ("Condition", "n", "Mean d'", "d' 95 % CI", "Median d'", "Mean c", "c 95 % CI"),

@@ -49,6 +49,7 @@ def session_rows(
             condition = conditions[k % len(conditions)]
             rows.append(
                 _row(session, participant, index, -1, condition, True, condition in catch, "yes")
+                | {"seed": _trial_seed(seed, participant, index)}
             )
             index += 1
         for block in range(repetitions):
@@ -65,9 +66,18 @@ def session_rows(
                         condition in catch,
                         answer,
                     )
+                    | {"seed": _trial_seed(seed, participant, index)}
                 )
                 index += 1
     return pd.DataFrame(rows)
+
+
+def _trial_seed(seed: int, participant: str, index: int) -> int:
+    """A trial's device seed, as a session's seed tree gives one: the same for the same
+    session seed, participant and trial, different otherwise (without drawing from the
+    responses' generator)."""
+    key = [seed, index, *participant.encode()]
+    return int(np.random.SeedSequence(key).generate_state(1, np.uint64)[0])
 
 
 def _row(
@@ -92,7 +102,6 @@ def _row(
         "correct": response == ("no" if is_catch else "yes"),
         "stimulus_parameter": "",
         "stimulus_level": "",
-        "seed": 1000 + index,
     }
 
 

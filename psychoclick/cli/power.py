@@ -17,8 +17,9 @@ from psychoclick.cli.arguments import (
     seed,
 )
 
-HELP = ("power of the report's tests (or a threshold's precision) against the number of "
-        "participants, over a grid of protocol fields")
+HELP = ("power of the report's tests (the GLMM's, and the Wilcoxon test's), or a "
+        "threshold's precision, against the number of participants, over a grid of protocol "
+        "fields")
 EXAMPLES = """examples:
   psychoclick power protocols/paper.yaml --participants 4,6,8,10,12,16 --replicates 200 --out out/power
   psychoclick power protocols/paper.yaml --participants 4,8,12 --replicates 100 --grid stimulus.f2_n=0.5,0.7,1.0 --executor dask-local:2 --out out/power_f2
@@ -139,9 +140,14 @@ def _print(result) -> None:
         for r in s["results"]:
             n = r["smallest_n"]
             reached = ("not reached" if n is None
-                       else f"N = {n} (power {r['power_at_smallest_n']:.2f})")
+                       else f"N {'<=' if r['smallest_n_at_most'] else '='} {n} "
+                            f"(power {r['power_at_smallest_n']:.2f})")
+            w = r["smallest_n_wilcoxon"]
+            wilcoxon = ("not reached" if w is None
+                        else f"N {'<=' if r['smallest_n_wilcoxon_at_most'] else '='} {w}")
             print(f"  {r['grid']}  {r['condition_a']} vs {r['condition_b']}, {r['test']}: "
-                  f"{reached}; {r['power_at_largest_n']:.2f} at N = {s['participants'][-1]}")
+                  f"{reached}; {r['power_at_largest_n']:.2f} at N = {s['participants'][-1]}; "
+                  f"Wilcoxon: {wilcoxon}")
     else:
         print(f"{s['study']}: smallest N whose 95 % interval of the {s['parameter']} threshold "
               f"is within +-{100 * s['target_precision']:g} % ({s['replicates']} replications "

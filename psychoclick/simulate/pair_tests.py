@@ -1,6 +1,10 @@
 """The report's pairwise tests on simulated replications (the fixed designs of a power
-analysis): exact McNemar on matched trials, Wilcoxon signed rank on success rates, Holm over
-the report's pairs, from :mod:`analysis` itself; and the Clopper-Pearson interval of a power."""
+analysis), from :mod:`analysis` itself: the GLMM's likelihood-ratio test of each pair of
+stimulus conditions (:func:`analysis.mixed_model.condition_tests`, the report's primary
+test, random structure chosen as the report chooses it), the Wilcoxon signed-rank test on
+the participants' success rates and the per-presentation exact McNemar test, each Holm over
+the pairs of stimulus conditions the report compares; and the Clopper-Pearson interval of a
+power."""
 
 from __future__ import annotations
 
@@ -40,6 +44,9 @@ class PairTests:
     """The report's pairwise tests on replications ``start`` .. ``start + R - 1`` of one
     grid point, at every N, for the compared pairs: arrays (R, len(N), pairs)."""
 
+    glmm_p: np.ndarray  # the GLMM's likelihood-ratio test (primary)
+    glmm_p_holm: np.ndarray
+    glmm_slopes: np.ndarray  # (R, len(N)): the random condition effects were kept
     wilcoxon_p: np.ndarray
     wilcoxon_p_holm: np.ndarray
     mcnemar_p: np.ndarray  # NaN when the design is not balanced
@@ -49,11 +56,14 @@ class PairTests:
 
 
 def report_pairs(study: Study) -> tuple[list[tuple[str, str]], list[tuple[str, str]]]:
-    """(every pair the report tests, in its order; the pairs of non-catch conditions)."""
+    """(every pair the report tests, in its order; the pairs compared here): both are the
+    pairs of stimulus (non-catch) conditions, since the report compares no success of a catch
+    trial (a correct rejection) with a stimulus trial's (a hit)."""
     names = list(study.conditions)
-    family = list(itertools.combinations(names, 2))
     catch = {c for c in names if study.conditions[c].condition.catch}
-    return family, [(a, b) for a, b in family if a not in catch and b not in catch]
+    stimulus = [c for c in names if c not in catch]
+    family = list(itertools.combinations(stimulus, 2))
+    return family, list(family)
 
 
 def is_balanced(study: Study) -> bool:
@@ -159,6 +169,7 @@ def pair_tests(study: Study, seed: int, start: int, count: int,
 
     from analysis.stats import rank_biserial
 
+    glmm_p, glmm_p_holm, slopes = _glmm_tests(yes, masks, names, family, participants)
     keep = [family.index(pair) for pair in compared]
     effect = np.full((count, len(participants), len(compared)), np.nan)
     difference = np.full_like(effect, np.nan)
@@ -167,12 +178,37 @@ def pair_tests(study: Study, seed: int, start: int, count: int,
         for j, n in enumerate(participants):
             effect[:, j, q] = rank_biserial(d[:, :n])
             difference[:, j, q] = 100 * d[:, :n].mean(axis=1)
-    return PairTests(wilcoxon_p=wilcoxon[..., keep],
+    return PairTests(glmm_p=glmm_p[..., keep], glmm_p_holm=glmm_p_holm[..., keep],
+                     glmm_slopes=slopes,
+                     wilcoxon_p=wilcoxon[..., keep],
                      wilcoxon_p_holm=holm_over_family(wilcoxon)[..., keep],
                      mcnemar_p=mcnemar_p[..., keep],
                      mcnemar_p_holm=(holm_over_family(mcnemar_p) if balanced
                                      else mcnemar_p)[..., keep],
                      rank_biserial=effect, mean_difference_pct=difference)
+
+
+def _glmm_tests(yes, masks, names, family, participants):
+    """The report's GLMM on the stimulus trials of every replication and N (a batch of
+    R x len(N) data sets, the participants after the N-th given no trials): Holm-adjusted
+    likelihood-ratio p per pair of ``family``, and whether the random condition effects
+    were kept. Each data set's fit depends on its own counts only."""
+    from analysis.mixed_model import Counts, condition_tests
+
+    stimulus = list(dict.fromkeys(c for pair in family for c in pair))
+    count, n_max = yes.shape[0], yes.shape[1]
+    shape = (count, len(participants), len(family))
+    if not family:
+        return np.full(shape, np.nan), np.full(shape, np.nan), np.zeros(shape[:2], bool)
+    columns = [names.index(c) for c in stimulus]
+    k_yes = np.stack([(yes & masks[c]).sum(-1) for c in columns], -1).astype(float)
+    k_n = np.stack([masks[c].sum(-1) for c in columns], -1).astype(float)  # (R, P, K)
+    first = np.arange(n_max)[None, :, None] < np.array(participants)[:, None, None]  # (J,P,1)
+    y = np.where(first[None], k_yes[:, None], 0.0).reshape(-1, n_max, len(stimulus))
+    n = np.where(first[None], k_n[:, None], 0.0).reshape(-1, n_max, len(stimulus))
+    result = condition_tests(Counts(yes=y, n=n, conditions=tuple(stimulus)))
+    return (result.pair_p.reshape(shape), result.pair_p_holm.reshape(shape),
+            (result.structure == "slopes").reshape(shape[:2]))
 
 
 def concat(parts: Sequence[PairTests]) -> PairTests:

@@ -12,18 +12,17 @@ participants is its first N (participant i is drawn from its position in the lis
 recruiting more people would be.
 
 Fixed designs (the paper's, constant stimuli). Per replication and N, every pair of
-conditions gets the report's tests (:func:`analysis.inference.pairwise_tests`): the exact
-McNemar test on the trials matched by participant x repetition when the design is
-balanced (it always is when every participant runs the same design), else the Wilcoxon
-signed-rank test on the participants' success rates, each Holm-corrected over every pair
-the report tests (catch conditions included), with the same functions
-(:func:`analysis.stats.signed_rank_test`, :func:`analysis.stats.holm`, statsmodels'
-``mcnemar(exact=True)``). The power of a comparison of two non-catch conditions is the
-fraction of replications whose Holm-adjusted p-value of the report's primary test is below
-alpha, i.e. the chance that the report of a real study will call the difference
-significant; its Clopper-Pearson interval says how precise R replications make it. The
-effect size is the report's matched-pairs rank-biserial r (and the mean difference of
-success rates, in points).
+stimulus conditions gets the report's tests: the primary one, the GLMM's likelihood-ratio
+test (:func:`analysis.mixed_model.condition_tests`: the random structure chosen as the
+report chooses it, then the pair's test, Holm over the pairs), the Wilcoxon signed-rank test
+on the participants' success rates (:func:`analysis.stats.signed_rank_test`) and, for a
+balanced design, the per-presentation exact McNemar test (descriptive in the report; its
+power is written for comparison), each Holm-corrected over the pairs of stimulus
+conditions the report compares. The power of a comparison is the fraction of replications
+whose Holm-adjusted p-value is below alpha, i.e. the chance that the report of a real study
+will call the difference significant; its Clopper-Pearson interval says how precise R
+replications make it. The effect size is the report's matched-pairs rank-biserial r (and
+the mean difference of success rates, in points).
 
 Adaptive designs. The threshold's precision against N: per procedure, the half-width of the
 95 % t interval of the participants' mean threshold estimate
@@ -65,6 +64,8 @@ POWER_FILES = ("power.csv", "power.png", "power.svg", "summary.json")
 PRECISION_FILES = ("precision.csv", "precision.png", "precision.svg", "summary.json")
 #: replications per chunk at most: a chunk of the largest study stays a few seconds
 MAX_CHUNK = 25
+#: the primary test's name in power.csv
+GLMM_TEST = "GLMM likelihood ratio"
 
 
 # --- settings ---------------------------------------------------------------------------
@@ -146,8 +147,6 @@ def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSet
     require(len(grid) >= 1, "the grid must have at least one point")
     if grid[0][1].adaptive is not None:
         return _precision(grid, settings, executor=executor, progress=progress)
-    from analysis.inference import MCNEMAR, WILCOXON
-
     executor = resolve(executor, None)
     n_max = settings.max_participants
     studies, balanced, compared = [], [], []
@@ -169,24 +168,25 @@ def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSet
     rows = []
     for g, ((point, _), bal, pairs) in enumerate(zip(grid, balanced, compared, strict=True)):
         tests = concat(parts[g * len(bounds):(g + 1) * len(bounds)])
-        primary = MCNEMAR if bal else WILCOXON
-        p_holm = tests.mcnemar_p_holm if bal else tests.wilcoxon_p_holm
-        p_raw = tests.mcnemar_p if bal else tests.wilcoxon_p
+        p_holm, p_raw = tests.glmm_p_holm, tests.glmm_p
         for j, n in enumerate(settings.participants):
             for q, (a, b) in enumerate(pairs):
                 hits = int(np.sum(p_holm[:, j, q] < settings.alpha))
                 low, high = clopper_pearson(hits, settings.replicates)
+                wilcoxon = int(np.sum(tests.wilcoxon_p_holm[:, j, q] < settings.alpha))
+                w_low, w_high = clopper_pearson(wilcoxon, settings.replicates)
                 effect = tests.rank_biserial[:, j, q]
                 diff = tests.mean_difference_pct[:, j, q]
                 rows.append({
                     "grid": grid_label(point), **point, "participants": n,
-                    "condition_a": a, "condition_b": b, "test": primary,
+                    "condition_a": a, "condition_b": b, "test": GLMM_TEST,
                     "alpha": settings.alpha, "replicates": settings.replicates,
                     "significant": hits, "power": hits / settings.replicates,
                     "power_ci_low": low, "power_ci_high": high,
                     "power_unadjusted": float(np.mean(p_raw[:, j, q] < settings.alpha)),
-                    "power_wilcoxon": float(np.mean(tests.wilcoxon_p_holm[:, j, q]
-                                                    < settings.alpha)),
+                    "glmm_slopes_share": float(np.mean(tests.glmm_slopes[:, j])),
+                    "power_wilcoxon": wilcoxon / settings.replicates,
+                    "power_wilcoxon_ci_low": w_low, "power_wilcoxon_ci_high": w_high,
                     "power_mcnemar": (float(np.mean(tests.mcnemar_p_holm[:, j, q]
                                                     < settings.alpha)) if bal else np.nan),
                     "p_holm_q50": float(np.median(p_holm[:, j, q])),
@@ -201,10 +201,18 @@ def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSet
         reached = g[g["power"] >= settings.target_power]
         confident = g[g["power_ci_low"] >= settings.target_power]
         first = reached.iloc[0] if len(reached) else None
+        by_wilcoxon = g[g["power_wilcoxon"] >= settings.target_power]
+        smallest = settings.participants[0]
         results.append({
             "grid": label, **{k: _plain(g[k].iloc[0]) for k in axes},
             "condition_a": a, "condition_b": b, "test": g["test"].iloc[0],
+            # the smallest N tried already reaching the target says only N <= it
             "smallest_n": None if first is None else int(first["participants"]),
+            "smallest_n_at_most": first is not None and int(first["participants"]) == smallest,
+            "smallest_n_wilcoxon": (int(by_wilcoxon.iloc[0]["participants"])
+                                    if len(by_wilcoxon) else None),
+            "smallest_n_wilcoxon_at_most": (len(by_wilcoxon) > 0 and int(
+                by_wilcoxon.iloc[0]["participants"]) == smallest),
             "power_at_smallest_n": None if first is None else float(first["power"]),
             "power_ci_at_smallest_n": (None if first is None else
                                        [float(first["power_ci_low"]),
@@ -219,10 +227,11 @@ def power(grid: Sequence[tuple[Mapping[str, object], Study]], settings: PowerSet
         "alpha": settings.alpha, "target_power": settings.target_power,
         "grid": {k: [_plain(v) for v in dict.fromkeys(p[k] for p, _ in grid)] for k in axes},
         "method": ("power: fraction of replications whose Holm-adjusted p of the report's "
-                   "primary test (exact McNemar on matched trials if balanced, else "
-                   "Wilcoxon signed-rank on success rates; Holm over every pair the report "
-                   "tests) is below alpha; Clopper-Pearson 95 % intervals; the N-participant "
-                   "study is the first N of each replication"),
+                   "primary test (the GLMM's likelihood-ratio test of the pair, random "
+                   "condition effects kept where the report keeps them; Holm over the pairs "
+                   "of stimulus conditions) is below alpha; power_wilcoxon: the same for the "
+                   "Wilcoxon signed-rank test on success rates; Clopper-Pearson 95 % "
+                   "intervals; the N-participant study is the first N of each replication"),
         "results": results,
     }
     return PowerResult(table=table, summary=summary, kind="power")
@@ -318,8 +327,8 @@ def _q(values, prefix: str) -> dict[str, float]:
 def figure(result: PowerResult):
     """Power (or relative precision) against N: one panel per comparison (procedure), one
     colour per grid value, the target as a grey dashed line. Power: the report's primary
-    test solid, with its Clopper-Pearson interval; where that is McNemar, the Wilcoxon
-    test the report also prints dotted, in the same colour."""
+    test (the GLMM's) solid, with its Clopper-Pearson interval; the Wilcoxon test the
+    report also prints dotted, in the same colour."""
     import matplotlib
 
     matplotlib.use("Agg")
@@ -347,7 +356,7 @@ def figure(result: PowerResult):
                             sharey=True)
     grids = list(dict.fromkeys(t["grid"]))
     colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    second = result.kind == "power" and bool(t["power_mcnemar"].notna().any())
+    second = result.kind == "power"
     for ax, panel in zip(axs.flat, panels, strict=False):
         g = select(t, panel)
         for k, label in enumerate(grids):

@@ -81,7 +81,7 @@ def test_pairwise_mcnemar_and_wilcoxon_match_direct_calls(balanced) -> None:
         ("C0", "C2"),
         ("C1", "C2"),
     ]
-    assert set(table["primary_test"]) == {MCNEMAR}
+    assert "primary_test" not in table  # the GLMM is primary (analysis.mixed_model)
     per_participant = success.reshape(8, 10, 3).mean(axis=1)
     p_mcnemar, p_wilcoxon = [], []
     for (i, j), row in zip([(0, 1), (0, 2), (1, 2)], table.itertuples(), strict=True):
@@ -121,7 +121,7 @@ def test_unequal_counts_use_friedman_on_rates(balanced) -> None:
     table = pairwise_tests(
         trials, rates, CONDITIONS, balanced=False, rng=np.random.default_rng(0), n_bootstrap=50
     )
-    assert set(table["primary_test"]) == {WILCOXON}
+    assert table["mcnemar_p"].isna().all()
     assert table["mcnemar_p"].isna().all()
 
 

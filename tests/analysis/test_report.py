@@ -44,6 +44,7 @@ def test_full_report_writes_every_output(session: Path) -> None:
     for name in [
         "table1.csv",
         "per_participant.csv",
+        "glmm.csv",
         "pairwise.csv",
         "sdt.csv",
         "stats.json",
@@ -88,7 +89,13 @@ def test_stats_json_is_strict_json_with_provenance(session: Path) -> None:
         stats["software"]
     )
     assert stats["omnibus"]["method"] == "Cochran's Q"
-    assert len(stats["pairwise"]) == 3
+    # item 9 of issue 24: the stimulus conditions among themselves, C0 through d'
+    assert [(r["condition_a"], r["condition_b"]) for r in stats["pairwise"]] == [("C1", "C2")]
+    glmm = stats["glmm"]
+    assert glmm["computed"] and glmm["conditions"] == ["C1", "C2"]
+    assert {"log_likelihood", "n_agq", "formula", "singular"} <= set(glmm)
+    assert [c["condition_a"] + c["condition_b"] for c in glmm["contrasts"]] == ["C1C2"]
+    assert stats["sdt"]["false_alarms"]["conditions"] == ["C0"]
     assert stats["gee"]["computed"] or "separation" in stats["gee"]["reason"]
     assert list(stats["reference"]["table"]) == ["C0", "C1", "C2"]  # the data's order
     assert [row["condition"] for row in stats["reference"]["comparison"]][:2] == ["C0", "C0"]
@@ -178,8 +185,11 @@ def test_condition_missing_for_one_participant(tmp_path: Path) -> None:
     rows = session_rows(participants=PARTICIPANTS[:6], seed=7)
     rows = rows[~((rows["participant"] == "P03") & (rows["condition"] == "C2"))]
     result = report([write_session(tmp_path / "s", rows)], bootstrap=BOOTSTRAP)
-    assert result.stats["omnibus"]["method"] == "Friedman"
-    assert result.stats["omnibus"]["n_excluded_participants"] == 1
+    # two stimulus conditions: no Friedman test (the pairwise Wilcoxon is the omnibus)
+    assert result.stats["omnibus"]["method"] is None
+    assert "Friedman needs three or more conditions" in result.stats["omnibus"]["reason"]
+    # the GLMM takes unbalanced data as they are: P03's C1 trials count
+    assert result.stats["glmm"]["computed"] and result.stats["glmm"]["n_participants"] == 6
     assert any("P03 has no trials in C2" in note for note in result.stats["notes"])
     assert result.table1.set_index("condition").loc["C2", "n_participants"] == 5
 
