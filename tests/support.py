@@ -16,6 +16,8 @@ CACHE = ROOT / ".cache"
 #: tests (apt-get, as root), the official BIDS validator for the export tests (npm)
 CHROMIUM_PACKAGE = "chromium"
 VALIDATOR_PACKAGE = "bids-validator@1"
+#: lme4, the oracle of the GLMM tests (tests/analysis/test_glmm.py), from Debian (apt-get, as root)
+R_PACKAGES = ("r-base-core", "r-cran-lme4")
 NPM_CACHE = CACHE / "npm"
 VALIDATOR = NPM_CACHE / "node_modules" / ".bin" / "bids-validator"
 
@@ -112,6 +114,14 @@ def setup_header() -> list[str]:
                      "(chromium not found)")
     else:
         lines.append("report page tests: chromium not found and not root, they will be skipped")
+    if shutil.which("Rscript"):
+        lines.append(f"GLMM tests: lme4 through {shutil.which('Rscript')} (the oracle)")
+    elif hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get"):
+        lines.append(f"GLMM tests: will install {' '.join(R_PACKAGES)} with apt-get "
+                     "(Rscript not found)")
+    else:
+        lines.append("GLMM tests: Rscript not found and not root, the lme4 comparisons will "
+                     "be skipped")
     if VALIDATOR.exists():
         lines.append(f"BIDS export tests: {VALIDATOR_PACKAGE} from {NPM_CACHE}")
     elif shutil.which("npm"):

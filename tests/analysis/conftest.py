@@ -15,7 +15,7 @@ import warnings
 from pathlib import Path
 
 import pytest
-from support import CHROMIUM_PACKAGE, install_lock
+from support import CHROMIUM_PACKAGE, R_PACKAGES, install_lock
 
 
 @pytest.fixture(scope="session")
@@ -57,6 +57,37 @@ def chromium() -> str:
         warnings.warn(f"the report page tests installed {CHROMIUM_PACKAGE} with apt-get "
                       f"({found})", UserWarning, stacklevel=1)
     return found
+
+
+@pytest.fixture(scope="session")
+def rscript() -> str:
+    """Rscript with lme4 loadable: Debian's r-base-core and r-cran-lme4, installed with
+    apt-get when missing and we are root (as in CI), one process at a time, saying so in a
+    warning of the run's summary; skipped otherwise."""
+    from analysis.lme4_oracle import has_lme4
+
+    if has_lme4():
+        return shutil.which("Rscript")
+    apt = shutil.which("apt-get")
+    if not (hasattr(os, "geteuid") and os.geteuid() == 0) or apt is None:
+        pytest.skip("Rscript with lme4 not found and cannot install it (needs root and apt-get)")
+    with install_lock("r-lme4"):
+        if has_lme4():  # another test process may have installed it
+            return shutil.which("Rscript")
+        print(f"\nanalysis tests: apt-get install -y {' '.join(R_PACKAGES)} ...", flush=True)
+        env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
+        command = [apt, "install", "-y", *R_PACKAGES]
+        done = subprocess.run(command, capture_output=True, text=True, timeout=1800, env=env)
+        if done.returncode != 0:
+            # A fresh CI image has no package lists yet.
+            subprocess.run([apt, "update"], capture_output=True, timeout=900, env=env)
+            done = subprocess.run(command, capture_output=True, text=True, timeout=1800,
+                                  env=env)
+        if done.returncode != 0 or not has_lme4():
+            pytest.fail(f"apt-get install {' '.join(R_PACKAGES)} failed:\n{done.stderr[-2000:]}")
+        warnings.warn(f"the GLMM tests installed {' '.join(R_PACKAGES)} with apt-get "
+                      f"({shutil.which('Rscript')})", UserWarning, stacklevel=1)
+    return shutil.which("Rscript")
 
 
 @pytest.fixture(scope="session")
