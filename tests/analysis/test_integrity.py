@@ -5,6 +5,7 @@ writing anything (issue 13, items 9 and the report cases of 8, 12 and 13)."""
 from __future__ import annotations
 
 import ast
+import json
 import subprocess
 import sys
 from pathlib import Path
@@ -348,3 +349,29 @@ def test_the_copied_names_are_psychoclicks() -> None:
     assert integrity.TRACES_FILE == fmt.TRACES_FILE
     assert integrity.COMPLETE in fmt.SESSION_STATUSES
     assert set(integrity.TRIAL_KEY) <= set(fmt.TRIAL_COLUMN_NAMES)
+
+
+def test_the_same_session_run_twice_is_refused_naming_both(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 24, item 5: a second run with the session's seed repeats its presses (the same
+    trial seeds) under another session name; pooling them is refused in one line, whatever
+    the names, unless asked for."""
+    rows = session_rows(participants=["P01", "P02"], seed=1)
+    first = write_session(tmp_path / "run1", rows)
+    second = write_session(tmp_path / "run2", rows)
+    assert (first / "trials.csv").read_bytes() != (second / "trials.csv").read_bytes()
+    line = _fails_in_one_line(capsys, [str(first), str(second)])
+    assert "run1" in line and "run2" in line and "trial seed(s)" in line
+    assert "--allow-repeated-seeds" in line
+    out = tmp_path / "out"
+    assert main([str(first), str(second), "--allow-repeated-seeds", "--bootstrap", BOOTSTRAP,
+                 "--format", "md", "--out", str(out)]) == 0
+    notes = json.loads((out / "stats.json").read_text())["notes"]
+    assert any("--allow-repeated-seeds" in note for note in notes)
+
+
+def test_sessions_with_other_seeds_pool(tmp_path: Path) -> None:
+    first = write_session(tmp_path / "a", session_rows(participants=["P01"], seed=1))
+    second = write_session(tmp_path / "b", session_rows(participants=["P02"], seed=2))
+    assert len(load_sessions([first, second]).participants) == 2

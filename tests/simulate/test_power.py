@@ -1,6 +1,7 @@
-"""Power analysis (issue 16): the report's tests on every replication (checked against
-analysis.inference.pairwise_tests on the same trials), nested participant counts, chunking
-that changes nothing, the grid, Clopper-Pearson, adaptive precision and the command."""
+"""Power analysis (issues 16 and 24): the report's tests on every replication (checked
+against analysis.mixed_model and analysis.inference.pairwise_tests on the same trials),
+nested participant counts, chunking that changes nothing, the grid, Clopper-Pearson,
+adaptive precision and the command."""
 
 from __future__ import annotations
 
@@ -61,21 +62,33 @@ def _report_tables(study, seed, r, n):
 
 
 def test_every_p_value_is_the_reports(study, tests):
-    """pairwise_tests (the report) on the same trials gives the same Holm-adjusted McNemar
-    and Wilcoxon p-values, rank-biserial r and mean difference, for every replication
-    and N: the power is that of the report's own tests."""
+    """The report's GLMM (analysis.mixed_model) and pairwise_tests on the same trials give
+    the same likelihood-ratio, McNemar and Wilcoxon p-values (Holm), rank-biserial r and
+    mean difference, for every replication and N: the power is that of the report's own
+    tests. The report compares the stimulus conditions only (issue 24, item 9)."""
     from analysis.inference import is_balanced as report_balanced
     from analysis.inference import pairwise_tests
+    from analysis.mixed_model import Counts, analyse_conditions, condition_tests
 
     names = list(study.conditions)
     family, compared = report_pairs(study)
-    assert family == [("C0", "C1"), ("C0", "C2"), ("C1", "C2")] and compared == [("C1", "C2")]
+    assert family == [("C1", "C2")] and compared == [("C1", "C2")]
+    stimulus = ["C1", "C2"]
     for r in range(3):
         for j, n in enumerate((3, 5)):
             trials, rates = _report_tables(study, 3, r, n)
-            balanced = report_balanced(rates, study.participant_ids[:n], names)
+            ids = study.participant_ids[:n]
+            glmm = condition_tests(Counts.from_trials(trials, stimulus, ids))
+            assert tests.glmm_p[r, j, 0] == glmm.pair_p[0, 0]
+            assert tests.glmm_p_holm[r, j, 0] == glmm.pair_p_holm[0, 0]
+            assert tests.glmm_slopes[r, j] == (glmm.structure[0] == "slopes")
+            if r == 0 and j == 1:  # and the numbers the report prints
+                printed = analyse_conditions(trials, names, ["C0"], ids)
+                assert printed["contrasts"][0]["p_holm"] == glmm.pair_p_holm[0, 0]
+            stimulus_rates = rates[rates["condition"].isin(stimulus)]
+            balanced = report_balanced(stimulus_rates, ids, stimulus)
             assert balanced and is_balanced(study)
-            got = pairwise_tests(trials, rates, names, balanced=True,
+            got = pairwise_tests(trials, rates, stimulus, balanced=True,
                                  rng=np.random.default_rng(0), n_bootstrap=10)
             row = got[(got.condition_a == "C1") & (got.condition_b == "C2")].iloc[0]
             assert tests.mcnemar_p[r, j, 0] == row.mcnemar_p
@@ -91,7 +104,7 @@ def test_every_p_value_is_the_reports(study, tests):
 
 def test_the_study_with_n_participants_is_the_first_n_of_the_largest(study, tests):
     alone = pair_tests(with_participants(paper_study(), 3), 3, 0, 3, (3,), True)
-    for field in ("wilcoxon_p_holm", "mcnemar_p_holm", "rank_biserial"):
+    for field in ("glmm_p_holm", "wilcoxon_p_holm", "mcnemar_p_holm", "rank_biserial"):
         assert np.array_equal(getattr(alone, field)[:, 0], getattr(tests, field)[:, 0]), field
 
 
@@ -154,7 +167,7 @@ def test_power_table_and_summary(study):
     t = res.table
     assert len(t) == 2 * 2 * 1  # grid points x N x comparisons
     assert list(t["grid"].unique()) == ["stimulus.f2_n=0.5", "stimulus.f2_n=0.7"]
-    assert (t["test"] == "exact McNemar").all()
+    assert (t["test"] == "GLMM likelihood ratio").all()
     assert ((t.power_ci_low <= t.power) & (t.power <= t.power_ci_high)).all()
     assert (t.power == t.significant / 4).all()
     # the exact signed-rank test of 4 participants cannot go below p = 1/8
@@ -165,6 +178,9 @@ def test_power_table_and_summary(study):
     assert first["stimulus.f2_n"] == 0.5 and first["condition_a"] == "C1"
     reached = t[(t.grid == first["grid"]) & (t.power >= 0.8)]
     assert first["smallest_n"] == (int(reached.participants.min()) if len(reached) else None)
+    # reached at the smallest N tried says N <= 4, not N = 4
+    assert first["smallest_n_at_most"] == (first["smallest_n"] == 4)
+    assert first["smallest_n_wilcoxon"] in (None, 6)  # its smallest p at N = 4 is 1/8
 
 
 ADAPTIVE = """name: adaptive_power
@@ -206,9 +222,14 @@ def test_the_command_writes_its_files(tmp_path, capsys):
     code = main(["power", str(PAPER), "--participants", "3,4", "--replicates", "2",
                  "--grid", "stimulus.f2_n=0.5,0.7", "--executor", "local:1", "--seed", "4",
                  "--out", str(out)])
-    assert code == 0, capsys.readouterr().err
+    captured = capsys.readouterr()
+    assert code == 0, captured.err
     table = pd.read_csv(out / "power.csv")
     assert len(table) == 4 and set(table.participants) == {3, 4}
+    # the smallest N tried reaching the target is an upper bound: "N <= 3", never "N = 3"
+    for line in captured.out.splitlines():
+        if "GLMM likelihood ratio: N" in line:
+            assert "N <= 3" in line or "N = 4" in line, line
     summary = json.loads((out / "summary.json").read_text())
     assert summary["executor"] == "local:1" and summary["seed"] == 4
     assert summary["grid"] == {"stimulus.f2_n": [0.5, 0.7]}
