@@ -183,11 +183,16 @@ def lme4(rscript):
 def test_estimates_standard_errors_and_log_likelihood_equal_lme4s(lme4, dataset, model):
     _, slopes, n_agq = MODELS[model]
     theirs = lme4(dataset, model)
-    if slopes and theirs.singular:
-        pytest.skip("lme4's fit is singular: its theta sits on the optimiser's bound, where "
-                    "its Hessian takes one-sided differences (the slopes are dropped anyway)")
     mine = ours(DATASETS[dataset](), slopes, n_agq)
     assert mine.converged[0]
+    if slopes and theirs.singular:
+        # glmer's bounded optimiser stops on theta_11 = 0; Lambda's columns may change sign,
+        # so the unconstrained optimum is in the same model and can only be as high or
+        # higher (few participants: -37.929 vs -38.001). Both are singular, and the report
+        # drops the slopes of a singular fit either way.
+        assert mine.singular[0]
+        assert mine.log_likelihood[0] >= theirs.loglik - REL * abs(theirs.loglik)
+        return
     assert relative(mine.beta[0], list(theirs.fixef.values())) < REL
     assert relative(mine.log_likelihood[0], theirs.loglik) < REL
     # lme4's deviance function differentiated by Richardson extrapolation: vcov()'s own
