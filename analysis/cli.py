@@ -77,8 +77,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                              "(default: %(default)s)")
     parser.add_argument("--allow-repeated-seeds", action="store_true",
                         help="pool sources whose trials have the same seeds (the same session "
-                             "run twice), which is refused otherwise: their presses are the "
-                             "same, and would count twice")
+                             "run twice: their presses are the same, and would count twice; "
+                             "default: refused)")
 
 
 def run(args: argparse.Namespace) -> int:

@@ -1,6 +1,7 @@
 """``psychoclick power``: how many participants a study needs, and which stimulus makes its
-effect detectable: the power of the report's tests (fixed designs) or the precision of the
-threshold (adaptive designs) against N, over a grid of protocol fields. The analysis is
+effect detectable: the power of the report's tests (fixed designs: the GLMM's
+likelihood-ratio test and the Wilcoxon test) or the precision of the threshold (adaptive
+designs) against N, over a grid of protocol fields. The analysis is
 :mod:`psychoclick.simulate.power`; this module only parses and prints."""
 
 from __future__ import annotations
@@ -17,9 +18,9 @@ from psychoclick.cli.arguments import (
     seed,
 )
 
-HELP = ("power of the report's tests (the GLMM's, and the Wilcoxon test's), or a "
-        "threshold's precision, against the number of participants, over a grid of protocol "
-        "fields")
+# psychoclick/cli/main.py repeats it (so that --help imports no module): the two must agree
+HELP = ("power of the report's tests (or a threshold's precision) against the number of "
+        "participants, over a grid of protocol fields")
 EXAMPLES = """examples:
   psychoclick power protocols/paper.yaml --participants 4,6,8,10,12,16 --replicates 200 --out out/power
   psychoclick power protocols/paper.yaml --participants 4,8,12 --replicates 100 --grid stimulus.f2_n=0.5,0.7,1.0 --executor dask-local:2 --out out/power_f2
