@@ -34,17 +34,33 @@ so theta is unconstrained and a singular fit (a variance at zero) is an interior
 
 Every array has a leading batch axis: a power analysis fits thousands of data sets in one
 call, each a pure function of its own counts.
+
+Psychometric responses (:class:`Psychometric`). The population psychometric function
+(:mod:`analysis.population`) replaces the logit by P(yes) = g + (1 - g - l) F(eta), F a
+logistic, normal or Gumbel cdf, with a guess rate g, a lapse rate l and eta a function of
+the fixed parameters that need not be linear. The conditional log-likelihood is then
+sum_c y_c log psi_c + (n_c - y_c) log(1 - psi_c), which is no longer concave in eta: the
+modes are found by Newton's method on the observed curvature where it is positive definite
+and by Fisher scoring (the expected information, positive always) where it is not, each step
+checked by a line search. The Laplace approximation and the quadrature's scale use the
+expected curvature n psi'^2 / (psi (1 - psi)) at the mode, as lme4 does for a non-canonical
+link (its PIRLS working weights): it is positive definite everywhere, so the deviance is a
+smooth function of the parameters, where the observed curvature is not positive definite
+for every parameter value (log psi is convex in eta in a tail that flattens onto g or
+1 - l) and a switch between the two would make the deviance jump. With g = l = 0 and a
+logistic F both equal n mu (1 - mu), and the model is the one above.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from functools import lru_cache
 
 import numpy as np
 from scipy import stats
-from scipy.special import expit
+from scipy.special import expit, log_ndtr
 
 #: lme4's tolerance of ``isSingular``: a diagonal entry of Lambda below it is a variance at 0
 SINGULAR_TOL = 1e-4
@@ -93,6 +109,29 @@ def diagonal_index(q: int) -> np.ndarray:
     return np.flatnonzero(rows == cols)
 
 
+#: the sigmoids F of a psychometric response (:class:`Psychometric`)
+SIGMOIDS = ("logistic", "normal", "gumbel")
+
+
+@dataclass(frozen=True, kw_only=True)
+class Psychometric:
+    """A response P(yes) = guess + (1 - guess - lapse) F(eta) whose linear predictor, guess
+    and lapse are functions of the fixed parameters: ``predict(beta)`` with beta of shape
+    lead + (p,) returns (eta0, guess, lapse), eta0 broadcastable to lead + (P, C) (the
+    random effects are added to it), guess and lapse to lead + (1, 1). ``floor``: (P, C)
+    cells without a stimulus (catch trials), whose P(yes) is the guess rate whatever eta."""
+
+    sigmoid: str
+    predict: Callable[[np.ndarray], tuple[np.ndarray, np.ndarray, np.ndarray]]
+    n_parameters: int
+    floor: np.ndarray | None = None
+
+    def __post_init__(self) -> None:
+        if self.sigmoid not in SIGMOIDS:
+            raise ValueError(f"'sigmoid' must be one of {', '.join(SIGMOIDS)} "
+                             f"(got {self.sigmoid!r})")
+
+
 @dataclass(frozen=True, kw_only=True)
 class Cells:
     """A batch of binomial data sets on a common cell layout.
@@ -110,9 +149,15 @@ class Cells:
     random_names: tuple[str, ...]
     #: a known term of the linear predictor, broadcast to (B, P, C) (a coefficient held fixed)
     offset: np.ndarray | None = None
+    #: a psychometric response instead of the logit of x beta (``x`` is then unused); its
+    #: ``predict`` is the same for every data set of the batch (one data set's model fitted
+    #: from several starts), broadcasting over the batch axis of beta
+    psychometric: Psychometric | None = None
 
     @property
     def p(self) -> int:
+        if self.psychometric is not None:
+            return self.psychometric.n_parameters
         return self.x.shape[-1]
 
     @property
@@ -149,7 +194,11 @@ def deviance(cells: Cells, theta: np.ndarray, beta: np.ndarray, n_agq: int = 1,
     """
     q = cells.q
     x, z = cells.x, cells.z
-    if x.ndim > 2:
+    response = None
+    if cells.psychometric is not None:
+        eta0, guess, lapse = cells.psychometric.predict(beta)
+        eta0 = np.asarray(eta0, dtype=float)
+    elif x.ndim > 2:
         eta0 = np.einsum("...pck,...k->...pc", x, beta)
     else:
         eta0 = np.einsum("ck,...k->...c", x, beta)[..., None, :]
@@ -167,12 +216,26 @@ def deviance(cells: Cells, theta: np.ndarray, beta: np.ndarray, n_agq: int = 1,
     y = np.broadcast_to(cells.y, shape).reshape(rows, c)
     n = np.broadcast_to(cells.n, shape).reshape(rows, c)
     z = [np.broadcast_to(zl[..., j], shape).reshape(rows, c) for j in range(q)]
+    if cells.psychometric is not None:
+        floor = cells.psychometric.floor
+        response = _Response.of(
+            cells.psychometric.sigmoid, np.broadcast_to(guess, shape).reshape(rows, c),
+            np.broadcast_to(lapse, shape).reshape(rows, c),
+            None if floor is None else np.broadcast_to(floor, shape).reshape(rows, c))
     start = None if u0 is None else np.broadcast_to(u0, shape[:-1] + (q,)).reshape(rows, q)
-    u = _modes(eta0, z, y, n, start)
+    if response is None:
+        u = _modes(eta0, z, y, n, start)
+    else:
+        u = _global_modes(eta0, z, y, n, start, response)
     eta = _predictor(eta0, z, u)
-    g = np.sum(y * eta - n * np.logaddexp(0.0, eta), axis=-1)
-    mu = expit(eta)
-    a = _precision(z, n * mu * (1 - mu))
+    if response is None:
+        g = _log_likelihood(eta, y, n, response)
+        mu = expit(eta)
+        a = _precision(z, n * mu * (1 - mu))
+    else:
+        ll, _, _, expected = _score_weights(eta, y, n, response)
+        g = np.sum(ll, -1)
+        a = _precision(z, expected)
     per_row = -2 * g + np.sum(u * u, -1) + _logdet(a)
     if n_agq > 1:
         if q != 1:
@@ -181,31 +244,147 @@ def deviance(cells: Cells, theta: np.ndarray, beta: np.ndarray, n_agq: int = 1,
         sigma = 1 / np.sqrt(a[0][0])
         uk = u + sigma[:, None] * nodes  # (rows, K)
         eta_k = eta0[:, None, :] + z[0][:, None, :] * uk[:, :, None]
-        g_k = np.sum(y[:, None, :] * eta_k - n[:, None, :] * np.logaddexp(0.0, eta_k), -1)
+        if response is None:
+            g_k = np.sum(y[:, None, :] * eta_k - n[:, None, :] * np.logaddexp(0.0, eta_k), -1)
+        else:
+            g_k = _log_likelihood(eta_k, y[:, None, :], n[:, None, :], response.expand(1))
         terms = log_w + g_k - g[:, None] - 0.5 * (uk**2 - u**2) + 0.5 * nodes**2
         per_row = per_row - 2 * _logsumexp(terms)
     return per_row.reshape(shape[:-1]).sum(-1), u.reshape(shape[:-1] + (q,))
+
+
+@dataclass(frozen=True)
+class _Response:
+    """A psychometric response per row and cell (:class:`Psychometric`), as arrays of the
+    rows' shape (logs of g, l and 1 - g - l; the floor cells), so that the rows still moving
+    can be taken out with them."""
+
+    sigmoid: str
+    log_g: np.ndarray
+    log_l: np.ndarray
+    log_k: np.ndarray
+    floor: np.ndarray | None
+
+    @classmethod
+    def of(cls, sigmoid, guess, lapse, floor) -> _Response:
+        with np.errstate(divide="ignore"):
+            return cls(sigmoid, np.log(guess), np.log(lapse), np.log1p(-(guess + lapse)),
+                       None if floor is None or not floor.any() else floor)
+
+    def take(self, rows) -> _Response:
+        return _Response(self.sigmoid, self.log_g[rows], self.log_l[rows], self.log_k[rows],
+                         None if self.floor is None else self.floor[rows])
+
+    def expand(self, axis: int) -> _Response:
+        """With a new axis (quadrature nodes) at ``axis``."""
+        return _Response(self.sigmoid, *(None if v is None else np.expand_dims(v, axis)
+                                         for v in (self.log_g, self.log_l, self.log_k,
+                                                   self.floor)))
+
+
+def _sigmoid_logs(sigmoid: str, eta: np.ndarray, derivatives: bool = True):
+    """log F, log (1 - F), and (``derivatives``) log F' and F'' / F' of the sigmoid at eta,
+    each without cancellation in either tail."""
+    with np.errstate(over="ignore", divide="ignore"):
+        if sigmoid == "logistic":
+            log_f = -np.logaddexp(0.0, -eta)
+            log_s = log_f - eta  # log(1 - F) = log F - eta
+            if not derivatives:
+                return log_f, log_s
+            return log_f, log_s, log_f + log_s, np.tanh(-eta / 2)
+        if sigmoid == "normal":
+            log_f, log_s = log_ndtr(eta), log_ndtr(-eta)
+            if not derivatives:
+                return log_f, log_s
+            return log_f, log_s, -0.5 * eta * eta - 0.5 * np.log(2 * np.pi), -eta
+        # Gumbel (a Weibull on the log axis): F = 1 - exp(-e^eta)
+        e = np.exp(eta)
+        log_f, log_s = np.log(-np.expm1(-e)), -e
+        if not derivatives:
+            return log_f, log_s
+        return log_f, log_s, eta - e, 1 - e
+
+
+def _logs(eta, response: _Response, derivatives: bool):
+    """log psi and log (1 - psi) per cell (and log psi' and F''/F')."""
+    parts = _sigmoid_logs(response.sigmoid, eta, derivatives)
+    log_f, log_s = parts[0], parts[1]
+    floor = response.floor
+    if floor is not None:
+        log_f, log_s = np.where(floor, -np.inf, log_f), np.where(floor, 0.0, log_s)
+    log_psi = np.logaddexp(response.log_g, response.log_k + log_f)
+    log_q = np.logaddexp(response.log_l, response.log_k + log_s)
+    if not derivatives:
+        return log_psi, log_q
+    log_d = response.log_k + parts[2]
+    if floor is not None:
+        log_d = np.where(floor, -np.inf, log_d)
+    return log_psi, log_q, log_d, parts[3]
+
+
+def _bernoulli(y, n, log_psi, log_q):
+    """y log psi + (n - y) log (1 - psi), a term with no trials 0 (not 0 x -inf)."""
+    return y * np.where(y > 0, log_psi, 0.0) + (n - y) * np.where(n > y, log_q, 0.0)
+
+
+def _log_likelihood(eta, y, n, response: _Response | None) -> np.ndarray:
+    """The conditional log-likelihood of each row, summed over its cells (last axis)."""
+    if response is None:
+        return np.sum(y * eta - n * np.logaddexp(0.0, eta), axis=-1)
+    return np.sum(_bernoulli(y, n, *_logs(eta, response, derivatives=False)), axis=-1)
+
+
+def _score_weights(eta, y, n, response: _Response):
+    """Per cell of a psychometric response: the log-likelihood, d loglik / d eta, the
+    observed curvature -d2 loglik / d eta2 and its expectation n psi'^2 / (psi (1 - psi)),
+    from A = psi' / psi and B = psi' / (1 - psi)."""
+    log_psi, log_q, log_d, shape = _logs(eta, response, derivatives=True)
+    with np.errstate(invalid="ignore"):
+        a = np.exp(log_d - log_psi)
+        b = np.exp(log_d - log_q)
+    if response.floor is not None:  # no stimulus: eta does not matter (0, not -inf - -inf)
+        a, b = np.where(response.floor, 0.0, a), np.where(response.floor, 0.0, b)
+    score = y * a - (n - y) * b
+    observed = -shape * score + y * a * a + (n - y) * b * b
+    return _bernoulli(y, n, log_psi, log_q), score, observed, n * a * b
+
+
+def _positive(a: list[list[np.ndarray]]) -> np.ndarray:
+    """Whether each row's matrix is positive definite (q = 1, 2; else by eigenvalues)."""
+    q = len(a)
+    if q == 1:
+        return a[0][0] > 0
+    if q == 2:
+        return (a[0][0] > 0) & (a[0][0] * a[1][1] - a[0][1] ** 2 > 0)
+    return np.linalg.eigvalsh(_matrix(a))[..., 0] > 0
 
 
 #: a participant's conditional mode is found when its gradient is below this
 MODE_TOL = 1e-11
 
 
-def _modes(eta0, z, y, n, u0, max_iter: int = 60) -> np.ndarray:
+def _modes(eta0, z, y, n, u0, response: _Response | None = None,
+           max_iter: int = 60) -> np.ndarray:
     """Per row (a participant of a data set at one parameter point): the u maximising
-    g(u) - |u|^2 / 2, by Newton's method on this concave function. A step longer than
-    :data:`MODE_CHECKED_STEP` is halved until it increases the function (far from the mode
-    a logistic's curvature misleads); shorter ones are in Newton's quadratic range. Each row
+    g(u) - |u|^2 / 2, by Newton's method. For the logit this function is concave: a step
+    longer than :data:`MODE_CHECKED_STEP` is halved until it increases the function (far
+    from the mode a logistic's curvature misleads); shorter ones are in Newton's quadratic
+    range. A psychometric response is not concave: Newton's step on the observed curvature
+    where it is positive definite, Fisher scoring's elsewhere, every step checked. Each row
     stops at its own convergence (its u is not touched after), so that a row's mode does not
     depend on the rows computed with it."""
     rows, q = eta0.shape[0], len(z)
     u = np.zeros((rows, q)) if u0 is None else np.array(u0, dtype=float)
     index = np.arange(rows)
-    ua, za, e0, ya, na = u, z, eta0, y, n
+    ua, za, e0, ya, na, ra = u, z, eta0, y, n, response
     for _ in range(max_iter):
         eta = _predictor(e0, za, ua)
-        mu = expit(eta)
-        residual = ya - na * mu
+        if ra is None:
+            mu = expit(eta)
+            residual, weight, expected, current = ya - na * mu, na * mu * (1 - mu), None, None
+        else:
+            ll, residual, weight, expected = _score_weights(eta, ya, na, ra)
+            current = np.sum(ll, -1)
         grad = np.stack([np.sum(zj * residual, -1) for zj in za], -1) - ua
         moving = np.max(np.abs(grad), axis=-1) >= MODE_TOL
         count = int(np.count_nonzero(moving))
@@ -213,18 +392,64 @@ def _modes(eta0, z, y, n, u0, max_iter: int = 60) -> np.ndarray:
             break
         if count < 0.75 * len(index):  # drop the converged rows from the arrays
             u[index] = ua
-            index, ua, e0, ya, na, eta, mu, grad = (
-                v[moving] for v in (index, ua, e0, ya, na, eta, mu, grad))
+            index, ua, e0, ya, na, eta, weight, grad = (
+                v[moving] for v in (index, ua, e0, ya, na, eta, weight, grad))
             za = [zj[moving] for zj in za]
+            if ra is not None:
+                ra, expected, current = ra.take(moving), expected[moving], current[moving]
             moving = np.ones(count, dtype=bool)
-        step = _solve(_precision(za, na * mu * (1 - mu)), grad)
-        long = np.flatnonzero(np.max(np.abs(step), -1) > MODE_CHECKED_STEP)
+        a = _precision(za, weight)
+        if ra is not None:
+            ok = _positive(a)
+            if not ok.all():
+                a = [[np.where(ok, o, e) for o, e in zip(orow, er, strict=True)]
+                     for orow, er in zip(a, _precision(za, expected), strict=True)]
+        step = _solve(a, grad)
+        if ra is None:
+            long = np.flatnonzero(np.max(np.abs(step), -1) > MODE_CHECKED_STEP)
+        else:
+            long = np.arange(len(step))
         if len(long):
             step[long] = _checked(step[long], ua[long], [zj[long] for zj in za], e0[long],
-                                  ya[long], na[long], eta[long])
+                                  ya[long], na[long], eta[long],
+                                  None if ra is None else ra.take(long),
+                                  None if current is None else current[long])
         ua = ua + np.where(moving[:, None], step, 0.0)
     u[index] = ua
     return u
+
+
+def _global_modes(eta0, z, y, n, u0, response: _Response) -> np.ndarray:
+    """From ``u0`` when given (a point near one whose modes are known: a fit's stencil and
+    line search), else the highest of the modes found from u = 0 and from
+    +-:data:`MODE_SPREAD` on each axis of a vector random effect: a psychometric response's
+    g(u) - |u|^2 / 2 can have two maxima (a participant's 'yes' at low levels explained by
+    a lower threshold or by guesses), and the Laplace approximation is taken at the
+    highest."""
+    if u0 is not None:
+        return _modes(eta0, z, y, n, u0, response)
+    rows, q = eta0.shape[0], len(z)
+    starts = [np.zeros((rows, q))]
+    if q > 1:
+        for j in range(q):
+            for sign in (-1.0, 1.0):
+                start = np.zeros((rows, q))
+                start[:, j] = sign * MODE_SPREAD
+                starts.append(start)
+    best, value = None, None
+    for start in starts:
+        u = _modes(eta0, z, y, n, start, response)
+        f = _log_likelihood(_predictor(eta0, z, u), y, n, response) - 0.5 * np.sum(u * u, -1)
+        if best is None:
+            best, value = u, f
+        else:
+            better = f > value + 1e-12 * np.abs(value)
+            best, value = np.where(better[:, None], u, best), np.where(better, f, value)
+    return best
+
+
+#: the other starts of a vector random effect's modes, in prior standard deviations
+MODE_SPREAD = 1.5
 
 
 #: a mode step longer than this (in prior standard deviations) is checked by a line search
@@ -238,15 +463,18 @@ def _predictor(eta0: np.ndarray, z: list[np.ndarray], u: np.ndarray) -> np.ndarr
     return eta
 
 
-def _checked(step, ua, za, e0, ya, na, eta) -> np.ndarray:
-    """Newton steps halved until each increases g(u) - |u|^2 / 2."""
-    f = np.sum(ya * eta - na * np.logaddexp(0.0, eta), -1) - 0.5 * np.sum(ua * ua, -1)
+def _checked(step, ua, za, e0, ya, na, eta, response=None, ll=None) -> np.ndarray:
+    """Newton steps halved until each increases g(u) - |u|^2 / 2 (``ll``: g(u) if known)."""
+    if ll is None:
+        ll = _log_likelihood(eta, ya, na, response)
+    f = ll - 0.5 * np.sum(ua * ua, -1)
     scale = np.ones(len(step))
     trying = np.arange(len(step))
     for _ in range(30):
         trial = ua[trying] + scale[trying, None] * step[trying]
         eta_t = _predictor(e0[trying], [zj[trying] for zj in za], trial)
-        f_t = np.sum(ya[trying] * eta_t - na[trying] * np.logaddexp(0.0, eta_t), -1) - 0.5 * (
+        f_t = _log_likelihood(eta_t, ya[trying], na[trying],
+                              None if response is None else response.take(trying)) - 0.5 * (
             np.sum(trial * trial, -1))
         worse = f_t < f[trying] - 1e-12 * np.abs(f[trying])
         trying = trying[worse]
@@ -351,14 +579,17 @@ class Fit:
 
 
 def fit(cells: Cells, n_agq: int = 1, *, start: tuple[np.ndarray, np.ndarray] | None = None,
-        max_iter: int = 100, tol: float = 1e-10) -> Fit:
+        max_iter: int = 100, tol: float = 1e-10, hessian: bool = True) -> Fit:
     """Fit every data set of ``cells`` (Laplace for ``n_agq = 1``, else adaptive
     Gauss-Hermite quadrature with ``n_agq`` points). ``start``: (theta, beta) of shape
     (B, t), (B, p); default theta = 1 on Lambda's diagonal (lme4's start) and beta of the
-    model without random effects."""
+    model without random effects. ``hessian=False`` leaves the reported Hessian NaN (a fit
+    wanted for its deviance only, such as a profile's point: it costs two stencils)."""
     q, p, batch = cells.q, cells.p, cells.batch
     t = n_theta(q)
     if start is None:
+        if cells.psychometric is not None:
+            raise ValueError("a psychometric response needs a 'start' (no linear design)")
         theta0 = np.zeros((batch, t))
         theta0[:, diagonal_index(q)] = 1.0
         beta0 = glm_start(cells)
@@ -419,11 +650,14 @@ def fit(cells: Cells, n_agq: int = 1, *, start: tuple[np.ndarray, np.ndarray] | 
         stuck = ~moved
         converged[active[stuck & (decrement < 1e-6)]] = True
         active = active[~stuck]
-    hessian = (4 * _hessian(dev, phi, modes, HESSIAN_STEP, every)
-               - _hessian(dev, phi, modes, 2 * HESSIAN_STEP, every)) / 3
+    if hessian:
+        hess = (4 * _hessian(dev, phi, modes, HESSIAN_STEP, every)
+                - _hessian(dev, phi, modes, 2 * HESSIAN_STEP, every)) / 3
+    else:
+        hess = np.full((batch, m, m), np.nan)
     theta = _canonical_theta(phi[:, :t], q)
     return Fit(cells=cells, n_agq=n_agq, theta=theta, beta=phi[:, t:], deviance=d0,
-               hessian=_sign_hessian(hessian, phi[:, :t], theta, q, t),
+               hessian=_sign_hessian(hess, phi[:, :t], theta, q, t),
                modes=modes, iterations=iterations, converged=converged)
 
 
