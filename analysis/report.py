@@ -1,9 +1,10 @@
 """``psychoclick report``: the statistics report of one or more pooled sessions.
 
 The only module here that writes files. It loads the data (:mod:`analysis.io`), computes every
-number (:mod:`analysis.table`, :mod:`analysis.inference`, :mod:`analysis.sdt`,
-:mod:`analysis.parametric`), gathers them into one JSON-safe mapping written as
-``stats.json``, then draws the figures and renders the documents from that mapping alone.
+number (:mod:`analysis.table`, :mod:`analysis.mixed_model`, :mod:`analysis.inference`,
+:mod:`analysis.sdt`, :mod:`analysis.parametric`, :mod:`analysis.population`), gathers them into
+one JSON-safe mapping written as ``stats.json``, then draws the figures and renders the
+documents from that mapping alone.
 Outputs are deterministic for identical inputs and settings: no timestamps, seeded bootstraps.
 """
 
@@ -28,6 +29,7 @@ from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise
 from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
 from analysis.mixed_model import analyse_conditions, glmm_table
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
+from analysis.population import analyse_population, population_table
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
 from analysis.sdt import false_alarm_summary, sdt_description, sdt_summary, sdt_table
@@ -256,11 +258,14 @@ def _analyse(
         sdt = sdt_table(rates, conditions, dataset.catch_conditions)
         gee = gee_logistic(trials, conditions, dataset.catch_conditions)
 
-    parametric = None
+    parametric = population = None
     if not parametric_trials(trials).empty:
         parametric = fit_parametric(
             trials, conditions, sigmoid=sigmoid, bootstrap=bootstrap, seed=psychometric_seed
         )
+        # the same GLMM machinery on the levels: the population's function beside them
+        population = analyse_population(trials, conditions, sigmoid=sigmoid,
+                                        confidence=CONFIDENCE)
 
     seen = rates.groupby("participant")["condition"].apply(set)
     for participant in dataset.participants:
@@ -353,6 +358,7 @@ def _analyse(
         "psychometric": None
         if parametric is None
         else {"sigmoid": sigmoid, "fits": list(parametric.rows), "notes": list(parametric.notes)},
+        "population_psychometric": population,
         "notes": notes,
     }
     tables = {"table1.csv": summary, "per_participant.csv": rates}
@@ -364,6 +370,7 @@ def _analyse(
         tables["psychometric.csv"] = pd.DataFrame(
             [row | {"not_identified": ";".join(row["not_identified"])} for row in parametric.rows]
         )
+        tables["population_psychometric.csv"] = population_table(population)
     return stats, tables, parametric
 
 

@@ -109,6 +109,9 @@ def outline(stats: Mapping[str, Any]) -> Outline:
     )
     if stats["psychometric"] is not None:
         sections.append(Section("psychometric", "Psychometric functions", _psychometric(stats)))
+    if stats.get("population_psychometric"):
+        sections.append(Section("population", "Population psychometric function",
+                                _population(stats)))
     sections.append(Section("provenance", "Provenance", _provenance(stats)))
     if stats["notes"]:
         sections.append(Section("notes", "Notes", (Bullets(tuple(stats["notes"])),)))
@@ -723,6 +726,86 @@ def _psychometric(stats: Mapping[str, Any]) -> tuple[Block, ...]:
     notes += list(psychometric["notes"])
     if notes:
         blocks.append(Bullets(tuple(notes)))
+    return tuple(blocks)
+
+
+def _population(stats: Mapping[str, Any]) -> tuple[Block, ...]:
+    population = stats["population_psychometric"]
+    level = f"{100 * stats['analysis']['confidence']:.0f} %"
+    blocks: list[Block] = [
+        Paragraph(
+            "Every participant's trials in one binomial GLMM, the stimulus level as a covariate "
+            "(Moscatelli, Mezzetti and Lacquaniti 2012): P(yes) = g + (1 - g - l) F(b0 + u0 + "
+            "(b1 + u1) (t - c)), t = ln x for a positive parameter (the per-participant fits' "
+            "axis), F the report's sigmoid, u0 a random intercept per participant and u1 a "
+            "random slope where the data support it (its fit not singular and its "
+            "likelihood-ratio p < 0.2, Matuschek et al. 2017). The guess g and lapse l are "
+            "common to all participants and estimated with the rest by maximum likelihood, g "
+            "in [0, 0.5] and l in [0, 0.1]; the catch trials are in the likelihood, their "
+            "P(yes) being g. Threshold, slope and width are those of a participant whose "
+            "random effects are 0 (the median participant), as the per-participant fits "
+            "define them: the level where F = 0.5, dP(yes)/dx there, and the distance from "
+            f"F = 0.05 to 0.95. Intervals ({level}): profile likelihood, every other parameter "
+            "estimated again; they hold for adaptive designs too, whose levels depend on the "
+            "answers before them (the likelihood does not depend on the rule that chose the "
+            "levels). An end at 0 or inf is one the data do not bound."
+        )
+    ]
+    per_participant = (stats.get("psychometric") or {}).get("fits") or []
+    for f in population["fits"]:
+        unit = f["unit"]
+        in_unit = f" ({unit})" if unit else ""
+        per_unit = f" (per {unit})" if unit else ""
+        blocks.append(Subheading(f"{f['condition']} / {f['parameter_label']}"))
+        if f["reason"]:
+            blocks.append(Paragraph(f"Not summarised: {f['reason']}."))
+            continue
+        selection = f["selection"]
+        random = f"random-intercept SD {fixed(f['intercept_sd'], 3)}"
+        if f["slope_sd"] is not None:
+            random += (f", random-slope SD {fixed(f['slope_sd'], 3)}, correlation "
+                       f"{fixed(f['correlation'])}")
+        blocks.append(
+            Paragraph(
+                f"{f['sigmoid']} F on {f['axis']}, random effects {f['random_effects']} "
+                f"(random slope {'kept' if selection['chosen'] == 'slopes' else 'dropped'}: "
+                f"likelihood ratio {fixed(selection['statistic'])}, df {selection['df']}, "
+                f"{p_clause(selection['p_value'])}"
+                + ("; its fit is singular" if selection["slopes_singular"] else "")
+                + f"); {f['approximation']}; {f['n_trials']} stimulus and "
+                f"{f['n_catch_trials']} catch trials from {f['n_participants']} participants; "
+                f"log-likelihood {fixed(f['log_likelihood'], 2)}. Guess "
+                f"{fixed(f['guess'], 3)}, lapse {fixed(f['lapse'], 3)}; {random} (on F's "
+                f"argument); slope on the fitting axis b1 {fixed(f['axis_slope'], 3)} (Wald SE "
+                f"{fixed(f['axis_slope_se'], 3)})."
+            )
+        )
+        rows = [("population (GLMM)", number(f["threshold"], 4),
+                 interval(f["threshold_ci_low"], f["threshold_ci_high"], lambda v: number(v, 4)),
+                 number(f["slope"]), interval(f["slope_ci_low"], f["slope_ci_high"]),
+                 number(f["width"]), interval(f["width_ci_low"], f["width_ci_high"]))]
+        for r in per_participant:
+            if (r["condition"], r["stimulus_parameter"]) != (f["condition"],
+                                                             f["stimulus_parameter"]):
+                continue
+            who = "pooled (one observer)" if r["participant"] == "pooled" else r["participant"]
+            rows.append((who, number(r["threshold"], 4),
+                         interval(r["threshold_ci_low"], r["threshold_ci_high"],
+                                  lambda v: number(v, 4)),
+                         number(r["slope"]), MISSING, number(r["width"]),
+                         interval(r["width_ci_low"], r["width_ci_high"])))
+        blocks.append(
+            Table(
+                f"The population's function beside the per-participant fits ({level} "
+                f"intervals: profile likelihood for the population, as in 'Psychometric "
+                f"functions' for the others; the per-participant slope has none)",
+                ("Fit", f"Threshold{in_unit}", "Threshold CI", f"Slope{per_unit}", "Slope CI",
+                 f"Width{in_unit}", "Width CI"),
+                tuple(rows),
+            )
+        )
+    if population["notes"]:
+        blocks.append(Bullets(tuple(population["notes"])))
     return tuple(blocks)
 
 
