@@ -10,6 +10,10 @@ lme4 runs through Rscript (analysis.lme4_oracle; Debian's r-base-core and r-cran
 time is glmer's own (R's elapsed time, without starting R). Prints one table per model and
 the ratio of the times against lme4's in the same run. Skips what is not installed.
 
+Then the population psychometric function (analysis.population) on the recorded
+ub_threshold and ub_staircase sessions: the time of the whole fit (random structure, three
+profile-likelihood intervals), wall and CPU, with the number of GLMM fits it took.
+
     python benchmarks/glmm.py
 """
 
@@ -58,7 +62,43 @@ def with_statsmodels(trials):
         return model.fit_map()
 
 
+def population_times() -> None:
+    import pandas as pd
+
+    from analysis import glmm, population
+
+    fits = {"n": 0}
+    original = glmm.fit
+
+    def counted(*args, **kwargs):
+        fits["n"] += 1
+        return original(*args, **kwargs)
+
+    population.glmm.fit = counted
+    try:
+        print(f"{'population fit':<34} {'structure':<10} {'threshold (95 % CI)':<30} "
+              f"{'fits':>5} {'wall s':>7} {'CPU s':>7}")
+        for name in ("ub_threshold_seed7", "ub_staircase_seed3"):
+            trials = pd.read_csv(ROOT / "tests" / "analysis" / "data" / f"{name}_trials.csv",
+                                 keep_default_na=False)
+            level = pd.to_numeric(trials["stimulus_level"], errors="coerce")
+            catch = trials["is_catch"].astype(str) == "True"
+            fits["n"] = 0
+            wall, cpu = time.perf_counter(), time.process_time()
+            entry = population.population_fit(trials["participant"], level,
+                                              trials["response"] == "yes", catch,
+                                              sigmoid="normal", scale="log")
+            wall, cpu = time.perf_counter() - wall, time.process_time() - cpu
+            ci = (f"{entry['threshold']:.4g} [{entry['threshold_ci_low']:.4g}, "
+                  f"{entry['threshold_ci_high']:.4g}] m/s")
+            print(f"{name:<34} {entry['structure']:<10} {ci:<30} {fits['n']:>5} "
+                  f"{wall:>7.1f} {cpu:>7.1f}")
+    finally:
+        population.glmm.fit = original
+
+
 def main() -> int:
+    population_times()
     if not lme4_oracle.has_lme4():
         print("glmm: Rscript with lme4 not found (apt-get install r-base-core r-cran-lme4); "
               "nothing to compare with")
@@ -82,7 +122,7 @@ def main() -> int:
             default = lme4_oracle.glmer(trials, formula, n_agq=n_agq, levels=["C1", "C2"],
                                         tight=False)
             lme4_ms = 1e3 * ref.seconds
-            fit, seconds = timed(lambda t=trials: ours(t, slopes, n_agq))
+            fit, seconds = timed(lambda t=trials, s=slopes, k=n_agq: ours(t, s, k))
             results = [
                 ("lme4 glmer (default)", list(default.fixef.values()), list(default.se.values()),
                  default.loglik, 1e3 * default.seconds),
@@ -91,7 +131,7 @@ def main() -> int:
             ]
             if have_mixedlm:
                 try:
-                    m, s = timed(lambda t=trials: with_mixedlm(t, formula, n_agq), 2)
+                    m, s = timed(lambda t=trials, f=formula, k=n_agq: with_mixedlm(t, f, k), 2)
                     results.append(("mixedlm", list(m.fixef().values()),
                                     np.sqrt(np.diag(np.asarray(m.vcov()))),
                                     float(m.logLik().value), 1e3 * s))
