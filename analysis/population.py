@@ -29,11 +29,12 @@ enter the optimisation as g = 0.5 sin^2 r, l = 0.1 sin^2 s, so that a rate on ei
 an interior optimum (r = 0 or pi / 2), as a variance at 0 is for theta.
 
 Reported, for a participant whose random effects are 0 (the median participant of a random
-intercept: each participant's threshold is then log-normal about it), in the units of the
-level and with the per-participant fits' definitions: the threshold, the level where F =
-0.5 (the midpoint between g and 1 - l); the slope, d P(yes) / dx there; the width, the
-distance between the levels where F = 0.05 and 0.95; and b1, the slope on the fitting axis.
-Their intervals are profile-likelihood intervals: the deviance minimised over every other
+intercept: each participant's threshold is then normal about it on the t axis, log-normal
+for a positive parameter), in the units of the level and with the per-participant fits'
+definitions: the threshold, the level where F = 0.5 (the midpoint between g and 1 - l); the
+slope, d P(yes) / dx there; the width, the distance between the levels where F = 0.05 and
+0.95; and b1, the slope on the fitting axis, with its Wald standard error. The threshold's,
+slope's and width's intervals are profile-likelihood intervals: the deviance minimised over every other
 parameter (the random effects' covariance, g and l included) with the summary held at a
 value, rising by the chi-squared(1) quantile above its minimum; the model is
 reparametrised by the summary for that (the threshold tau: F's argument b1 (t - tau) + z_0.5).
@@ -46,8 +47,9 @@ span on both sides for the threshold, a factor 10^4 for the slope and width) is 
 inf.
 
 Without guess and lapse (g = l = 0 fixed), a logistic F and slopes, the model is
-``glmer(yes ~ t + (1 + t | participant), family = binomial)``;
-tests/analysis/test_population.py checks the two agree.
+``glmer(yes ~ t + (1 + t | participant), family = binomial)`` (and without slopes
+``(1 | participant)`` with ``nAGQ = 15``); tests/analysis/test_population.py checks that the
+two agree.
 """
 
 from __future__ import annotations
