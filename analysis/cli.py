@@ -80,6 +80,10 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="a model prediction (psychoclick-prediction JSON) to place the "
                              "session's Table 1 in when its protocol matches (repeatable; "
                              "default: none, and psychoclick report adds the shipped ones)")
+    parser.add_argument("--allow-repeated-seeds", action="store_true",
+                        help="pool sources whose trials have the same seeds (the same session "
+                             "run twice: their presses are the same, and would count twice; "
+                             "default: refused)")
 
 
 def run(args: argparse.Namespace) -> int:
@@ -92,7 +96,8 @@ def run(args: argparse.Namespace) -> int:
         try:
             result = report(args.session_dirs, out=args.out, formats=args.format,
                             bootstrap=args.bootstrap, seed=args.seed, sigmoid=args.sigmoid,
-                            predictions=getattr(args, "prediction", None) or ())
+                            predictions=getattr(args, "prediction", None) or (),
+                            allow_repeated_seeds=args.allow_repeated_seeds)
         except ReportError as exc:
             print(f"{PROG}: error: {_one_line(exc)}", file=sys.stderr)
             return 1

@@ -1,9 +1,10 @@
 """``psychoclick report``: the statistics report of one or more pooled sessions.
 
 The only module here that writes files. It loads the data (:mod:`analysis.io`), computes every
-number (:mod:`analysis.table`, :mod:`analysis.inference`, :mod:`analysis.sdt`,
-:mod:`analysis.parametric`), gathers them into one JSON-safe mapping written as
-``stats.json``, then draws the figures and renders the documents from that mapping alone.
+number (:mod:`analysis.table`, :mod:`analysis.mixed_model`, :mod:`analysis.inference`,
+:mod:`analysis.sdt`, :mod:`analysis.parametric`, :mod:`analysis.population`), gathers them into
+one JSON-safe mapping written as ``stats.json``, then draws the figures and renders the
+documents from that mapping alone.
 Outputs are deterministic for identical inputs and settings: no timestamps, seeded bootstraps.
 """
 
@@ -26,7 +27,9 @@ from analysis.errors import ReportError, ReportWarning
 from analysis.figures import figure13, figure13_order, psychometric_figure
 from analysis.inference import gee_logistic, is_balanced, omnibus_test, pairwise_tests
 from analysis.io import PROTOCOL_FILE, Dataset, SessionSource, load_sessions
+from analysis.mixed_model import analyse_conditions, glmm_table
 from analysis.parametric import ParametricResult, fit_parametric, parametric_trials
+from analysis.population import analyse_population, population_table
 from analysis.prediction import (
     matching_prediction,
     protocol_fingerprint,
@@ -36,7 +39,7 @@ from analysis.prediction import (
 from analysis.provenance import software_versions
 from analysis.psychometric import SIGMOIDS, Sigmoid
 from analysis.response_times import response_times
-from analysis.sdt import sdt_description, sdt_summary, sdt_table
+from analysis.sdt import false_alarm_summary, sdt_description, sdt_summary, sdt_table
 from analysis.serialize import dumps, to_jsonable
 from analysis.table import participant_rates, reference_comparison, table1
 from analysis.text import cut, shown
@@ -72,6 +75,7 @@ def report(
     seed: int = 0,
     sigmoid: Sigmoid = "normal",
     predictions: Sequence[Path | str] = (),
+    allow_repeated_seeds: bool = False,
 ) -> ReportResult:
     """Analyse and pool ``session_dirs`` and write the report into ``out``.
 
@@ -83,6 +87,8 @@ def report(
     dropped trials raise a :class:`~analysis.errors.ReportWarning` and are counted in
     ``stats.json``. ``predictions``: model prediction files (:mod:`analysis.prediction`); the
     one made for the session's protocol places its Table 1 among the simulated studies.
+    ``stats.json``. Two sources whose trials have the same seeds (one session run twice) are
+    refused unless ``allow_repeated_seeds``.
     """
     unknown = [f for f in formats if f not in FORMATS]
     if unknown:
@@ -112,7 +118,7 @@ def report(
 
     read_predictions = [read_prediction(path) for path in predictions]
     with _forwarded_warnings() as caught:
-        dataset = load_sessions(list(session_dirs))
+        dataset = load_sessions(list(session_dirs), allow_repeated_seeds=allow_repeated_seeds)
     data_warnings = tuple(caught)
     designs = [read_design(source.directory / PROTOCOL_FILE) for source in dataset.sources]
     adaptive_sources = [
@@ -273,7 +279,9 @@ def _analyse(
     """Every number of the report, as a mapping, plus the tables written as CSV.
 
     ``between_conditions=False`` (adaptive-only data: the procedures chose the levels) leaves
-    out the tests between conditions (omnibus, pairwise, d', GEE): ``None`` in the mapping.
+    out the tests between conditions (GLMM, omnibus, pairwise, d', GEE): ``None`` in the
+    mapping. The GLMM, the omnibus and the pairwise tests compare the stimulus conditions
+    among themselves; the catch conditions enter through d' (their false-alarm rate).
     """
     trials, conditions = dataset.trials, dataset.conditions
     notes: list[str] = []
@@ -281,20 +289,32 @@ def _analyse(
     rates = participant_rates(trials, conditions)
     summary = table1(rates, conditions)
     balanced = is_balanced(rates, dataset.participants, conditions)
-    omnibus = pairwise = sdt = gee = None
+    omnibus = pairwise = sdt = gee = mixed = None
+    stimulus = [c for c in conditions if c not in dataset.catch_conditions]
     if between_conditions:
-        omnibus = omnibus_test(trials, rates, dataset.participants, conditions)
+        mixed = analyse_conditions(
+            trials, conditions, dataset.catch_conditions, dataset.participants,
+            confidence=CONFIDENCE,
+        )
+        stimulus_balanced = is_balanced(
+            rates[rates["condition"].isin(stimulus)], dataset.participants, stimulus
+        )
+        omnibus = omnibus_test(trials, rates, dataset.participants, stimulus)
         pairwise = pairwise_tests(
-            trials, rates, conditions, balanced=balanced, rng=effect_rng, n_bootstrap=bootstrap
+            trials, rates, stimulus, balanced=stimulus_balanced, rng=effect_rng,
+            n_bootstrap=bootstrap,
         )
         sdt = sdt_table(rates, conditions, dataset.catch_conditions)
         gee = gee_logistic(trials, conditions, dataset.catch_conditions)
 
-    parametric = None
+    parametric = population = None
     if not parametric_trials(trials).empty:
         parametric = fit_parametric(
             trials, conditions, sigmoid=sigmoid, bootstrap=bootstrap, seed=psychometric_seed
         )
+        # the same GLMM machinery on the levels: the population's function beside them
+        population = analyse_population(trials, conditions, sigmoid=sigmoid,
+                                        confidence=CONFIDENCE)
 
     seen = rates.groupby("participant")["condition"].apply(set)
     for participant in dataset.participants:
@@ -372,6 +392,7 @@ def _analyse(
         "per_participant": rates,
         "table1": summary,
         "reference": reference,
+        "glmm": mixed,
         "omnibus": omnibus,
         "pairwise": pairwise,
         "sdt": None
@@ -380,22 +401,25 @@ def _analyse(
             "reason": sdt_description(sdt, conditions, dataset.catch_conditions),
             "per_participant": sdt,
             "summary": sdt_summary(sdt, conditions),
+            "false_alarms": false_alarm_summary(rates, dataset.catch_conditions),
         },
         "gee": gee,
         "psychometric": None
         if parametric is None
         else {"sigmoid": sigmoid, "fits": list(parametric.rows), "notes": list(parametric.notes)},
+        "population_psychometric": population,
         "notes": notes,
     }
     tables = {"table1.csv": summary, "per_participant.csv": rates}
     if between_conditions:
-        tables |= {"pairwise.csv": pairwise, "sdt.csv": sdt}
+        tables |= {"glmm.csv": glmm_table(mixed), "pairwise.csv": pairwise, "sdt.csv": sdt}
     if parametric is not None:
         # A CSV cell holds text: the list of non-identified parameters is written as
         # at_bound is, ';'-separated (stats.json keeps the list).
         tables["psychometric.csv"] = pd.DataFrame(
             [row | {"not_identified": ";".join(row["not_identified"])} for row in parametric.rows]
         )
+        tables["population_psychometric.csv"] = population_table(population)
     return stats, tables, parametric
 
 

@@ -1,6 +1,7 @@
 """``psychoclick power``: how many participants a study needs, and which stimulus makes its
-effect detectable: the power of the report's tests (fixed designs) or the precision of the
-threshold (adaptive designs) against N, over a grid of protocol fields. The analysis is
+effect detectable: the power of the report's tests (fixed designs: the GLMM's
+likelihood-ratio test and the Wilcoxon test) or the precision of the threshold (adaptive
+designs) against N, over a grid of protocol fields. The analysis is
 :mod:`psychoclick.simulate.power`; this module only parses and prints."""
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from psychoclick.cli.arguments import (
     seed,
 )
 
+# psychoclick/cli/main.py repeats it (so that --help imports no module): the two must agree
 HELP = ("power of the report's tests (or a threshold's precision) against the number of "
         "participants, over a grid of protocol fields")
 EXAMPLES = """examples:
@@ -139,9 +141,14 @@ def _print(result) -> None:
         for r in s["results"]:
             n = r["smallest_n"]
             reached = ("not reached" if n is None
-                       else f"N = {n} (power {r['power_at_smallest_n']:.2f})")
+                       else f"N {'<=' if r['smallest_n_at_most'] else '='} {n} "
+                            f"(power {r['power_at_smallest_n']:.2f})")
+            w = r["smallest_n_wilcoxon"]
+            wilcoxon = ("not reached" if w is None
+                        else f"N {'<=' if r['smallest_n_wilcoxon_at_most'] else '='} {w}")
             print(f"  {r['grid']}  {r['condition_a']} vs {r['condition_b']}, {r['test']}: "
-                  f"{reached}; {r['power_at_largest_n']:.2f} at N = {s['participants'][-1]}")
+                  f"{reached}; {r['power_at_largest_n']:.2f} at N = {s['participants'][-1]}; "
+                  f"Wilcoxon: {wilcoxon}")
     else:
         print(f"{s['study']}: smallest N whose 95 % interval of the {s['parameter']} threshold "
               f"is within +-{100 * s['target_precision']:g} % ({s['replicates']} replications "
