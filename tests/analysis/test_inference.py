@@ -14,8 +14,6 @@ from statsmodels.stats.multitest import multipletests
 from analysis.inference import (
     COCHRAN,
     FRIEDMAN,
-    MCNEMAR,
-    WILCOXON,
     gee_logistic,
     is_balanced,
     omnibus_test,
