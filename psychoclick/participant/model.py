@@ -44,6 +44,17 @@ gives the numbers; tests/participant checks them on simulated presses.
 
 Defaults are the calibration of ``psychoclick calibrate`` on the paper's Table 1, stored
 in ``psychoclick/participant/data/population_paper.yaml``.
+
+Two intervals (2IFC, :func:`p_correct_2ifc`). The yes/no rule above is exactly a criterion
+on a latent evidence: with probability l a lapse (no), else the evidence of the press is
+E = max(z_0 + e_0, max_i (z_i + e_i)), e iid N(0, 1), z_i = (ln s_i - ln theta_p) / sigma_w,
+and the answer is yes when E > 0, where z_0 = Phi^-1(g / (1 - l)) is the evidence every
+press carries without a stimulus (what makes the false alarms: P(z_0 + e_0 > 0) is g of
+the attended presses). Then P(yes) = (1 - l) P(E > 0) = g + (1 - g - l)(1 - prod(1 - Phi_i)),
+the formula above. Given two presses, the same participant names the interval with the
+larger evidence (a difference-of-evidence rule: interval 1 when E_1 - E_2 > 0), and guesses
+on a lapse: P(correct) = l / 2 + (1 - l) P(E_s > E_r), s the stimulus interval, r the
+reference. Two blank presses give 1/2; a stimulus far above threshold 1 - l / 2.
 """
 
 from __future__ import annotations
@@ -104,6 +115,49 @@ def p_yes_events(events_n, threshold_n, width, false_alarm, lapse):
     return false_alarm + (1.0 - false_alarm - lapse) * (1.0 - miss)
 
 
+def evidence_floor(false_alarm: float, lapse: float) -> float:
+    """z_0 = Phi^-1(g / (1 - l)): the evidence of a press without a stimulus (-inf if g = 0)."""
+    from scipy.special import ndtri
+
+    return float(ndtri(false_alarm / (1.0 - lapse)))
+
+
+def p_greater_evidence(z_first, z_second) -> float:
+    """P(E_1 > E_2) for E_k = max_i (z_ki + e_ki), e iid N(0, 1), by quadrature of
+    F_2 dF_1 (F_k(x) = prod_i Phi(x - z_ki)); a press without a finite z (no event, no
+    floor) has E = -inf: two such give 1/2 (a guess)."""
+    import numpy as np
+    from scipy.special import ndtr
+
+    a = np.asarray([z for z in np.ravel(z_first) if np.isfinite(z)], dtype=float)
+    b = np.asarray([z for z in np.ravel(z_second) if np.isfinite(z)], dtype=float)
+    if a.size == 0 or b.size == 0:
+        return 0.5 if a.size == b.size else float(a.size > 0)
+    both = np.concatenate([a, b])
+    x = np.linspace(both.min() - 9.0, both.max() + 9.0, 8193)
+    cdf_1 = np.prod(ndtr(x[:, None] - a[None, :]), axis=1)
+    cdf_2 = np.prod(ndtr(x[:, None] - b[None, :]), axis=1)
+    # the Stieltjes integral of F_2 dF_1 on the grid, F_2 at each step's midpoint
+    return float(np.sum(0.5 * (cdf_2[1:] + cdf_2[:-1]) * np.diff(cdf_1)))
+
+
+def p_correct_2ifc(stimulus_events_n, reference_events_n, threshold_n: float, width: float,
+                   false_alarm: float, lapse: float) -> float:
+    """P(the answer names the stimulus interval) of a 2IFC trial (module docstring): the
+    effective sizes (N) of each interval's events (0 for none)."""
+    import numpy as np
+
+    floor = evidence_floor(false_alarm, lapse)
+
+    def z(events):
+        s = np.asarray(events, dtype=float).ravel()
+        s = s[s > 0]
+        return np.concatenate([(np.log(s) - np.log(threshold_n)) / width, [floor]])
+
+    return lapse / 2 + (1.0 - lapse) * p_greater_evidence(z(stimulus_events_n),
+                                                          z(reference_events_n))
+
+
 @dataclass(frozen=True, kw_only=True)
 class Participant:
     """One simulated person: psychometric parameters and a typical press."""
@@ -136,3 +190,9 @@ class Participant:
         """P(yes) for a trial's tactile features (:func:`p_yes_events`)."""
         return float(p_yes_events(self.events(f), self.threshold_n, self.width,
                                   self.false_alarm, self.lapse))
+
+    def p_correct(self, stimulus_features, reference_features) -> float:
+        """P(correct) of a 2IFC trial: the stimulus interval's and the reference interval's
+        tactile features (:func:`p_correct_2ifc`)."""
+        return p_correct_2ifc(self.events(stimulus_features), self.events(reference_features),
+                              self.threshold_n, self.width, self.false_alarm, self.lapse)
