@@ -1,6 +1,8 @@
 # The U_B click threshold by two interleaved adaptive procedures per participant: a
-# 1-up/2-down staircase (converges on the 70.7 % point) and a QUEST (75 %), with a catch
-# trial every 5th trial for the false-alarm rate. U_L stays 0.3 m/s.
+# 1-up/2-down staircase (converges on the 70.7 % point) and a QUEST (75 %), with catch
+# trials for the false-alarm rate: a fifth of the trials, at random (at least two other
+# trials before each), so that no participant learns when the blank press comes. U_L stays
+# 0.3 m/s.
 name: ub_staircase
 description: Adaptive U_B threshold of the C1 click (staircase + QUEST, interleaved).
 seed: 3
@@ -15,12 +17,11 @@ conditions:
 
 design:
   practice: [C1, C0]
+  catch: {rate: 0.2, min_gap: 2}   # C0, the protocol's catch condition, at random
   adaptive:
     condition: C1
     parameter: u_b_m_s
     interleave: random
-    catch_condition: C0
-    catch_every: 5
     procedures:
       staircase:
         method: staircase

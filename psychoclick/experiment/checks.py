@@ -313,9 +313,16 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
                 issue(loc, f"needs {need:.0f} V of the {vmax:g} V limit without a finger; a press "
                            f"adds damping and may saturate the drive", u, "warning")
         gap = spec.f2_n - spec.f1_n
+        uses_both = {"f1", "f2"} <= {cm.bending_on, cm.longitudinal_on, cm.invert_bending_at}
         if gap < 0.05:
             issue(base + ("f2_n",), f"f2 - f1 = {gap:.3f} N: the inversion follows f1 by a few ms, "
                                     f"before the 2 ms response has settled", severity="warning")
+        elif uses_both and gap < PAPER_MIN_GAP_N - 1e-9:
+            issue(base + ("f2_n",), f"f2 - f1 = {gap:.3g} N is below the smallest gap the paper "
+                                    f"used ({PAPER_MIN_GAP_N:g} N: f1 0.4 N, f2 0.7 N), where the "
+                                    f"participant model is calibrated (an f2_n given as a number "
+                                    f"does not move with f1; f2_minus_f1_n does)",
+                  severity="warning")
         if max(spec.u_b_m_s, spec.u_l_m_s) > 1.0:
             issue(base, "a set-point above 1 m/s (4.7 um at 34 kHz) is far beyond the paper's "
                         "0.3 m/s", severity="warning")
@@ -343,6 +350,139 @@ def physical_issues(model: ProtocolModel, lines: Mapping[Loc, int], plate: Plate
             if c not in model.conditions:
                 issue(("reference", "table", c), "names no condition", severity="warning")
     return out
+
+
+#: the smallest f2 - f1 of the paper's study (section 4: f1 = 0.4 N, f2 = 0.7 N): the
+#: participant model is calibrated there, and closer thresholds merge the two events
+PAPER_MIN_GAP_N = 0.3
+
+
+def design_issues(model: ProtocolModel, lines: Mapping[Loc, int]) -> list[Issue]:
+    """The design tools' rules: blocks, counterbalancing, catch placement, repeated invalid
+    presses, the 2IFC task and its reference, confidence ratings, breaks; each named
+    condition exists and each combination makes sense."""
+    from psychoclick.experiment.catch import rate_problem
+
+    out: list[Issue] = []
+
+    def issue(loc: Loc, message: str, value: Any = None, severity: str = "error") -> None:
+        out.append(Issue(line=line_of(lines, loc), loc=loc, message=message, value=value,
+                         severity=severity))
+
+    names = set(model.conditions)
+    catch_names = sorted(n for n, cm in model.conditions.items() if cm.catch)
+    d, response = model.design, model.response
+
+    def known(loc: Loc, name: str) -> bool:
+        if name in names:
+            return True
+        near = difflib.get_close_matches(name, sorted(names), n=1)
+        issue(loc, "names no condition" + (f"; did you mean {near[0]!r}?" if near else ""), name)
+        return False
+
+    # the catch rule
+    rule_condition = None
+    if d.catch is not None:
+        loc = ("design", "catch")
+        problem = rate_problem(d.catch.rate, d.catch.min_gap)
+        if problem:
+            issue(loc + ("rate",), problem.split(" (got")[0], d.catch.rate)
+        if d.catch.condition is not None:
+            if known(loc + ("condition",), d.catch.condition):
+                rule_condition = d.catch.condition
+                if not model.conditions[d.catch.condition].catch:
+                    issue(loc + ("condition",), "must be a catch condition (catch: true)",
+                          d.catch.condition)
+        elif len(catch_names) == 1:
+            rule_condition = catch_names[0]
+        else:
+            issue(loc, "needs 'condition': the protocol has "
+                       + (f"{len(catch_names)} catch conditions ({', '.join(catch_names)})"
+                          if catch_names else "no catch condition (catch: true)"))
+        if d.adaptive is not None and d.adaptive.catch_every:
+            issue(("design", "adaptive", "catch_every"), "and design.catch exclude each other",
+                  d.adaptive.catch_every)
+    if d.adaptive is not None and d.adaptive.catch_every and d.catch is None:
+        issue(("design", "adaptive", "catch_every"),
+              "places a catch trial every so many trials, which a participant learns; "
+              "design.catch: {rate: ..., min_gap: ...} places them at random",
+              d.adaptive.catch_every, "warning")
+
+    # blocks and counterbalancing
+    if d.adaptive is not None:
+        for key in ("blocks", "counterbalance"):
+            if getattr(d, key) is not None:
+                issue(("design", key), "is for fixed designs: an adaptive design's "
+                                       "procedures choose its trials")
+    listed: set[str] = set()
+    for b, conds in (d.blocks or {}).items():
+        if not conds:
+            issue(("design", "blocks", b), "must name at least one condition")
+        for k, c in enumerate(conds):
+            loc = ("design", "blocks", b, k)
+            if not known(loc, c):
+                continue
+            if c in conds[:k]:
+                issue(loc, "is named twice in the block", c)
+            listed.add(c)
+            if c == rule_condition:
+                issue(loc, "is placed by design.catch; leave it out of the blocks", c)
+            if c == _reference(model, catch_names):
+                issue(loc, "is the 2IFC reference, presented in every trial's other interval", c)
+    if d.blocks:
+        rest = sorted(names - listed - {rule_condition, _reference(model, catch_names)})
+        if rest:
+            issue(("design", "blocks"), f"condition(s) {', '.join(rest)} are in no block: they "
+                                        f"are never presented", severity="warning")
+    if d.counterbalance and d.blocks is not None and len(d.blocks) < 2:
+        issue(("design", "counterbalance"), "needs at least two blocks to order")
+
+    # 2IFC
+    if response.task == "2ifc":
+        ref = response.reference
+        loc = ("response", "reference")
+        if ref is not None:
+            known(loc, ref)
+        elif len(catch_names) != 1:
+            issue(("response",), "a 2ifc task needs 'reference': the protocol has "
+                                 + (f"{len(catch_names)} catch conditions" if catch_names
+                                    else "no catch condition (catch: true)")
+                                 + " to present in the other interval")
+        reference = _reference(model, catch_names)
+        for k, p in enumerate(d.practice):
+            if p == reference:
+                issue(("design", "practice", k), "is the 2IFC reference: a trial of it against "
+                                                 "itself has no right answer", p)
+        if d.catch is not None:
+            issue(("design", "catch"), "is for yes/no tasks: in a 2IFC task the reference "
+                                       "interval is the blank")
+        if d.adaptive is not None:
+            if d.adaptive.catch_every:
+                issue(("design", "adaptive", "catch_every"), "is for yes/no tasks: in a 2IFC "
+                                                             "task the reference interval is "
+                                                             "the blank")
+            for name, cfg in d.adaptive.procedures.items():
+                if isinstance(cfg, dict) and cfg.get("method") == "quest" \
+                        and cfg.get("gamma") != 0.5:
+                    issue(("design", "adaptive", "procedures", name, "gamma"),
+                          "must be 0.5 in a 2IFC task (the guess rate of two intervals)",
+                          cfg.get("gamma"))
+        if not names - {reference}:
+            issue(("conditions",), "a 2ifc task needs a condition besides its reference")
+
+    # breaks
+    b = model.breaks
+    if b is not None and b.between_blocks and not (d.blocks or d.counterbalance):
+        issue(("breaks", "between_blocks"), "the design has no blocks", severity="warning")
+    return out
+
+
+def _reference(model: ProtocolModel, catch_names: list[str]) -> str | None:
+    if model.response.task != "2ifc":
+        return None
+    if model.response.reference is not None:
+        return model.response.reference
+    return catch_names[0] if len(catch_names) == 1 else None
 
 
 #: the most grid points of a QUEST posterior (range / grain; PsychoPy's default is 500)
@@ -400,6 +540,26 @@ def _procedure_issues(model: ProtocolModel, issue) -> tuple[int, set[str]]:
     return total, bad
 
 
+def _block_sizes(model: ProtocolModel, n_conditions: int) -> list[int]:
+    """The conditions each block presents (one block without named ones, a block per
+    condition when counterbalanced), parametric levels counted, the conditions a catch rule
+    places and a 2IFC reference not."""
+    d = model.design
+    par = d.parametric
+
+    def size(name: str) -> int:
+        return len(par.levels) if par is not None and name == par.condition else 1
+
+    if d.blocks:
+        return [sum(size(c) for c in conds) for conds in d.blocks.values()]
+    catch = sorted(n for n, cm in model.conditions.items() if cm.catch)
+    skipped = {_reference(model, catch)}
+    if d.catch is not None:
+        skipped.add(d.catch.condition or (catch[0] if len(catch) == 1 else None))
+    n = n_conditions - sum(1 for c in skipped if c in model.conditions)
+    return [1] * n if d.counterbalance else [n]
+
+
 def size_issues(model: ProtocolModel, lines: Mapping[Loc, int], n_conditions: int
                 ) -> tuple[list[Issue], set[str]]:
     """Bounded sizes (every size has a limit, so that what validates runs in bounded time
@@ -422,8 +582,22 @@ def size_issues(model: ProtocolModel, lines: Mapping[Loc, int], n_conditions: in
         if not max_run_feasible(n_conditions, d.repetitions, d.max_run):
             issue(("design", "max_run"), f"cannot hold: one condition repeated {d.repetitions} "
                                          f"times runs {d.repetitions} in a row", d.max_run)
-        per = practice + n_conditions * d.repetitions
-        what = f"{n_conditions} conditions x {d.repetitions} repetitions + {practice} practice"
+        sizes = _block_sizes(model, n_conditions)
+        per = practice + sum(sizes) * d.repetitions
+        what = (f"{sum(sizes)} conditions x {d.repetitions} repetitions + {practice} practice")
+        if d.catch is not None and 0 < d.catch.rate < 1:
+            from psychoclick.experiment.catch import max_catch, n_catch
+
+            for k, size in enumerate(sizes):  # placed into each block (one, without blocks)
+                n = size * d.repetitions
+                if n_catch(n, d.catch.rate) > max_catch(n, d.catch.min_gap):
+                    issue(("design", "catch"), f"{n_catch(n, d.catch.rate)} catch trials among "
+                                               f"{n} other trials cannot each follow "
+                                               f"{d.catch.min_gap} others"
+                                               + (f" (block {k + 1})" if len(sizes) > 1 else ""))
+                    break
+                per += n_catch(n, d.catch.rate)
+            what += " + catch trials"
     if per > MAX_TRIALS_PER_PARTICIPANT:
         issue(("design",), f"{what} = {per} trials per participant, more than "
                            f"{MAX_TRIALS_PER_PARTICIPANT}")

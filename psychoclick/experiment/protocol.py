@@ -29,13 +29,19 @@ from psychoclick.experiment.adaptive_design import AdaptiveDesign
 from psychoclick.experiment.checks import (
     Issue,
     ResolvedCondition,
+    design_issues,
     line_of,
     physical_issues,
     size_issues,
     validate_schema,
 )
 from psychoclick.experiment.design import DesignSettings
-from psychoclick.experiment.schema import PARAMETER_BOUNDS, ConditionModel, ProtocolModel
+from psychoclick.experiment.schema import (
+    PARAMETER_BOUNDS,
+    ConditionModel,
+    ProtocolModel,
+    confidence_scale,
+)
 from psychoclick.experiment.study import Study
 from psychoclick.participant.population import (
     PAPER_POPULATION_FILE,
@@ -83,12 +89,16 @@ class ResolvedProtocol:
     def study(self, *, seed: int | None = None) -> Study:
         """The study this protocol defines (the protocol's seed unless ``seed``)."""
         par, ad = self.model.design.parametric, self.adaptive
+        response = self.model.response
         return Study(name=self.name, conditions=self.conditions, design=self.design,
                      participant_ids=self.participant_ids, population=self.population,
                      seed=self.model.seed if seed is None else seed,
                      stimulus_parameter=par.parameter if par else ad.parameter if ad else None,
                      stimulus_levels=self.levels, adaptive=ad, plate=self.plate,
-                     finger=self.finger)
+                     finger=self.finger, task=response.task,
+                     reference_condition=reference_condition(self.model),
+                     confidence=(confidence_scale(response.confidence)
+                                 if response.confidence else None))
 
     @property
     def device_url(self) -> str | None:
@@ -114,6 +124,13 @@ class ResolvedProtocol:
         d["participants"]["population"] = self.population.to_dict()
         d["press"] = None  # inlined into the population's press model
         d["device"]["plate"] = plate_file
+        # the defaults that name a condition, named: what the session presents is explicit
+        if self.model.response.task == "2ifc":
+            d["response"]["reference"] = reference_condition(self.model)
+        if self.model.design.catch is not None:
+            d["design"]["catch"]["condition"] = self.design.catch.condition
+        if self.model.design.counterbalance is not None:
+            del d["design"]["block_order"]  # the counterbalancing design orders the blocks
         if d.get("reference"):
             d["reference"]["table"] = {c: {k: v for k, v in row.items() if v is not None}
                                        for c, row in d["reference"]["table"].items()}
@@ -259,15 +276,68 @@ def _relative(path: Path, ref: str) -> Path:
     return p if p.is_absolute() else path.parent / p
 
 
-def _design(model: ProtocolModel, names: list[str]) -> DesignSettings:
+def catch_conditions(model: ProtocolModel) -> list[str]:
+    return [n for n, cm in model.conditions.items() if cm.catch]
+
+
+def catch_condition(model: ProtocolModel) -> str | None:
+    """The condition of ``design.catch``: the one it names, else the protocol's only catch
+    condition (None: there is no rule, or no single catch condition to default to)."""
+    rule = model.design.catch
+    if rule is None:
+        return None
+    if rule.condition is not None:
+        return rule.condition
+    catch = catch_conditions(model)
+    return catch[0] if len(catch) == 1 else None
+
+
+def reference_condition(model: ProtocolModel) -> str | None:
+    """A 2IFC task's reference: the one ``response.reference`` names, else the protocol's
+    only catch condition (nothing happens in it)."""
+    response = model.response
+    if response.task != "2ifc":
+        return None
+    if response.reference is not None:
+        return response.reference
+    catch = catch_conditions(model)
+    return catch[0] if len(catch) == 1 else None
+
+
+def _expand(model: ProtocolModel, name: str) -> list[str]:
+    """A condition's runnable names: a parametric condition stands for its levels."""
     par = model.design.parametric
-    practice = list(model.design.practice)
+    if par is not None and name == par.condition:
+        return [f"{name}@{lv:g}" for lv in par.levels]
+    return [name]
+
+
+def _design(model: ProtocolModel, names: list[str]) -> DesignSettings:
+    from psychoclick.experiment.design import CatchRule
+
+    dm = model.design
+    par = dm.parametric
+    practice = list(dm.practice)
     if par is not None:
         # a practice trial of the parametric condition runs at its strongest level
         practice = [f"{p}@{max(par.levels):g}" if p == par.condition else p for p in practice]
-    return DesignSettings(conditions=tuple(names), repetitions=model.design.repetitions,
-                          order=model.design.order, max_run=model.design.max_run,
-                          practice=tuple(practice))
+    catch = None
+    if dm.catch is not None:
+        catch = CatchRule(condition=catch_condition(model), rate=dm.catch.rate,
+                          min_gap=dm.catch.min_gap)
+    # what is presented as a condition of its own: not the catch trials a rule places, not
+    # a 2IFC task's reference (it is the other interval of every trial)
+    skip = {catch.condition if catch else None, reference_condition(model)}
+    blocks = ()
+    if dm.blocks:
+        blocks = tuple((b, tuple(n for c in conds for n in _expand(model, c)))
+                       for b, conds in dm.blocks.items())
+    return DesignSettings(conditions=tuple(n for n in names if n not in skip),
+                          repetitions=dm.repetitions, order=dm.order, max_run=dm.max_run,
+                          practice=tuple(practice), blocks=blocks,
+                          block_order="latin-square" if dm.counterbalance else dm.block_order,
+                          catch=catch, invalid_if=tuple(dm.invalid_if),
+                          max_repeats=dm.max_repeats)
 
 
 def _adaptive(model: ProtocolModel, skip: set[str]
@@ -388,6 +458,7 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
     checked = {**conditions, **_adaptive_extremes(model, conditions, unparsed)}
     issues += physical_issues(model, lines, plate, checked,
                               population.press if population is not None else None)
+    issues += design_issues(model, lines)
     if any(i.severity == "error" for i in issues) or population is None or finger is None:
         return None, issues
     specs = {n: rc.spec for n, rc in conditions.items()}

@@ -13,6 +13,7 @@ protocol that validates is one a session can run in bounded time and memory.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Annotated, Any, Literal
@@ -55,6 +56,10 @@ MAX_LEVELS = 100
 MAX_REPETITIONS = 1000
 MAX_PRACTICE = 100
 MAX_PROCEDURES = 16
+MAX_BLOCKS = 100
+MAX_REPEATS = 100
+#: instructions, break and end texts shown to a participant
+MAX_TEXT_CHARS = 10_000
 #: practice + main (or adaptive) trials of one participant
 MAX_TRIALS_PER_PARTICIPANT = 10_000
 #: every trial of every participant (the paper's study has 330)
@@ -125,6 +130,7 @@ ProtocolName = Annotated[str, _identifier("the protocol name")]
 ParticipantId = Annotated[str, _identifier("a participant id")]
 ConditionName = Annotated[str, _identifier("a condition name")]
 ProcedureName = Annotated[str, _identifier("a procedure name")]
+BlockName = Annotated[str, _identifier("a block name")]
 #: a reference to a condition by name (checked against the conditions, not the rule)
 NameRef = Annotated[str, Field(max_length=64)]
 
@@ -274,6 +280,27 @@ class AdaptiveModel(_Strict):
     catch_every: Integer | None = Field(None, ge=2, le=MAX_TRIALS_PER_PARTICIPANT)
 
 
+class CatchModel(_Strict):
+    """Catch trials placed at random (psychoclick.experiment.catch): ``rate`` of the trials
+    (a fixed design: of each block's), at least ``min_gap`` other trials before each;
+    ``condition``: a catch condition (default: the protocol's one)."""
+
+    rate: Real = Field(gt=0, lt=1)
+    min_gap: Integer = Field(1, ge=0, le=MAX_TRIALS_PER_PARTICIPANT)
+    condition: NameRef | None = None
+
+
+class RepeatInvalidModel(_Strict):
+    """An invalid press's trial is presented again later in its block, at most
+    ``max_repeats`` times."""
+
+    max_repeats: Integer = Field(2, ge=1, le=MAX_REPEATS)
+
+
+#: how often ``repeat_invalid: true`` repeats one trial at most
+DEFAULT_MAX_REPEATS = RepeatInvalidModel().max_repeats
+
+
 class DesignModel(_Strict):
     repetitions: Integer = Field(10, ge=1, le=MAX_REPETITIONS)
     order: Literal["random", "fullRandom", "sequential"] = "random"
@@ -281,11 +308,98 @@ class DesignModel(_Strict):
     practice: list[NameRef] = Field([], max_length=MAX_PRACTICE)
     parametric: ParametricModel | None = None
     adaptive: AdaptiveModel | None = None
+    #: conditions grouped into named blocks run one after another (a parametric
+    #: condition's name stands for all its levels)
+    blocks: dict[BlockName, list[NameRef]] | None = Field(None, min_length=1,
+                                                          max_length=MAX_BLOCKS)
+    block_order: Literal["random", "fixed"] = "random"
+    #: counterbalance the blocks (or, without blocks, the conditions, each run as a block)
+    #: across participants by a Williams design (psychoclick.experiment.counterbalance)
+    counterbalance: Literal["latin-square"] | None = None
+    catch: CatchModel | None = None
+    repeat_invalid: Flag | RepeatInvalidModel = False
+    #: what makes a press invalid (recorded in trials.csv's ``valid``)
+    invalid_if: list[Literal["no_f1", "no_f2"]] = Field(["no_f1"], max_length=2)
 
     @model_validator(mode="after")
     def _one_factor(self):
         if self.parametric is not None and self.adaptive is not None:
             raise ValueError("'parametric' and 'adaptive' exclude each other")
+        if self.counterbalance is not None and "block_order" in self.model_fields_set:
+            raise ValueError("'block_order' and 'counterbalance' exclude each other (the "
+                             "counterbalancing design orders the blocks)")
+        return self
+
+    @property
+    def max_repeats(self) -> int:
+        if isinstance(self.repeat_invalid, RepeatInvalidModel):
+            return self.repeat_invalid.max_repeats
+        return DEFAULT_MAX_REPEATS if self.repeat_invalid else 0
+
+
+#: a confidence scale: its lowest and highest rating, one key each ("1-4")
+CONFIDENCE_SCALE = re.compile(r"^([0-9])-([0-9])$")
+
+
+def confidence_scale(text: str) -> tuple[int, int]:
+    m = CONFIDENCE_SCALE.match(text)
+    lo, hi = int(m.group(1)), int(m.group(2))
+    return lo, hi
+
+
+def _scale(value: str) -> str:
+    m = CONFIDENCE_SCALE.match(value)
+    if m is None or int(m.group(1)) >= int(m.group(2)):
+        raise ValueError("must be LOW-HIGH, two digits with LOW < HIGH, e.g. '1-4' (one key per "
+                         "rating)")
+    return value
+
+
+class ResponseModel(_Strict):
+    """What the participant answers: yes/no after each press, or which of two intervals
+    held the stimulus (2IFC; the other presents ``reference``, default the protocol's catch
+    condition); optionally a confidence rating after the answer."""
+
+    task: Literal["yes_no", "2ifc"] = "yes_no"
+    reference: NameRef | None = None
+    confidence: Annotated[str, AfterValidator(_scale)] | None = None
+
+    @model_validator(mode="before")
+    @classmethod
+    def _task_alone(cls, data):
+        return {"task": data} if isinstance(data, str) else data
+
+    @model_validator(mode="after")
+    def _reference_for_2ifc(self):
+        if self.reference is not None and self.task != "2ifc":
+            raise ValueError("'reference' is the other interval of a 2ifc task")
+        return self
+
+
+Text = Annotated[str, Field(max_length=MAX_TEXT_CHARS)]
+
+
+class InstructionsModel(_Strict):
+    """What the participant reads before the practice, before the main trials, and at the
+    end (each a screen; a key continues)."""
+
+    practice: Text | None = None
+    main: Text | None = None
+    end: Text | None = None
+
+
+class BreaksModel(_Strict):
+    """A break (a screen, a key continues) after every ``every`` main trials and, with
+    ``between_blocks``, between blocks."""
+
+    every: Integer | None = Field(None, ge=1, le=MAX_TRIALS_PER_PARTICIPANT)
+    between_blocks: Flag = False
+    text: Text = "Take a short break. Press a key when you are ready to go on."
+
+    @model_validator(mode="after")
+    def _some(self):
+        if self.every is None and not self.between_blocks:
+            raise ValueError("give 'every' or 'between_blocks: true'")
         return self
 
 
@@ -317,3 +431,6 @@ class ProtocolModel(_Strict):
     stimulus: StimulusModel = StimulusModel()
     press: PressModelModel | None = None  # type: ignore[valid-type]
     reference: ReferenceModel | None = None
+    response: ResponseModel = ResponseModel()
+    instructions: InstructionsModel | None = None
+    breaks: BreaksModel | None = None

@@ -276,7 +276,19 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
      threshold("parameter: u_b_m_s", "parameter: drive_frequency_hz").replace(
          "[0.05, 0.1, 0.15, 0.2, 0.3, 0.4]", "[34200, 50000]"), ("outside the plate's band",)),
     ("protocol-level-needs-voltage", threshold("0.4]", "5.0]"), ("levels.5: needs",)),
-    ("protocol-catch-every-1", staircase("catch_every: 5", "catch_every: 1"), ("greater than or equal to 2",)),
+    ("protocol-catch-every-1", staircase("interleave: random\n", "interleave: random\n    "
+                                         "catch_condition: C0\n    catch_every: 1\n").replace(
+        "  catch: {rate: 0.2, min_gap: 2}", ""), ("greater than or equal to 2",)),
+    ("protocol-catch-rate-periodic", staircase("catch: {rate: 0.2,", "catch: {rate: 0.34,"),
+     ("below 1 / (min_gap + 1)",)),
+    ("protocol-catch-not-a-catch-condition", staircase("min_gap: 2}", "min_gap: 2, condition: C1}"),
+     ("must be a catch condition",)),
+    ("protocol-2ifc-without-reference", paper("seed: 2020", "seed: 2020\nresponse: 2ifc").replace(
+        "C0: {catch: true}", "C0: {}"), ("needs 'reference'",)),
+    ("protocol-blocks-unknown", paper("practice: [C1, C2, C0]", "practice: [C1, C2, C0]\n  "
+                                      "blocks: {A: [C1, C9], B: [C2, C0]}"), ("names no condition",)),
+    ("protocol-confidence-scale", paper("seed: 2020", "seed: 2020\nresponse: {confidence: 4-1}"),
+     ("LOW-HIGH",)),
     ("protocol-staircase-no-cap", staircase("        max_trials: 80\n", ""), ("needs 'max_trials'",)),
     ("protocol-quest-billion-trials", staircase("n_trials: 40", "n_trials: 1000000000"),
      ("must be <= 10000",)),

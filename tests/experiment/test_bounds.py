@@ -106,7 +106,7 @@ def test_f1_above_any_plausible_press_warns(tmp_path):
     f = _paper(tmp_path, "f1_n: 0.4 ", "f1_n: 3.8 ")
     f.write_text(f.read_text().replace("f2_n: 0.7 ", "f2_n: 3.85"))
     resolved, errors, warnings = validate_file(f)
-    assert errors == [] and not any("plausible" in w for w in warnings)
+    assert errors == [] and not any("above any plausible press" in w for w in warnings)
     f.write_text(f.read_text().replace("f1_n: 3.8 ", "f1_n: 50 ").replace("f2_n: 3.85", "f2_n: 50.3"))
     resolved, errors, warnings = validate_file(f)
     assert errors == []
@@ -126,8 +126,9 @@ def test_an_adaptive_procedure_is_checked_at_both_of_its_extremes(tmp_path):
     resolved, errors, _ = validate_file(f)
     # at f1 = 0.1 N the shared release_n = 0.2 N is above f1: a run would fail there
     assert resolved is None and len(errors) >= 1
-    assert any(":32: design.adaptive.procedures.staircase.min_value: 'release_n' must be in "
-               "[0, f1_n) (got f1_n=0.1, release_n=0.2)" in e for e in errors), errors
+    line = 1 + text[:text.index("        min_value: 0.1")].count("\n")
+    assert any(f":{line}: design.adaptive.procedures.staircase.min_value: 'release_n' must be "
+               f"in [0, f1_n) (got f1_n=0.1, release_n=0.2)" in e for e in errors), errors
 
 
 def test_a_max_run_that_holds_validates_under_every_order(tmp_path):

@@ -223,8 +223,9 @@ def test_an_adaptive_procedure_is_parsed_once_and_its_error_has_file_line(tmp_pa
     f = _write(tmp_path, text.replace("n_up: 1", "n_up: 0"))
     resolved, errors, _ = validate_file(f)
     assert resolved is None
-    assert len(errors) == 1 and ":25: design.adaptive.procedures.staircase: 'n_up' must be at " \
-        "least 1 (got n_up=0)" in errors[0]
+    line = 1 + text[:text.index("      staircase:")].count("\n")  # the procedure's own line
+    assert len(errors) == 1 and f":{line}: design.adaptive.procedures.staircase: 'n_up' must be " \
+        f"at least 1 (got n_up=0)" in errors[0]
     good = load_protocol(ROOT / "protocols" / "ub_staircase.yaml")
     assert set(good.adaptive.procedures) == set(good.model.design.adaptive.procedures)
 

@@ -113,7 +113,12 @@ def protocols(draw, ops=ALL_OPS):
 
 def _expected_trials(resolved) -> int:
     d = resolved.design
-    return len(d.practice) + len(d.conditions) * d.repetitions
+    from psychoclick.experiment.catch import n_catch
+
+    blocks = d.block_list()
+    n_other = [len(conds) * d.repetitions for _, conds in blocks]
+    return len(d.practice) + sum(n + (n_catch(n, d.catch.rate) if d.catch else 0)
+                                 for n in n_other)
 
 
 def check(tree) -> None:

@@ -1,7 +1,7 @@
 # A threshold by an adaptive staircase: each trial's level of one trial parameter (here the
 # bending set-point U_B of the click C1) follows the participant's previous answers. A
-# 1-up/2-down staircase converges on the level felt 70.7 % of the time; a catch trial (C0)
-# every 5th trial gives the false-alarm rate. Written by `psychoclick init`.
+# 1-up/2-down staircase converges on the level felt 70.7 % of the time; catch trials (C0)
+# placed at random give the false-alarm rate. Written by `psychoclick init`.
 # Edit what your study changes, then: psychoclick validate THIS_FILE; psychoclick run THIS_FILE
 # (add --participant human for a person at the terminal). Fields left out take their
 # defaults (the paper's); every value here is checked by `psychoclick validate`.
@@ -27,12 +27,14 @@ conditions:                  # name -> when each mode switches on (f1, f2 or nev
 
 design:
   practice: [C1, C0]         # the training trials before the staircase: recorded, not analysed (at most 100)
+  catch:                     # catch trials (the protocol's catch condition, C0) placed at random, never periodically
+    rate: 0.2                # their share of the trials, in (0, 1), below 1 / (min_gap + 1)
+    min_gap: 2               # at least this many other trials before each catch trial
+  repeat_invalid: true       # a press that never reached f1 is recorded as invalid and its level presented again (at most 2 times)
   adaptive:
     condition: C1            # the condition whose level adapts
     parameter: u_b_m_s       # the trial parameter adapted: one of u_b_m_s, u_l_m_s, u_m_s (both set-points), f2_minus_f1_n, ellipse_phase_deg, drive_frequency_hz, f1_n, inversion_delay_s
     interleave: random       # with several procedures: random or sequential choice of the next one
-    catch_condition: C0      # a catch trial ...
-    catch_every: 5           # ... every this many trials, in [2, 10000] (leave both out: no catch trials)
     procedures:              # name -> settings; add a `method: quest` procedure to run one interleaved
       staircase:
         method: staircase
