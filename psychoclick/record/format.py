@@ -70,6 +70,34 @@ FEATURE_COLUMNS: tuple[Column, ...] = (
     _c("t_stimulus_s", "float", "s", "time of the change at f2 from the trial start"),
 )
 
+#: the columns of blocked, counterbalanced, repeating, rated and two-interval designs
+#: (format 3 added them with the hash chain; empty where they do not apply)
+DESIGN_COLUMNS: tuple[Column, ...] = (
+    _c("block_name", "str", "", "the block's name in a blocked design (the condition's, when "
+                                "each condition is a block), else empty"),
+    _c("counterbalance_row", "int", "", "the participant's row of the counterbalancing "
+                                        "design (design.counterbalance), else empty"),
+    _c("valid", "bool", "", "the press met the validity rule (no flag of design.invalid_if: "
+                            "by default it reached f1); False rows are not analysed"),
+    _c("repeat_of", "int", "", "the trial_index of the invalid trial this one presents again "
+                               "(design.repeat_invalid), else empty"),
+    _c("confidence", "int", "", "the confidence rating after the answer, on the protocol's "
+                                "scale (response.confidence), else empty"),
+    _c("stimulus_interval", "int", "", "2IFC: the interval (1 or 2) that held the condition's "
+                                       "stimulus; response names one; empty for yes/no"),
+    _c("second_interval_start_s", "float", "s", "2IFC: where the second interval's press "
+                                                "starts on the trial's time (t_s of its "
+                                                "traces), else empty"),
+    _c("reference_condition", "str", "", "2IFC: the other interval's condition (the "
+                                         "reference), else empty"),
+    _c("reference_seed", "int", "", "2IFC: the reference press's device seed, else empty"),
+    _c("reference_flags", "str", "", "2IFC: the reference press's flags, else empty"),
+    _c("reference_peak_force_n", "float", "N", "2IFC: the reference press's peak force, else "
+                                               "empty"),
+    _c("reference_stimulus_n", "float", "N", "2IFC: the participant model's effective "
+                                             "stimulus of the reference press"),
+)
+
 TRIAL_COLUMNS: tuple[Column, ...] = (
     _c("session", "str", "", "the session's name (session.json's 'session': its directory's "
                              "name when it was created)"),
@@ -79,14 +107,15 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
     _c("condition", "str", "", "condition name (C0, C1, C2, user-defined; C1@0.1 for a level)"),
     _c("is_practice", "bool", "", "recorded but not analysed"),
     _c("is_catch", "bool", "", "catch trial: the correct answer is no (C0 in the paper)"),
-    _c("response", "str", "", "yes / no"),
+    _c("response", "str", "", "yes / no; 2IFC: 1 / 2, the interval named"),
     _c("response_key", "str", "", "the key a person answered with, as typed (y, N, ...; the "
                                   "line if answers were piped in); empty for the participant model"),
     _c("rt_s", "float", "s", "response time: from the end of the press (the prompt) to that key, "
                              "monotonic clock, pauses excluded; empty for the participant model"),
     _c("responder", "str", "", "who answered: 'model' (the participant model) or 'human' (a "
                                "person at the terminal); session.json's 'responder'"),
-    _c("correct", "bool", "", "response == (no if is_catch else yes)"),
+    _c("correct", "bool", "", "response == (no if is_catch else yes); 2IFC: response == "
+                              "stimulus_interval"),
     _c("stimulus_parameter", "str", "", "the trial parameter a design varies (e.g. u_b_m_s), else empty"),
     _c("stimulus_level", "float", "", "its value for this trial, in its unit, else empty"),
     _c("procedure", "str", "", "adaptive designs: the staircase or QUEST that chose the level, else empty"),
@@ -103,9 +132,11 @@ TRIAL_COLUMNS: tuple[Column, ...] = (
     _c("peak_force_n", "float", "N", "peak normal force of the press"),
     *FEATURE_COLUMNS,
     _c("stimulus_n", "float", "N", "the participant model's effective stimulus (its largest event)"),
-    _c("p_yes", "float", "", "the participant model's P(yes) (empty for a human)"),
+    _c("p_yes", "float", "", "the participant model's P(yes); 2IFC: P(correct) (empty for a "
+                             "human)"),
     _c("seed", "int", "", "the trial's device seed (entropy of its SeedSequence), 0 to 2^63-1: "
                           "read it as text or int64, never as a double"),
+    *DESIGN_COLUMNS,
     _c("wall_time_utc", "str", "", "wall-clock time the row was written; drop wall_* columns "
                                    "for deterministic comparisons"),
     _c("row_sha256", "str", "", "the record's hash chain: sha256 of the previous row's hash and "
@@ -117,10 +148,14 @@ TRIAL_COLUMN_NAMES: tuple[str, ...] = tuple(c.name for c in TRIAL_COLUMNS)
 #: the row values the press alone determines (its seed, spec and press): what a trial
 #: recomputed from its seed must reproduce exactly (a resume's trace repair)
 PHYSICAL_COLUMNS: tuple[str, ...] = ("t_f1_s", "t_f2_s", "t_release_s", "flags", "peak_force_n",
-                                     *(c.name for c in FEATURE_COLUMNS))
+                                     *(c.name for c in FEATURE_COLUMNS),
+                                     "second_interval_start_s", "reference_flags",
+                                     "reference_peak_force_n")
 #: trials.csv's header in each format version (docs/data-format.md, "Format versions"):
 #: 1 had no response_key, rt_s, onset_step_duration_s; 2 no responder, row_sha256
-_V2_COLUMNS = tuple(c for c in TRIAL_COLUMN_NAMES if c not in ("responder", "row_sha256"))
+#: 3 added responder, row_sha256 and the design and 2IFC columns (DESIGN_COLUMNS)
+_V3_ADDED = ("responder", "row_sha256", *(c.name for c in DESIGN_COLUMNS))
+_V2_COLUMNS = tuple(c for c in TRIAL_COLUMN_NAMES if c not in _V3_ADDED)
 FORMAT_COLUMNS: dict[int, tuple[str, ...]] = {
     1: tuple(c for c in _V2_COLUMNS if c not in ("response_key", "rt_s", "onset_step_duration_s")),
     2: _V2_COLUMNS,

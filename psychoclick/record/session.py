@@ -56,14 +56,15 @@ def version_of(meta: dict, header: list[str]) -> int:
 def current_columns(trials: pd.DataFrame, meta: dict, version: int) -> pd.DataFrame:
     """A text table with the current format's columns, in order: those its version lacked
     (or a table written by other software lacks) are empty, ``responder`` is session.json's
-    (every session of formats 1 and 2 had one responder); columns the format does not know
-    follow."""
+    (every session of formats 1 and 2 had one responder), ``valid`` True (every trial of
+    theirs counted); columns the format does not know follow."""
     if list(trials.columns[:len(TRIAL_COLUMN_NAMES)]) == list(TRIAL_COLUMN_NAMES):
         return trials
     out = trials.copy()
+    filled = {"responder": str(meta.get("responder", "")), "valid": "True"}
     for c in TRIAL_COLUMN_NAMES:
         if c not in out.columns:
-            out[c] = str(meta.get("responder", "")) if c == "responder" else ""
+            out[c] = filled.get(c, "")
     extra = [c for c in trials.columns if c not in TRIAL_COLUMN_NAMES]
     return out[[*TRIAL_COLUMN_NAMES, *extra]]
 

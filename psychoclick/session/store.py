@@ -187,9 +187,17 @@ class TrialWriter:
         self._fh.close()
 
 
-def trace_table(result, participant: str, trial_index: int) -> pa.Table:
+def trace_table(result, participant: str, trial_index: int, *, offset_s: float = 0.0
+                ) -> pa.Table:
     """The stored window of a trial's traces, from 20 ms before f1 to 50 ms after the
-    release, as float32 (7 significant digits, far beyond what the sensors resolve)."""
+    release, as float32 (7 significant digits, far beyond what the sensors resolve). A
+    two-interval trial (:class:`~psychoclick.experiment.intervals.TwoIntervalResult`) stores
+    each press's window, the second's ``t_s`` from ``second_start_s`` on: the trial's two
+    presses end to end on its time (docs/data-format.md)."""
+    if hasattr(result, "intervals"):
+        return pa.concat_tables([
+            trace_table(r, participant, trial_index, offset_s=result.offset_s(k))
+            for k, r in enumerate(result.intervals, start=1)])
     ev = result.events
     n = result.force_n.size
     period = result.sample_period_s
@@ -208,7 +216,7 @@ def trace_table(result, participant: str, trial_index: int) -> pa.Table:
     arrays = [pa.DictionaryArray.from_arrays(pa.array(np.zeros(m, dtype=np.int32)),
                                              pa.array([participant])),
               pa.array(np.full(m, trial_index, dtype=np.int32)),
-              pa.array((np.arange(k0, k1) * period).astype(np.float32)),
+              pa.array((np.arange(k0, k1) * period + offset_s).astype(np.float32)),
               pa.array(result.state[sl].astype(np.int8))]
     arrays += [pa.array(cols[c].astype(np.float32)) for c in TRACE_FLOATS]
     names = ["participant", "trial_index", "t_s", "state", *TRACE_FLOATS]  # format.TRACE_COLUMNS

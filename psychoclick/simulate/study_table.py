@@ -1,9 +1,10 @@
 """A whole study through the feature path (no traces), answered by the participant model:
 the rows a session with the same seed writes (tested), in one call, for every design.
 
-A fixed design (repetitions, constant stimuli) runs as one batch of presses; an adaptive
-one trial by trial, each procedure choosing its next level from the answers before it, as
-the session runner does (:func:`psychoclick.experiment.adaptive_trials.trials`). Used by
+A fixed yes/no design (repetitions, constant stimuli) runs as one batch of presses; the
+others trial by trial (adaptive procedures choosing each level from the answers before it,
+invalid presses presented again, two presses per 2IFC trial), each trial the one the
+session runner presents (:func:`psychoclick.experiment.sequence.next_presentation`). Used by
 :func:`psychoclick.simulate_study`, and to check the calibration's banks and the
 participant model against sessions.
 """
@@ -15,6 +16,7 @@ from collections.abc import Sequence
 import pandas as pd
 
 from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.experiment.sequence import next_presentation, sequential
 from psychoclick.experiment.study import Study, answer, participants, trial_draws
 from psychoclick.record.format import TRIAL_COLUMN_NAMES
 from psychoclick.record.trials import typed
@@ -29,7 +31,7 @@ def simulate_study(study: Study, device: SimulatedDevice, *, session: str = "",
     session runner hands them to the writer), but ``row_sha256``, which only a session's
     file seals."""
     people = participants(study, list(participant_ids) if participant_ids else None)
-    rows = _adaptive(study, device, people, session) if study.adaptive else \
+    rows = _sequential(study, device, people, session) if sequential(study) else \
         _fixed(study, device, people, session)
     return pd.DataFrame(rows, columns=list(TRIAL_COLUMN_NAMES[:-1]))
 
@@ -45,25 +47,30 @@ def _fixed(study, device, people, session) -> list[dict]:
     return rows
 
 
-def _adaptive(study, device, people, session) -> list[dict]:
-    from psychoclick.experiment.adaptive_trials import trials as adaptive_trials
+def _sequential(study, device, people, session) -> list[dict]:
+    from psychoclick.device.force import n_samples
+    from psychoclick.experiment.intervals import pair
 
     rows = []
     for person in people:
-        generator = adaptive_trials(study.adaptive, study, person, [])
-        trial = next(generator, None)
-        while trial is not None:
-            trial = trial[0]
-            draw = trial.draw
-            (result,) = device.run_features([draw.spec], [draw.press], [draw.device_seed])
-            yes, p = answer(person, draw, result)
-            rows.append(trial_row(study, person, draw, result, yes, p, session,
-                                  responder="model", level=trial.level,
-                                  procedure=trial.procedure))
-            try:
-                trial = generator.send(yes)
-            except StopIteration:
-                trial = None
+        done: list[dict] = []
+        while (nxt := next_presentation(study, person, done)) is not None:
+            draw = nxt.draw
+            intervals = draw.intervals
+            results = device.run_features([iv.spec for iv in intervals],
+                                          [iv.press for iv in intervals],
+                                          [iv.device_seed for iv in intervals])
+            if draw.reference is None:
+                (result,) = results
+            else:  # no traces: the second press starts after the first's samples
+                result = pair(*results, draw.stimulus_interval,
+                              first_samples=n_samples(intervals[0].press, device.sample_period_s),
+                              sample_period_s=device.sample_period_s)
+            reply, p = answer(person, draw, result)
+            row = trial_row(study, person, draw, result, reply, p, session, responder="model",
+                            level=nxt.level, procedure=nxt.procedure)
+            rows.append(row)
+            done.append({k: str(csv_value(v)) for k, v in row.items()})
     return rows
 
 

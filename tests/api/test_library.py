@@ -89,7 +89,8 @@ def test_read_session_types_every_column_and_reads_older_formats():
         assert set(s.trials["responder"]) == {"model"}
         missing = [c for c in TRIAL_COLUMN_NAMES if c not in FORMAT_COLUMNS[version]]
         assert all(s.trials[c].isna().all() or (s.trials[c] == "").all() for c in missing
-                   if c != "responder")
+                   if c not in ("responder", "valid"))
+        assert s.trials["valid"].all()  # every trial of an older format counted
         first = s.trials.iloc[0]
         trace = s.traces(first["participant"], int(first["trial_index"]))
         assert len(trace) > 100 and trace["t_s"].is_monotonic_increasing

@@ -54,7 +54,10 @@ def test_a_real_session_writes_exactly_the_format(tmp_path):
     for c in fmt.columns_of_kind("bool"):
         assert set(trials[c].astype(str)) <= {fmt.TRUE_TEXT, fmt.FALSE_TEXT}
     for c in fmt.columns_of_kind("int"):
-        assert pd.api.types.is_integer_dtype(trials[c])
+        # an empty cell is a value that does not apply (a 2IFC column in a yes/no session)
+        cells = trials[c].astype(str).replace("nan", "")
+        assert pd.api.types.is_integer_dtype(trials[c]) or all(
+            v == "" or float(v).is_integer() for v in cells), c
 
 
 def test_the_doc_documents_every_column_and_nothing_else():
