@@ -30,11 +30,12 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
-from psychoclick.device.backend import DeviceBackend, TrialResult
+from psychoclick.device.backend import DeviceBackend
 from psychoclick.device.force import n_samples
 from psychoclick.errors import DeviceError, SessionError
 from psychoclick.experiment.protocol import ResolvedProtocol, load_protocol
-from psychoclick.experiment.study import Study, TrialDraw, answer, participants, trial_draws
+from psychoclick.experiment.sequence import sequential
+from psychoclick.experiment.study import Study, answer, participants, trial_draws
 from psychoclick.participant.model import Participant
 from psychoclick.physics.plate import save_plate
 from psychoclick.record import chain
@@ -48,6 +49,7 @@ from psychoclick.record.format import (
     TRACE_PARTS_DIR,
 )
 from psychoclick.record.trials import read_trials, typed
+from psychoclick.session.flow import present, run_sequential
 from psychoclick.session.lifecycle import finalize, recompute_traces, start_live_recording
 from psychoclick.session.lock import SessionLock
 from psychoclick.session.meta import (
@@ -58,8 +60,8 @@ from psychoclick.session.meta import (
     write_meta,
 )
 from psychoclick.session.recording import Recording
-from psychoclick.session.responders import Response, as_response
 from psychoclick.session.rows import success_table, summary_stats, trial_row
+from psychoclick.session.screens import screen_settings
 from psychoclick.session.store import (
     HEADER_LINE,
     Record,
@@ -85,7 +87,9 @@ CHUNK = 16
 #: the longest presses a large population draws hold 1.7x the median batch's samples, so a
 #: longer session would peak higher only because it drew a longer batch (issue 15)
 BATCH_SAMPLES = 2**18
-Responder = Callable[[Participant, TrialDraw, TrialResult, int, int], Response | bool | str]
+#: ``responder(person, draw, result, i, n)`` -> a Response, a bare answer or "undo"
+#: (:mod:`psychoclick.session.responders`); it may have ``screens`` (psychoclick.session.flow)
+Responder = Callable[[Participant, object, object, int, int], object]
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -322,8 +326,10 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
     meta["device"] = url or "simulated"
     device.reset(seed=meta["seed"])
     people = participants(study, ids)
-    plan = [] if study.adaptive else [(p, d) for p in people for d in trial_draws(study, p)]
-    planned = len(plan) if not study.adaptive else None
+    # a plan known in advance (not adaptive, no invalid press to repeat): its trials, counted
+    static = study.adaptive is None and study.design.max_repeats == 0
+    plan = [(p, d) for p in people for d in trial_draws(study, p)] if static else []
+    planned = len(plan) if static else None
     if record is not None and meta.get("n_trials_planned", planned) != planned:
         raise SessionError(f"{session_dir}: {SESSION_FILE} plans {meta['n_trials_planned']} "
                            f"trials, its protocol {planned}; refusing to resume")
@@ -350,20 +356,24 @@ def _run(root: Confined, resolved: ResolvedProtocol, meta: dict, record: Record 
                responder=responder_of(responder), recording=recording if live else None)
     table: dict = {}
     n_practice = None
+    # the model on a fixed yes/no plan runs in batches; everything else (a person, an
+    # adaptive design, invalid presses repeated, two presses a trial) trial by trial
+    batched = responder is None and static and not sequential(study)
     try:
-        total = len(plan) if plan else len(people)
-        label = f"{study.name}: {'trials' if plan else 'participants (adaptive)'}"
-        # no live bar while a person answers: its redraw overwrites the prompt (issue 18);
-        # the responder prints its progress between trials (psychoclick.session.responders)
+        total = len(plan) if batched else len(people)
+        label = f"{study.name}: {'trials' if batched else 'participants'}"
+        # no live bar while a person answers: its redraw overwrites the prompt (issue 18)
         with progress_bar(label, total=total,
                           enabled=progress if responder is None else False) as advance:
-            advance(len(plan) - len(todo))
-            if study.adaptive:
-                run.adaptive(people, responder, advance, on_trial)
-            elif responder is None:
+            if batched:
+                advance(len(plan) - len(todo))
                 run.model(todo, advance, on_trial)
             else:
-                run.interactive(todo, responder, advance)
+                recorded = (read_trials(root, as_text=True).to_dict("records")
+                            if writer.rows else [])
+                run_sequential(run, people, responder, recorded,
+                               settings=screen_settings(resolved), advance=advance,
+                               on_trial=on_trial, resumed=record is not None)
         trials = typed(finalize(root, meta, writer, recording=recording, live=live))
         live = False  # finalize closed it
         table = summary_stats(success_table(trials))
@@ -420,9 +430,9 @@ def _drop_unrecorded_parts(root: Confined, done: set[tuple[str, int]]) -> None:
 
 
 def _redo(study, device, people, root: Confined, meta: dict):
-    """``redo(pid, trial_index)`` -> (result, row): the trial recomputed from its seed."""
-    from psychoclick.device.trial_spec import apply_level
-    from psychoclick.experiment.adaptive_trials import draw_trial
+    """``redo(pid, trial_index)`` -> (result, row): the trial recomputed from its seed, its
+    presses as its row says it presented them (:func:`draw_from_row`)."""
+    from psychoclick.experiment.sequence import draw_from_row
 
     by_id = {p.id: p for p in people}
     rows = read_trials(root, as_text=True)
@@ -430,20 +440,13 @@ def _redo(study, device, people, root: Confined, meta: dict):
 
     def redo(pid: str, index: int):
         person, row = by_id[pid], recorded[(pid, index)]
-        level = float(row["stimulus_level"]) if row["stimulus_level"] else None
-        if study.adaptive is None:
-            draw = next(d for d in trial_draws(study, person) if d.planned.trial_index == index)
-        else:
-            spec = study.conditions[row["condition"]]
-            if row["procedure"]:
-                spec = apply_level(spec, study.adaptive.parameter, level)
-            draw = draw_trial(study, person, study.participant_index(pid), index, row["condition"],
-                              spec, int(row["block"]), row["is_practice"] == "True")
-        result = device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
-        yes, p = answer(person, draw, result)
-        extra = {"level": level, "procedure": row["procedure"]} if study.adaptive else {}
-        return result, trial_row(study, person, draw, result, yes, p, meta["session"],
-                                 responder=meta["responder"], **extra)
+        draw = draw_from_row(study, person, row)
+        result = present(device, draw)
+        reply, p = answer(person, draw, result)
+        level = float(row["stimulus_level"]) if row["procedure"] else None
+        return result, trial_row(study, person, draw, result, reply, p, meta["session"],
+                                 responder=meta["responder"], level=level,
+                                 procedure=row["procedure"])
 
     return redo
 
@@ -466,17 +469,20 @@ class _Run:
         with self.root.subdir(TRACE_PARTS_DIR) as parts:
             parts.unlink(part_name(pid, trial_index), missing_ok=True)
 
-    def record(self, person, draw, result, yes, p, **extra) -> None:
+    def record(self, person, draw, result, yes, p, **extra) -> dict[str, str]:
         """Traces first, then the row: a row in trials.csv always has its traces; then
-        the recording's rows, from what was stored (the row as trials.csv holds it)."""
+        the recording's rows, from what was stored. Returns the row as trials.csv holds it
+        (text)."""
         traces = trace_table(result, person.id, draw.planned.trial_index)
         with self.root.subdir(TRACE_PARTS_DIR, create=True) as parts:
             write_part(parts, traces, person.id, draw.planned.trial_index)
         row = trial_row(self.study, person, draw, result, yes, p, self.session,
                         responder=self.responder, wall_time_utc=utc_now(), **extra)
         row[CHAIN_COLUMN] = self.writer.write(row)
+        text = {k: str(csv_value(v)) for k, v in row.items()}
         if self.recording is not None:
-            self.recording.add({k: str(csv_value(v)) for k, v in row.items()}, traces)
+            self.recording.add(text, traces)
+        return text
 
     def model(self, todo, advance, on_trial) -> None:
         from psychoclick.device.simulated import SimulatedDevice
@@ -503,78 +509,3 @@ class _Run:
                 if on_trial:
                     on_trial(start + k, len(todo))
             del results
-
-    def interactive(self, todo, responder, advance) -> None:
-        i = 0
-        history: list[tuple] = []
-        while i < len(todo):
-            person, draw = todo[i]
-            result = self.device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
-            reply = responder(person, draw, result, i, len(todo))
-            if reply == "undo":
-                if not history:
-                    continue
-                self.writer.drop_last()
-                last_person, last_draw = history.pop()
-                self._remove_part(last_person.id, last_draw.planned.trial_index)
-                i -= 1
-                advance(-1)
-                continue
-            answered = as_response(reply)
-            self.record(person, draw, result, answered.answer, None, response_key=answered.key,
-                        rt_s=answered.rt_s)
-            history.append((person, draw))
-            advance(1)
-            i += 1
-
-    def _done_rows(self, pid: str) -> list[dict]:
-        if self.writer.rows == 0:
-            return []
-        df = read_trials(self.root, as_text=True)
-        return df[df["participant"] == pid].to_dict("records")
-
-    def adaptive(self, people, responder, advance, on_trial) -> None:
-        """Trial by trial: the next level depends on the answers
-        (:mod:`psychoclick.experiment.adaptive_trials`)."""
-        from psychoclick.experiment.adaptive_trials import trials as adaptive_trials
-
-        study, count = self.study, 0
-        for person in people:
-            done = self._done_rows(person.id)
-            gen = adaptive_trials(study.adaptive, study, person, done)
-            try:
-                trial, _ = next(gen)
-            except StopIteration:
-                advance(1)
-                continue
-            while True:
-                draw = trial.draw
-                result = self.device.run_trial(draw.spec, draw.press, seed=draw.device_seed)
-                if responder is None:
-                    yes, p = answer(person, draw, result)
-                    answered = Response(answer=yes)
-                else:
-                    reply = responder(person, draw, result, len(done), 0)
-                    if reply == "undo":
-                        if done:
-                            self.writer.drop_last()
-                            last = done.pop()
-                            self._remove_part(person.id, int(last["trial_index"]))
-                        gen = adaptive_trials(study.adaptive, study, person, done)
-                        trial, _ = next(gen)
-                        continue
-                    answered = as_response(reply)
-                    yes, p = answered.answer, None
-                self.record(person, draw, result, yes, p, level=trial.level, procedure=trial.procedure,
-                            response_key=answered.key, rt_s=answered.rt_s)
-                done.append({"procedure": trial.procedure, "stimulus_level": trial.level,
-                             "response": "yes" if yes else "no",
-                             "trial_index": draw.planned.trial_index})
-                count += 1
-                if on_trial:
-                    on_trial(count, 0)
-                try:
-                    trial, _ = gen.send(yes)
-                except StopIteration:
-                    break
-            advance(1)
