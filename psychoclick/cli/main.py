@@ -43,6 +43,9 @@ class Command:
 COMMANDS: tuple[Command, ...] = (
     Command(name="run", module="psychoclick.cli.run",
             help="run a session of a protocol (or resume an interrupted one)"),
+    Command(name="monitor", module="psychoclick.cli.monitor",
+            help="the experimenter's view of a running session on a second terminal (reads, "
+                 "never writes)"),
     Command(name="init", module="psychoclick.cli.init",
             help="write a commented protocol to start a new study (paper, constant-stimuli or "
                  "staircase design)"),

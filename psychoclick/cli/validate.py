@@ -34,6 +34,21 @@ def run(args: argparse.Namespace) -> int:
         what = (f"{len(m.design.parametric.levels)} levels of {m.design.parametric.parameter} x "
                 f"{m.design.repetitions} repetitions")
     else:
-        what = f"{len(m.conditions)} conditions x {m.design.repetitions} repetitions"
+        what = f"{len(loaded.design.conditions)} conditions x {m.design.repetitions} repetitions"
+    tools = []
+    if loaded.design.blocked:
+        tools.append(f"{len(loaded.design.block_list())} blocks"
+                     + (", counterbalanced" if m.design.counterbalance else ""))
+    if loaded.design.catch is not None:
+        tools.append(f"catch trials at random ({loaded.design.catch.rate:g})")
+    if loaded.design.max_repeats:
+        tools.append("invalid presses repeated")
+    if not m.design.adaptive:
+        tools.append(f"{loaded.design.n_trials()} trials each")
+    if m.response.task == "2ifc":
+        tools.append(f"2IFC against {loaded.study().reference_condition}")
+    if m.response.confidence:
+        tools.append(f"confidence {m.response.confidence}")
+    what += "".join(f", {t}" for t in tools)
     print(f"{args.file}: valid ({m.name}: {n} participants, {what}, {len(warnings)} warning(s))")
     return 0
