@@ -1,19 +1,14 @@
-"""A person answers a session (issue 18): the prompt stays on the screen, the key as typed and
-the response time are recorded, an invalid key is asked again, Ctrl-C keeps the session
-resumable. On a real terminal (tmux renders the screen the person sees) and with stdin and
-stdout piped."""
+"""A person answers a session (issue 18): the key as typed and the response time are
+recorded, an invalid key is asked again, a stop keeps the session resumable; with stdin and
+stdout piped, and through the runner in this process. On a real terminal, key by key:
+test_human_terminal.py (issue 25)."""
 
 from __future__ import annotations
 
 import io
-import json
 import os
-import re
-import shutil
 import subprocess
 import sys
-import tempfile
-import time
 from pathlib import Path
 from types import SimpleNamespace
 
@@ -55,8 +50,7 @@ def _ask(lines: str, clock, n=4):
 def test_the_answer_key_as_typed_and_the_response_time():
     reply, shown = _ask("Y\n", _clock(10.0, 10.8125))
     assert reply == Response(answer=True, key="Y", rt_s=0.8125)
-    assert "trial 2/4  participant P01 - press the plate\n" in shown
-    assert shown.endswith(TerminalResponder.PROMPT + "Y\n")  # the answer is echoed
+    assert shown == TerminalResponder.PROMPT + "Y\n"  # the question alone, the answer echoed
     reply, _ = _ask("no\n", _clock(0.0, 2.5))
     assert reply == Response(answer=False, key="no", rt_s=2.5)
 
@@ -129,134 +123,18 @@ def test_answers_piped_in_and_the_output_piped_out(tmp_path):
     assert "\x1b" not in done.stdout and "\x1b" not in done.stderr
     assert done.stdout.count(TerminalResponder.PROMPT) == N_TRIALS + 1
     assert "not an answer: what - please answer y, n, u, p or q" in done.stdout
+    # no person reads a piped run's screens: printed, never waited on; each press says its
+    # counter (per participant)
     for k in range(1, N_TRIALS + 1):
-        assert f"trial {k}/{N_TRIALS}  participant P01" in done.stdout
+        assert f"trial {k}/{N_TRIALS} of P01 - press the plate" in done.stdout
+    assert "First, a few practice trials." in done.stdout and "Thank you!" in done.stdout
+    # the success table after the hand-over, on the experimenter's part of the output
+    assert done.stdout.index("every participant is done") < done.stdout.index(
+        "success per condition")
     df = _rows(out)
     assert list(df.response_key) == ["y", "N", "yes", "n", "y"]
     assert list(df.response) == ["yes", "no", "yes", "no", "yes"]
     assert all(0 <= float(t) < 300 for t in df.rt_s)
-
-
-# ---------------------------------------------------------------- a real terminal
-
-class Screen:
-    """A program on a real terminal, 100 x 30: tmux runs it and renders what a person
-    sees. Its own server (socket in a private directory), ended when done."""
-
-    def __init__(self, argv: list[str], cwd: Path):
-        self.dir = tempfile.mkdtemp(prefix="pc-tmux-")
-        self.socket = os.path.join(self.dir, "s")
-        self.status = Path(self.dir) / "exit"
-        command = " ".join(map(_quote, argv)) + f"; echo $? > {_quote(str(self.status))}; sleep 600"
-        self._tmux("new-session", "-d", "-x", "100", "-y", "30", "-c", str(cwd), command)
-
-    def _tmux(self, *args: str) -> str:
-        return subprocess.run(["tmux", "-S", self.socket, *args], check=True, capture_output=True,
-                              text=True, env=_env(), timeout=30).stdout
-
-    def text(self) -> str:
-        return self._tmux("capture-pane", "-p")
-
-    def keys(self, *keys: str) -> None:
-        self._tmux("send-keys", *keys)
-
-    def wait(self, predicate, what: str, timeout_s: float = 240.0) -> str:
-        """The screen once ``predicate(screen)`` holds (the program needs time to start
-        and to simulate each press; on a loaded machine, many seconds)."""
-        end = time.monotonic() + timeout_s
-        while time.monotonic() < end:
-            screen = self.text()
-            if predicate(screen):
-                return screen
-            time.sleep(0.1)
-        raise AssertionError(f"timed out waiting for {what}; the screen:\n{self.text()}")
-
-    def exit_code(self, timeout_s: float = 240.0) -> int:
-        self.wait(lambda _: self.status.exists() and self.status.read_text().strip() != "",
-                  "the program to end", timeout_s)
-        return int(self.status.read_text())
-
-    def close(self) -> None:
-        subprocess.run(["tmux", "-S", self.socket, "kill-server"], capture_output=True, timeout=30)
-        shutil.rmtree(self.dir, ignore_errors=True)
-
-
-def _quote(s: str) -> str:
-    return "'" + s.replace("'", "'\\''") + "'"
-
-
-def _last_line(screen: str) -> str:
-    lines = [line for line in screen.splitlines() if line.strip()]
-    return lines[-1] if lines else ""
-
-
-def _asked(k: int):
-    """The screen asks trial k: its line is there and the prompt is the last line, waiting."""
-    def ready(screen: str) -> bool:
-        return f"trial {k}/" in screen and _last_line(screen).rstrip() == \
-            TerminalResponder.PROMPT.rstrip()
-    return ready
-
-
-@pytest.fixture
-def screen_factory():
-    if shutil.which("tmux") is None:
-        pytest.skip("tmux not found: the terminal test needs a terminal emulator")
-    screens = []
-
-    def make(argv, cwd):
-        screens.append(Screen(argv, cwd))
-        return screens[-1]
-
-    yield make
-    for s in screens:
-        s.close()
-
-
-def test_on_a_terminal_the_prompt_stays_visible_and_ctrl_c_keeps_the_session(tmp_path,
-                                                                              screen_factory):
-    protocol = tmp_path / "tiny.yaml"
-    protocol.write_text(TINY)
-    out = tmp_path / "out"
-    screen = screen_factory(_run_args(protocol, out), tmp_path)
-
-    shown = screen.wait(_asked(1), "trial 1's prompt")
-    assert "trial 1/5  participant P01 (practice) - press the plate" in shown
-    screen.keys("x")  # not an answer: one line, and the prompt again
-    shown = screen.wait(lambda s: "not an answer: x" in s and _last_line(s).startswith(
-        "felt a click?"), "the invalid key's message")
-    assert shown.count("not an answer: x - please answer y, n, u, p or q") == 1
-    screen.keys("Y")  # one key, no Enter
-    screen.wait(_asked(2), "trial 2's prompt")
-    screen.keys("n")
-    shown = screen.wait(_asked(3), "trial 3's prompt")
-    # what was answered stays on the screen, nothing drawn over it
-    assert re.search(r"felt a click\? \[y\]es \[n\]o \[u\]ndo \[p\]ause \[q\]uit: Y\n", shown)
-    assert "━" not in shown  # no progress bar on the person's terminal
-    screen.keys("C-c")
-    assert screen.exit_code() == 130
-    shown = screen.text()
-    assert "session aborted; its data are kept" in shown
-    (session,) = out.glob("tiny-*")
-    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
-    before = _rows(out)
-    assert list(before.response_key) == ["Y", "n"]
-    assert all(0 < float(t) < 240 for t in before.rt_s)
-
-    # resumed: the same person answers the rest; the recorded answers are kept as they were
-    screen.close()
-    again = screen_factory([sys.executable, "-m", "psychoclick", "run", "--resume", str(session),
-                            "--participant", "human", "--no-rerun"], tmp_path)
-    again.wait(_asked(1), "the resumed session's first prompt")
-    for k, key in enumerate("yny", start=1):
-        if k > 1:
-            again.wait(_asked(k), f"resumed trial {k}")
-        again.keys(key)
-    assert again.exit_code() == 0
-    after = _rows(out)
-    assert after.iloc[:2].equals(before)
-    assert list(after.response_key) == ["Y", "n", "y", "n", "y"]
-    assert json.loads((session / "session.json").read_text())["status"] == "complete"
 
 
 # ------------------------------------------------- through the runner, in this process

@@ -1,4 +1,5 @@
-"""Sessions: files, determinism, crash safety and resume, Ctrl-C, the human responder (issue 5)."""
+"""Sessions: files, determinism, crash safety and resume, Ctrl-C (issue 5). A person at the
+terminal: test_human.py and, key by key on a real terminal, test_human_terminal.py."""
 
 import json
 import os
@@ -152,37 +153,3 @@ def test_resume_drops_a_torn_last_line(protocol, tmp_path):
     r = run_session(None, resume=s.path, progress=False)
     ref = run_session(protocol, out=tmp_path / "ref", progress=False)
     pd.testing.assert_frame_equal(_trials(r.path), _trials(ref.path))
-
-
-def test_human_responder_through_a_pseudo_terminal(protocol, tmp_path):
-    pexpect = pytest.importorskip("pexpect")
-    out = tmp_path / "h"
-    child = pexpect.spawn(sys.executable, ["-m", "psychoclick.cli.main", "run", str(protocol), "--out",
-                                           str(out), "--participants", "P01", "--participant",
-                                           "human", "--no-rerun"], timeout=60, encoding="utf-8")
-    prompt = r"felt a click\?"
-    child.expect(prompt)
-    child.sendline("y")  # practice trial 0
-    child.expect(prompt)
-    child.sendline("maybe")
-    child.expect("please answer")
-    child.sendline("n")  # trial 1
-    child.expect(prompt)
-    child.sendline("u")  # undo trial 1: asked again
-    child.expect(r"trial 2/7")
-    child.expect(prompt)
-    child.sendline("p")
-    child.expect("paused")
-    child.sendline("")
-    child.expect(prompt)
-    child.sendline("y")  # trial 1 again
-    child.expect(prompt)
-    child.sendline("q")
-    child.expect(pexpect.EOF)
-    child.close()
-    assert child.exitstatus == 130
-    session = next(out.glob("small-*"))
-    df = pd.read_csv(session / "trials.csv", keep_default_na=False)
-    assert list(df.response) == ["yes", "yes"] and list(df.trial_index) == [0, 1]
-    assert (df.p_yes == "").all()
-    assert json.loads((session / "session.json").read_text())["status"] == "aborted"
