@@ -3,9 +3,17 @@
 The contract is ``docs/data-format.md``. Only ``participant``, ``condition`` and ``response`` are
 required, so that data recorded outside psychoclick can be analysed the same way; every other
 column is used when present. A response is yes or no, also written y/n, 1/0 or true/false, in
-any case. Rows are dropped for three reasons only, each counted: practice trials
-(``is_practice`` true), rows without a participant or condition, and rows whose response is
-none of those. The last two are announced with a :class:`ReportWarning`.
+any case. Rows are dropped for four reasons only, each counted: practice trials
+(``is_practice`` true), invalid presses (``valid`` false: the press never reached f1, or
+the protocol's rule; a design may have presented their trials again), rows without a
+participant or condition, and rows whose response is none of those. The last two are
+announced with a :class:`ReportWarning`.
+
+A two-interval (2IFC) trial (``stimulus_interval`` given) answers ``1`` or ``2``: its
+``response_yes`` is "named the stimulus interval", so that its success is a correct answer
+(chance 50 %), and it is no catch trial (the reference interval is the blank). The design
+of each source (2IFC and its reference, blocks, counterbalancing, catch placement, repeats,
+confidence ratings: protocol.yaml) is read into :attr:`SessionSource.design`.
 
 Nothing is counted twice (:mod:`analysis.integrity`): a session given twice, two identical
 files, or a (session, participant, trial_index) recorded twice are a :class:`ReportError`. A
@@ -21,7 +29,7 @@ import json
 import re
 import warnings
 from collections.abc import Mapping, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
@@ -59,6 +67,12 @@ _OPTIONAL_COLUMNS = (
     "stimulus_parameter",
     "stimulus_level",
     "procedure",
+    "valid",
+    "stimulus_interval",
+    "block_name",
+    "counterbalance_row",
+    "confidence",
+    "repeat_of",
 )
 _USED_COLUMNS = frozenset(REQUIRED_COLUMNS + _OPTIONAL_COLUMNS)
 
@@ -117,6 +131,12 @@ class SessionSource:
     catch_sources: tuple[str, ...]
     #: why a session that says it is complete does not verify (empty if it does, or does not say)
     problems: tuple[str, ...] = ()
+    #: invalid presses (``valid`` false) dropped, and how many trials were presented again
+    n_invalid: int = 0
+    n_repeats: int = 0
+    #: the design as the protocol states it (empty without a protocol.yaml): task,
+    #: reference, blocks, block_order, counterbalance, catch, repeat_invalid, confidence
+    design: Mapping[str, Any] = field(default_factory=dict)
 
 
 @dataclass(frozen=True, kw_only=True)
@@ -129,7 +149,8 @@ class Dataset:
     the participant's earlier trials of that condition, in recording order: the matching key
     for within-subject tests), ``stimulus_parameter`` (``""`` if none), ``stimulus_level``
     (NaN if none) and ``procedure`` (the adaptive procedure that chose the level, ``""`` if
-    none). Rows keep the recording order of their source.
+    none) and ``task`` (``yes_no``, or ``2ifc`` for a two-interval trial, whose guess rate is
+    0.5). Rows keep the recording order of their source.
     """
 
     trials: pd.DataFrame
@@ -155,6 +176,10 @@ class Dataset:
     def n_unreadable_response(self) -> int:
         return sum(s.n_unreadable_response for s in self.sources)
 
+    @property
+    def n_invalid(self) -> int:
+        return sum(s.n_invalid for s in self.sources)
+
 
 @dataclass(frozen=True, kw_only=True)
 class _Protocol:
@@ -165,6 +190,7 @@ class _Protocol:
     catch: Mapping[str, bool]
     condition_order: tuple[str, ...]
     reference: Reference | None
+    design: Mapping[str, Any] = field(default_factory=dict)
 
 
 # A number in a name: digits with an optional decimal part, and a sign right after the "@"
@@ -258,6 +284,7 @@ def _load_source(
     name = (session_json or {}).get("protocol_name") or (protocol.name if protocol else None)
     seed = (session_json or {}).get("seed", protocol.seed if protocol else None)
     source = SessionSource(
+        design=protocol.design if protocol else {},
         directory=directory.resolve(),
         trials_csv=trials_csv.resolve(),
         trials_sha256=digest,
@@ -323,6 +350,12 @@ def _clean_trials(
         practice = _parse_bool(raw["is_practice"], "is_practice", path).fillna(False)
         raw = raw.loc[~practice.to_numpy(dtype=bool)]
     n_practice = n_rows - len(raw)
+    n_repeats = int((raw["repeat_of"].str.strip() != "").sum()) if "repeat_of" in raw else 0
+    n_invalid = 0
+    if "valid" in raw:
+        valid = _parse_bool(raw["valid"], "valid", path).fillna(True)
+        n_invalid = int((~valid.to_numpy(dtype=bool)).sum())
+        raw = raw.loc[valid.to_numpy(dtype=bool)]
 
     participant = raw["participant"].str.strip()
     condition = raw["condition"].str.strip()
@@ -338,6 +371,12 @@ def _clean_trials(
     response = raw["response"].str.strip().str.lower()
     is_yes = response.isin(YES_RESPONSES)
     readable = is_yes | response.isin(NO_RESPONSES)
+    two = (raw["stimulus_interval"].str.strip() != "") if "stimulus_interval" in raw else None
+    if two is not None and two.any():
+        # a 2IFC answer names an interval: "yes" is naming the stimulus's
+        interval = raw["stimulus_interval"].str.strip()
+        is_yes = is_yes.where(~two, response == interval)
+        readable = readable.where(~two, response.isin({"1", "2"}))
     unreadable = has_id & ~readable
     n_unreadable = int(unreadable.sum())
     if n_unreadable:
@@ -355,6 +394,11 @@ def _clean_trials(
     )
 
     is_catch, catch_sources = _resolve_catch(raw, condition, path, protocol)
+    task = np.full(len(raw), "yes_no", dtype=object)
+    if "stimulus_interval" in raw:
+        two_rows = (raw["stimulus_interval"].str.strip() != "").to_numpy(dtype=bool)
+        task[two_rows] = "2ifc"
+        is_catch = is_catch & ~two_rows  # the blank is every 2IFC trial's other interval
     response_yes = is_yes.to_numpy(dtype=bool)
     session = (
         raw["session"].str.strip()
@@ -385,9 +429,12 @@ def _clean_trials(
             "stimulus_parameter": parameter,
             "stimulus_level": level,
             "procedure": procedure,
+            "task": task,
         }
     )
     counts = {
+        "n_invalid": n_invalid,
+        "n_repeats": n_repeats,
         "n_practice": n_practice,
         "n_missing_id": n_missing_id,
         "n_unreadable_response": n_unreadable,
@@ -521,6 +568,7 @@ def _read_protocol(path: Path) -> _Protocol | None:
             catch[name] = spec["catch"]
     name = document.get("name")
     return _Protocol(
+        design=_design_of(document),
         path=path,
         sha256=hashlib.sha256(data).hexdigest(),
         name=str(name) if name is not None else None,
@@ -529,6 +577,24 @@ def _read_protocol(path: Path) -> _Protocol | None:
         condition_order=tuple(order),
         reference=_parse_reference(document.get("reference"), path),
     )
+
+
+def _design_of(document: Mapping[str, Any]) -> dict[str, Any]:
+    """What the report says about a protocol's design, from its (resolved) protocol.yaml:
+    only the keys it finds, as written."""
+    out: dict[str, Any] = {}
+    response = document.get("response")
+    if isinstance(response, str):
+        response = {"task": response}
+    if isinstance(response, Mapping):
+        out |= {k: response[k] for k in ("task", "reference", "confidence")
+                if response.get(k) is not None}
+    design = document.get("design")
+    if isinstance(design, Mapping):
+        out |= {k: design[k] for k in ("blocks", "block_order", "counterbalance", "catch",
+                                       "repeat_invalid", "invalid_if")
+                if design.get(k) not in (None, False)}
+    return out
 
 
 def _condition_specs(conditions: Any, path: Path) -> list[tuple[str, Mapping[str, Any]]]:

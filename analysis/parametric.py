@@ -108,11 +108,14 @@ def _fit_rows(
     """The fit of per-trial rows (all of one parameter), or the reason it cannot be fitted."""
     parameter = str(group["stimulus_parameter"].iloc[0])
     scale = "log" if sigmoid == "weibull" else parameter_label(parameter).scale
+    # two intervals: the guess rate is 0.5 (a correct answer by chance), not fitted
+    guess = 0.5 if "task" in group and (group["task"] == "2ifc").all() else None
     try:
         return fit_psychometric(
             group["stimulus_level"].to_numpy(float),
             group["response_yes"].to_numpy(float),
             1,
+            guess=guess,
             sigmoid=sigmoid,
             scale=scale,
             bootstrap=bootstrap,

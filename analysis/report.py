@@ -395,4 +395,7 @@ def _source_record(index: int, source: SessionSource) -> dict[str, Any]:
         "n_analysed": source.n_analysed,
         "catch_sources": source.catch_sources,
         "verification_problems": source.problems,
+        "n_invalid": source.n_invalid,
+        "n_repeats": source.n_repeats,
+        "design": dict(source.design),
     }

@@ -23,6 +23,7 @@ from analysis.formats import (
     rank_biserial_interval,
 )
 from analysis.psychometric import identification_note
+from analysis.text import cut
 
 
 @dataclass(frozen=True)
@@ -132,6 +133,7 @@ def _summary(stats: Mapping[str, Any]) -> list[Block]:
         f"{'; '.join(data['catch_sources'])})."
     )
     blocks: list[Block] = [Paragraph(text)]
+    blocks += [Paragraph(t) for t in _design_sentences(stats)]
     if dropped:
         blocks.append(
             Paragraph(
@@ -150,6 +152,67 @@ def _summary(stats: Mapping[str, Any]) -> list[Block]:
             )
         )
     return blocks
+
+
+def _design_sentences(stats: Mapping[str, Any]) -> list[str]:
+    """What the sources' protocols say of their design beyond conditions and repetitions:
+    the 2IFC task, blocks and their counterbalancing, catch placement, invalid presses and
+    their repeats, confidence ratings (one sentence each, from every source)."""
+    sources = stats.get("provenance") or []
+    designs = [s.get("design") or {} for s in sources]
+    out: list[str] = []
+    tasks = {d.get("task", "yes_no") for d in designs}
+    if "2ifc" in tasks:
+        references = sorted({str(d.get("reference")) for d in designs if d.get("task") == "2ifc"})
+        out.append(
+            f"Two-interval forced choice{' in some sources' if len(tasks) > 1 else ''}: each "
+            f"trial presents its condition in one of two presses and the reference "
+            f"({', '.join(references)}) in the other; success is naming the stimulus interval "
+            f"(chance 50 %), there are no catch trials, and psychometric fits fix the guess "
+            f"rate at 0.5."
+        )
+    for d in designs:
+        blocks = d.get("blocks")
+        how = d.get("counterbalance")
+        if blocks or how:
+            listed = (
+                "; ".join(f"{cut(b)}: {', '.join(map(str, c))}" for b, c in blocks.items())
+                if isinstance(blocks, Mapping)
+                else "each condition its own block"
+            )
+            order = (
+                "counterbalanced across participants by a Williams design (a Latin square "
+                "balanced for first-order carry-over; each participant's row is trials.csv's "
+                "counterbalance_row)"
+                if how
+                else f"in {d.get('block_order', 'random')} order"
+            )
+            out.append(f"Blocks ({listed}), {order}.")
+            break
+    for d in designs:
+        catch = d.get("catch")
+        if isinstance(catch, Mapping):
+            out.append(
+                f"Catch trials ({cut(catch.get('condition'))}) placed at random: "
+                f"{100 * float(catch.get('rate', 0)):g} % of the trials, at least "
+                f"{catch.get('min_gap')} other trial(s) before each."
+            )
+            break
+    n_invalid = sum(int(s.get("n_invalid") or 0) for s in sources)
+    n_repeats = sum(int(s.get("n_repeats") or 0) for s in sources)
+    repeating = any(d.get("repeat_invalid") for d in designs)
+    if n_invalid or repeating:
+        rules = sorted({f for d in designs for f in (d.get("invalid_if") or ["no_f1"])})
+        out.append(
+            f"Invalid presses ({' or '.join(rules)}): {n_invalid}, recorded and not analysed"
+            + (f"; {n_repeats} trial(s) were presented again" if repeating else "")
+            + "."
+        )
+    scales = sorted({str(d["confidence"]) for d in designs if d.get("confidence")})
+    if scales:
+        out.append(f"Confidence ratings after each answer, on {', '.join(scales)} "
+                   f"(trials.csv's confidence).")
+    return out
 
 
 # ----------------------------------------------------------------------------- adaptive

@@ -120,6 +120,7 @@ class ResolvedProtocol:
         d["seed"] = seed
         d["stimulus"] = _explicit(_stimulus_values(self.model, None))
         for name, cm in self.model.conditions.items():
+            d["conditions"][name].pop("f2_minus_f1_n", None)  # written out as f2_n
             d["conditions"][name].update(_explicit(_stimulus_values(self.model, cm)))
         d["participants"]["population"] = self.population.to_dict()
         d["press"] = None  # inlined into the population's press model
@@ -143,12 +144,18 @@ class ResolvedProtocol:
 
 def _stimulus_values(model: ProtocolModel, cm: ConditionModel | None) -> dict[str, Any]:
     """The stimulus of one condition (or of the shared block, ``cm`` None): the condition's
-    own values over the shared ones. An f2 that neither the condition nor the shared block
-    gives stays None, so that TrialSpec applies its one default: f1 + 0.3 N of *this*
-    condition's f1 (an explicit shared f2 stays what it says)."""
+    own values over the shared ones. f2 is the condition's own (``f2_n``, or f1 +
+    ``f2_minus_f1_n``), else the shared block's (likewise: a gap is added to *this*
+    condition's f1); one that neither gives stays None, so that TrialSpec applies its one
+    default: f1 + 0.3 N of this condition's f1 (an explicit shared f2 stays what it says)."""
     kw = model.stimulus.model_dump()
+    gap = kw.pop("f2_minus_f1_n")
     if cm is not None:
         kw.update({k: getattr(cm, k) for k in STIMULUS_FIELDS if getattr(cm, k) is not None})
+        if cm.f2_n is not None or cm.f2_minus_f1_n is not None:
+            gap = cm.f2_minus_f1_n
+    if gap is not None:
+        kw["f2_n"] = kw["f1_n"] + gap
     return kw
 
 

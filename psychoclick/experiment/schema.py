@@ -234,6 +234,14 @@ class ParticipantsModel(_Strict):
 class StimulusModel(_Strict):
     f1_n: Real = _stimulus("f1_n", _SPEC["f1_n"])
     f2_n: Real | None = _stimulus("f2_n", _SPEC["f2_n"])  # None: TrialSpec's f1 + 0.3 N
+    #: f2 given as f1 + this gap (N): it moves with f1 (f2_n, a number, does not)
+    f2_minus_f1_n: Real | None = _stimulus("f2_minus_f1_n", None)
+
+    @model_validator(mode="after")
+    def _one_f2(self):
+        if self.f2_n is not None and self.f2_minus_f1_n is not None:
+            raise ValueError("give 'f2_n' or 'f2_minus_f1_n' (f2 = f1 + gap), not both")
+        return self
     release_n: Real = _stimulus("release_n", _SPEC["release_n"])
     u_b_m_s: Real = _stimulus("u_b_m_s", _SPEC["u_b_m_s"])
     u_l_m_s: Real = _stimulus("u_l_m_s", _SPEC["u_l_m_s"])
@@ -251,11 +259,18 @@ class ConditionModel(_Strict):
     catch: Flag = False
     f1_n: Real | None = _stimulus("f1_n", None)
     f2_n: Real | None = _stimulus("f2_n", None)
+    f2_minus_f1_n: Real | None = _stimulus("f2_minus_f1_n", None)
     release_n: Real | None = _stimulus("release_n", None)
     u_b_m_s: Real | None = _stimulus("u_b_m_s", None)
     u_l_m_s: Real | None = _stimulus("u_l_m_s", None)
     ellipse_phase_deg: Real | None = _stimulus("ellipse_phase_deg", None)
     inversion_delay_s: Real | None = _stimulus("inversion_delay_s", None)
+
+    @model_validator(mode="after")
+    def _one_f2(self):
+        if self.f2_n is not None and self.f2_minus_f1_n is not None:
+            raise ValueError("give 'f2_n' or 'f2_minus_f1_n' (f2 = f1 + gap), not both")
+        return self
 
 
 class ParametricModel(_Strict):

@@ -229,3 +229,21 @@ design:
     assert second.model.response.reference == "C0"  # the default, written out
     assert first.design.max_repeats == 2 and first.design.invalid_if == ("no_f1", "no_f2")
     assert first.study().confidence == (1, 4)
+
+
+def test_f2_given_as_f1_plus_a_gap_moves_with_f1(tmp_path):
+    f = _protocol(tmp_path, "stimulus: {f1_n: 0.5, f2_minus_f1_n: 0.3}\n"
+                  .replace("}", "}\n").rstrip() + "\n")
+    text = f.read_text().replace("  C2: {bending_on: f2}", "  C2: {bending_on: f2, f1_n: 0.6}")
+    text = text.replace("  C3: {bending_on: f1, longitudinal_on: f1}",
+                        "  C3: {bending_on: f1, longitudinal_on: f1, f2_n: 0.9}")
+    f.write_text(text)
+    resolved = load_protocol(f)
+    assert resolved.conditions["C1"].f2_n == pytest.approx(0.8)  # 0.5 + 0.3
+    assert resolved.conditions["C2"].f2_n == pytest.approx(0.9)  # its own f1 + the gap
+    assert resolved.conditions["C3"].f2_n == pytest.approx(0.9)  # its own f2
+    again = tmp_path / "resolved.yaml"
+    again.write_text(resolved.to_yaml(seed=1))
+    assert dict(load_protocol(again).conditions) == dict(resolved.conditions)
+    _, errors, _ = validate_file(_protocol(tmp_path, "stimulus: {f2_n: 0.7, f2_minus_f1_n: 0.3}\n"))
+    assert any("give 'f2_n' or 'f2_minus_f1_n'" in e for e in errors)

@@ -70,7 +70,7 @@ def test_a_known_pair_gives_a_known_answer():
     p_c2 = p_correct_2ifc([0.0, c2], [0, 0], THETA, WIDTH, G, L)
     z = (np.log(c2) - np.log(THETA)) / WIDTH
     assert p_c2 == pytest.approx(L / 2 + (1 - L) * _simulated([z, z0], [z0]), abs=2e-3)
-    assert 0.80 < p_c2 < 0.86  # 0.83: far above its yes/no hit rate (~0.33)
+    assert 0.80 < p_c2 < 0.86  # 0.83: far above its yes/no hit rate (0.29)
     assert float(p_yes_events([0.0, c2], THETA, WIDTH, G, L)) < 0.4
     c1 = [0.052 / (1 + 4 / 10), 0.112 / (1 + 2 / 10)]
     assert p_correct_2ifc(c1, [0, 0], THETA, WIDTH, G, L) > 0.98

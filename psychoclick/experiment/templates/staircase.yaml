@@ -16,10 +16,23 @@ participants:
 
 stimulus:                    # shared by every condition; the adapted parameter's value comes from the staircase
   f1_n: 0.4                  # switch-on threshold f1, in (0, 100] N: the ultrasound starts when the press force reaches it
-  f2_n: 0.7                  # inversion threshold f2, in (0, 100] N, above f1 (default f1 + 0.3 N): the click's moment
+  f2_minus_f1_n: 0.3         # f2 = f1 + this gap, in (0, 100] N: the click's moment, which moves with f1 (the paper's gap: f1 0.4 N, f2 0.7 N; validate warns below it). f2_n: 0.7 instead would fix f2 whatever f1 is
   release_n: 0.2             # release threshold, in [0, 100] N, below f1: the drive stops when the force falls below it
   u_l_m_s: 0.3               # longitudinal-mode set-point amplitude U_L, in [0, 10] m/s, the same on every trial
   ellipse_phase_deg: 90      # phase of U_B ahead of U_L, in [-360, 360] deg: 90 puts the modes in quadrature (the elliptical motion)
+
+response: yes_no             # what the participant answers after each press: yes_no (felt a click? y / n), or 2ifc (two presses per trial, the condition in one, the catch condition C0 in the other: which held the click? 1 / 2); add confidence: 1-4 as {task: yes_no, confidence: 1-4} for a rating after each answer
+
+instructions:                # what the participant reads before the practice, before the main trials and at the end (a key continues); leave a text out for psychoclick's own
+  practice: >                # shown before the practice trials
+    Press the plate with your fingertip and release it. Then say whether you felt
+    a click (y for yes, n for no). First, a few practice trials.
+  main: >                    # shown before the main trials
+    The practice is over. Now the experiment: answer as before.
+  end: >                     # shown at the end; only the experimenter's key (Ctrl-E) passes it
+    Thank you! You have finished. Please tell the experimenter.
+breaks:                      # a break screen (a key continues) for the participant
+  every: 30                  # after every this many main trials, in [1, 10000] (between_blocks: true adds one between blocks)
 
 conditions:                  # name -> when each mode switches on (f1, f2 or never); catch: true means the correct answer is no
   C0: {catch: true}                                                     # nothing: a catch trial
@@ -47,3 +60,7 @@ design:
         max_value: 0.5
         n_reversals: 10      # stop after this many reversals ...
         max_trials: 80       # ... or this many trials at most
+
+device:                      # the paper's plate, drive and controller unless set here (the paper template lists them)
+  backend: simulated         # who runs the presses: simulated (the model of the paper's plate on this computer) or serial (the real device, at url)
+  url: null                  # backend serial: the device's URL, serial:///dev/ttyACM0?baudrate=115200 or socket://HOST:PORT (psychoclick emulate); psychoclick run --device URL overrides both
