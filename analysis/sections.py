@@ -118,8 +118,10 @@ def _summary(stats: Mapping[str, Any]) -> list[Block]:
     data = stats["data"]
     catch = [c["name"] for c in data["conditions"] if c["catch"]]
     dropped = data["n_missing_id_dropped"] + data["n_unreadable_response_dropped"]
+    invalid = sum(int(s.get("n_invalid") or 0) for s in stats.get("provenance") or [])
     counts = (
         f"{data['n_rows']} trials recorded, {data['n_practice_excluded']} practice, "
+        + (f"{invalid} invalid presses, " if invalid else "")
         + (f"{dropped} dropped (unreadable), " if dropped else "")
         + f"{data['n_analysed']} analysed"
     )

@@ -126,10 +126,21 @@ def _beh(session: Session, participant: str, stage: Path, where: str, stem: str)
     width = max(3, len(str(max(int(r["trial_index"]) for r in rows))))
     for r in rows:
         i = int(r["trial_index"])
-        target = output_file(stage, f"{where}/{stem}_recording-trial{i:0{width}d}_physio.json")
-        files += write_physio(traces.trial(participant, i),
-                              target.with_name(target.name.removesuffix("_physio.json")),
-                              participant=participant, trial_index=i)
+        trace = traces.trial(participant, i)
+        # a 2IFC trial's two presses are two windows (docs/data-format.md): a recording each
+        windows = [("", trace)]
+        if r.get("second_interval_start_s", "") not in ("", NA):
+            import pyarrow.compute as pc
+
+            second = pc.greater_equal(trace["t_s"], float(r["second_interval_start_s"]))
+            windows = [("interval1", trace.filter(pc.invert(second))),
+                       ("interval2", trace.filter(second))]
+        for label, window in windows:
+            target = output_file(stage, f"{where}/{stem}_recording-trial{i:0{width}d}{label}"
+                                        f"_physio.json")
+            files += write_physio(window,
+                                  target.with_name(target.name.removesuffix("_physio.json")),
+                                  participant=participant, trial_index=i)
     return files
 
 
