@@ -10,7 +10,7 @@ from psychoclick.errors import ProtocolError
 
 HELP = "run a session of a protocol (or resume an interrupted one)"
 EXAMPLES = """examples:
-  psychoclick run protocols/paper.yaml --seed 3 --report
+  psychoclick run protocols/paper.yaml --participant human --report
   psychoclick run --resume sessions/paper-20250101T120000Z
 """
 
@@ -27,8 +27,11 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="comma-separated participant ids to run (default: all of the "
                              "protocol's)")
     parser.add_argument("--participant", choices=("model", "human"), default=None,
-                        help="who answers: the participant model, or a person at this "
-                             "terminal (default: model; with --resume, who answered the "
+                        help="who answers: the participant model, or people at this "
+                             "terminal, one after another, each with instructions, breaks "
+                             "and a hand-over only the experimenter's key (Ctrl-E) passes; "
+                             "watch it from a second terminal with psychoclick monitor "
+                             "SESSION_DIR (default: model; with --resume, who answered the "
                              "session, from its record, which a resume cannot change)")
     parser.add_argument("--device", metavar="URL",
                         help="run on this device instead of the protocol's: serial:///dev/ttyACM0"
