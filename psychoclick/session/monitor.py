@@ -79,7 +79,9 @@ def monitor_text(meta: Mapping, rows: Sequence[Mapping[str, str]],
             phase = "practice" if last.get("is_practice") == "True" else "main"
             block = last.get("block_name") or ""
             where = f", block {block}" if block and phase == "main" else ""
-            lines.append(f"now: {current.counter()} ({phase}{where}){when}")
+            total = f"/{current.planned}" if current.planned is not None else ""
+            lines.append(f"now: {current.participant}, trial {current.done}{total} recorded "
+                         f"({phase}{where}){when}")
     lines.append("")
     lines.append(f"{'participant':<11} {'trials':<10} {'practice':>8} {'invalid':>7} "
                  f"{'mean rt':>8}  success (valid main trials)")

@@ -110,7 +110,7 @@ def test_a_paper_style_session_with_two_people_and_the_experimenters_view(tmp_pa
     shown = _keep("break between blocks", s.wait(showing(BREAK), "the break"))
     assert "Time for a short break." in flat(shown)
     _keep("monitor during P01's break",
-          monitor.wait(showing("now: trial 4/6 of P01 (main, block"), "the monitor at trial 4"))
+          monitor.wait(showing("now: P01, trial 4/6 recorded (main, block"), "the monitor at trial 4"))
     s.key("Space")
     _answer(s, "yy", start=2)
     shown = _keep("thank you (participant)", s.wait(showing("Thank you, that was all."), "end"))
