@@ -27,7 +27,7 @@ SAN_CFLAGS := $(WARN) $(FP) -O1 -g -fno-omit-frame-pointer -fsanitize=address,un
 	-fno-sanitize-recover=all -DFW_SIMULATION
 ARM_ARCH := -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard
 ARM_CFLAGS := $(WARN) $(FP) $(ARM_ARCH) -O2 -ffunction-sections -fdata-sections \
-	-ffreestanding -DFW_SIMULATION
+	-DFW_SIMULATION
 ARM_LDFLAGS := $(ARM_ARCH) -T stm32f405/stm32f405.ld -nostartfiles --specs=nano.specs \
 	--specs=nosys.specs -Wl,--gc-sections -Wl,-Map=$(BUILD)/stm32f405/psychoclick-fw.map
 
@@ -66,7 +66,7 @@ size: $(BUILD)/stm32f405/psychoclick-fw.elf
 	@$(ARM_SIZE) -A $< | awk '/^\.(isr_vector|text|rodata|data|bss|stack)/ { s[$$1] = $$2 } \
 	  END { flash = s[".isr_vector"] + s[".text"] + s[".rodata"] + s[".data"]; \
 	        ram = s[".data"] + s[".bss"] + s[".stack"]; \
-	        printf "flash %d bytes of 1048576 (%.1f %%), RAM %d bytes of 196608 (%.1f %%: 128 KB SRAM + 64 KB CCM)\n", \
+	        printf "flash %d bytes of 1048576 (%.1f %%), RAM %d bytes of 196608 (%.1f %%; all in the 128 KB SRAM, the 64 KB CCM unused)\n", \
 	        flash, 100 * flash / 1048576, ram, 100 * ram / 196608 }'
 
 clean:
