@@ -18,7 +18,7 @@ ARM_SIZE := $(ARM_PREFIX)size
 
 CORE := core/crc32.c core/slip.c core/wire.c core/text.c core/click.c core/control.c core/device.c
 SIM := sim/seedtree.c sim/press.c sim/plant.c
-HEADERS := $(wildcard core/*.h sim/*.h hal/*.h stm32f405/*.h)
+HEADERS := $(wildcard core/*.h sim/*.h hal/*.h)
 
 WARN := -std=c11 -Wall -Wextra -Werror -Wdouble-promotion -Wfloat-conversion -Wshadow
 FP := -ffp-contract=off -fno-math-errno
@@ -57,7 +57,8 @@ $(BUILD)/host-asan/fuzz-frames: $(CORE) $(SIM) host/fuzz.c host/testlib.c $(HEAD
 	$(CC) $(SAN_CFLAGS) -o $@ $(CORE) $(SIM) host/testlib.c host/fuzz.c -lm
 
 STM32 := stm32f405/startup.c stm32f405/main.c
-$(BUILD)/stm32f405/psychoclick-fw.elf: $(CORE) $(SIM) $(STM32) stm32f405/stm32f405.ld $(HEADERS) Makefile
+$(BUILD)/stm32f405/psychoclick-fw.elf: $(CORE) $(SIM) $(STM32) stm32f405/stm32f405.ld stm32f405/regs.h \
+	$(HEADERS) Makefile
 	@mkdir -p $(@D)
 	$(ARM_CC) $(ARM_CFLAGS) $(ARM_LDFLAGS) -o $@ $(CORE) $(SIM) $(STM32) -lm
 

@@ -17,6 +17,11 @@ CACHE = ROOT / ".cache"
 CHROMIUM_PACKAGE = "chromium"
 VALIDATOR_PACKAGE = "bids-validator@1"
 NPM_CACHE = CACHE / "npm"
+#: the reference firmware's tools (tests/firmware): a command on PATH -> its Debian package
+FIRMWARE_TOOLS = {"cc": "gcc", "make": "make", "arm-none-eabi-gcc": "gcc-arm-none-eabi",
+                  "qemu-system-arm": "qemu-system-arm"}
+#: arm-none-eabi-gcc's C library, a package of its own
+NEWLIB_PACKAGE = "libnewlib-arm-none-eabi"
 VALIDATOR = NPM_CACHE / "node_modules" / ".bin" / "bids-validator"
 
 
@@ -100,6 +105,24 @@ def install_lock(name: str) -> Iterator[None]:
             fcntl.flock(lock, fcntl.LOCK_UN)
 
 
+def firmware_packages_missing() -> tuple[list[str], list[str]]:
+    """(commands not found, Debian packages that provide them) for the firmware tests;
+    newlib is checked through arm-none-eabi-gcc (its libc.a)."""
+    import subprocess
+
+    missing = [t for t in FIRMWARE_TOOLS if shutil.which(t) is None]
+    packages = [FIRMWARE_TOOLS[t] for t in missing]
+    gcc = shutil.which("arm-none-eabi-gcc")
+    if gcc is None:
+        packages.append(NEWLIB_PACKAGE)
+    else:
+        libc = subprocess.run([gcc, "-print-file-name=libc.a"], capture_output=True, text=True)
+        if not os.path.isabs(libc.stdout.strip()):
+            missing.append("newlib (libc.a)")
+            packages.append(NEWLIB_PACKAGE)
+    return missing, packages
+
+
 def setup_header() -> list[str]:
     """What the test setup will install, said before the run starts (tests/conftest.py):
     the installing fixtures may run in a pytest-xdist worker, whose output is not shown."""
@@ -119,4 +142,13 @@ def setup_header() -> list[str]:
                      f"{NPM_CACHE}")
     else:
         lines.append("BIDS export tests: npm not found, the validator test will be skipped")
+    missing, packages = firmware_packages_missing()
+    if not missing:
+        lines.append("firmware tests: " + ", ".join(shutil.which(t) for t in FIRMWARE_TOOLS))
+    elif hasattr(os, "geteuid") and os.geteuid() == 0 and shutil.which("apt-get"):
+        lines.append(f"firmware tests: will install {' '.join(packages)} with apt-get "
+                     f"({', '.join(missing)} not found)")
+    else:
+        lines.append(f"firmware tests: {', '.join(missing)} not found and not root, they will "
+                     f"be skipped")
     return lines
