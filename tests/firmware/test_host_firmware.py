@@ -1,0 +1,281 @@
+"""The host build of the firmware as the device (firmware/build/host/psychoclick-fw on
+127.0.0.1): the DeviceBackend conformance checks, the paper's trials equal to the in-process
+simulation (events, flags and the float32 force exactly; velocities, voltages and features
+within float32 rounding), its answers to commands out of order, a decimated stream, a pty,
+a stored plate, the real-time figures of --speed realtime, and the sanitizer build."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+from device import test_backend_conformance as conformance
+
+from psychoclick.device import wire
+from psychoclick.device.backends import open_backend
+from psychoclick.device.press_model import PressProfile
+from psychoclick.device.serial_backend import Link, SerialDevice, configure_message, open_port
+from psychoclick.device.simulated import SimulatedDevice
+from psychoclick.device.trial_spec import C1, CONTROLLERS, TrialSpec
+from psychoclick.errors import DeviceError
+from psychoclick.physics.finger import FingerLoad
+
+PRESS = PressProfile(peak_force_n=1.5, press_rate_n_s=5.0, hold_s=0.3, release_rate_n_s=8.0)
+SPEC = TrialSpec(condition=C1)
+EXACT_F32 = ("force_n", "force_true_n")
+#: float32 loops against float64 ones: the traces' differences, relative to their scale
+TRACE_RTOL = 2e-5
+
+
+def _f32(a):
+    return a.astype(np.float32).astype(np.float64)
+
+
+def test_the_backend_conformance_checks_pass(host_fw):
+    conformance.test_backend_conformance(lambda: SerialDevice(url=host_fw.url))
+
+
+def test_hello(host_fw):
+    with SerialDevice(url=host_fw.url) as dev:
+        h = dev.hello
+    assert h.firmware_id.startswith("psychoclick-fw") and (h.major, h.minor) == (1, 0)
+    assert h.capabilities == (wire.CAP_SIMULATION | wire.CAP_LIVE_SETPOINT | wire.CAP_OPEN_LOOP
+                              | wire.CAP_SETPOINT_CHANNEL)
+    assert h.sample_rate_hz == 10_000 and h.max_frame_bytes == 4096
+    assert h.plate == (34100.0, 440.0, 2 * 1.4 / 60, 0.007, 34250.0, 377.0, 2 * 1.2 / 60, 0.007)
+
+
+def compare(expected, got, worst: dict[str, float] | None = None) -> None:
+    """One trial of the firmware against the simulation's (the largest differences into
+    ``worst``)."""
+    assert got.spec == expected.spec and got.seed == expected.seed
+    assert got.events == expected.events
+    for name in EXACT_F32:
+        assert np.array_equal(getattr(got, name), _f32(getattr(expected, name))), name
+    assert np.array_equal(got.state, expected.state)
+    assert np.array_equal(got.setpoints_m_s, expected.setpoints_m_s)
+    for name in ("u_m_s", "v_v", "friction_coefficient", "lateral_force_n"):
+        a, b = getattr(got, name), getattr(expected, name)
+        scale = max(float(np.abs(b).max()), 1e-30)
+        d = float(np.abs(a - b).max())
+        assert d <= TRACE_RTOL * scale + 1e-12, (name, d, scale)
+        if worst is not None:
+            worst[name] = max(worst.get(name, 0.0), d / scale)
+    fe, fg = expected.features.to_dict(), got.features.to_dict()
+    assert fg["t_stimulus_s"] == fe["t_stimulus_s"]
+    for name, value in fe.items():
+        if value is not None:
+            assert fg[name] == pytest.approx(value, rel=1e-5, abs=1e-7), name
+
+
+def test_the_paper_trials_equal_the_simulation(host_fw):
+    specs, presses, seeds = conformance._paper_trials(30)
+    assert {s.condition.name for s in specs} == {"C0", "C1", "C2"}
+    expected = SimulatedDevice().run_batch(specs, presses, seeds)
+    with open_backend(host_fw.url) as dev:
+        got = dev.run_batch(specs, presses, seeds)
+    worst: dict[str, float] = {}
+    for e, g in zip(expected, got, strict=True):
+        compare(e, g, worst)
+    print("largest differences relative to each trace's scale:",
+          {k: f"{v:.1e}" for k, v in worst.items()})
+
+
+@pytest.mark.parametrize("controller", ["psychoclick", "open_loop", "delay"])
+def test_other_controllers_equal_the_simulation(host_fw, controller):
+    """Decoupling with load compensation (the firmware compensates with the force it measures,
+    the simulation with the true force: the difference is the sensor noise's), open loop and
+    the computation delay."""
+    if controller == "psychoclick":
+        spec = replace(SPEC, controller=CONTROLLERS["psychoclick"])
+    elif controller == "open_loop":
+        spec = replace(SPEC, open_loop=True)
+    else:
+        spec = replace(SPEC, controller=replace(SPEC.controller, computation_delay=True))
+    expected = SimulatedDevice().run_trial(spec, PRESS, seed=11)
+    with SerialDevice(url=host_fw.url) as dev:
+        got = dev.run_trial(spec, PRESS, seed=11)
+    assert got.events == expected.events
+    rtol = 2e-3 if controller == "psychoclick" else TRACE_RTOL
+    for name in ("u_m_s", "v_v"):
+        a, b = getattr(got, name), getattr(expected, name)
+        assert np.abs(a - b).max() <= rtol * np.abs(b).max(), name
+
+
+def test_a_decimated_stream_keeps_exact_event_times(host_fw):
+    expected = SimulatedDevice().run_trial(SPEC, PRESS, seed=5)
+    with SerialDevice(url=host_fw.url, decimation=5) as dev:
+        got = dev.run_trial(SPEC, PRESS, seed=5)
+    n = expected.force_n.size
+    assert got.sample_period_s == 5e-4 and got.force_n.size == math.ceil(n / 5)
+    assert got.events == expected.events
+    assert np.array_equal(got.force_n, _f32(expected.force_n[::5]))
+    np.testing.assert_allclose(got.u_m_s, expected.u_m_s[::5], rtol=0, atol=1e-5)
+
+
+def test_a_pty_is_the_devices_serial_port(firmwares):
+    fw = firmwares("host", pty=True, speed="max")
+    assert fw.url.startswith("serial:///dev/")
+    with SerialDevice(url=f"{fw.url}?baudrate=115200") as dev:
+        got = dev.run_trial(SPEC, PRESS, seed=4)
+    assert got.events == SimulatedDevice().run_trial(SPEC, PRESS, seed=4).events
+    with SerialDevice(url=fw.url) as dev:  # the firmware keeps its end open: opened again
+        assert dev.hello.firmware_id.startswith("psychoclick-fw")
+
+
+def test_the_stored_plate_is_the_one_it_was_started_with(firmwares):
+    from psychoclick.device.serial_backend import plate_tuple
+    from psychoclick.physics.plate import PlateParameters
+
+    paper = PlateParameters()
+    plate = replace(paper, bending=replace(paper.bending, resonance_hz=34_120.0))
+    fw = firmwares("host", speed="max", plate=plate_tuple(plate))
+    with SerialDevice(url=fw.url, plate=plate) as dev:
+        got = dev.run_trial(SPEC, PRESS, seed=6)
+    expected = SimulatedDevice(plate=plate).run_trial(SPEC, PRESS, seed=6)
+    compare(expected, got)
+    with pytest.raises(DeviceError, match=r"bending.resonance_hz is 34120 on the device, 34100"):
+        SerialDevice(url=fw.url, plate=paper)
+
+
+def _errors_until_ack(link, seq):
+    out = []
+    while True:
+        m = link.receive()
+        if isinstance(m, wire.Ack) and m.acked_seq == seq:
+            return out
+        if isinstance(m, wire.Error):
+            out.append(m)
+            if m.ref_seq == seq:
+                return out
+
+
+@pytest.fixture
+def link(host_fw):
+    port = open_port(host_fw.url, timeout_s=5.0)
+    lk = Link(port, timeout_s=5.0)
+    yield lk
+    lk.close()
+
+
+def test_commands_out_of_order_get_their_errors(link):
+    seq = link.send(wire.Arm(trial_id=1))  # before HELLO
+    err = wire.Error.unpack(link.receive_frame()[2])
+    assert (err.name, err.ref_seq, err.text) == ("bad_state", seq, "send HELLO first")
+    link.handshake()
+    [err] = _errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
+    assert err.name == "bad_state" and "CONFIGURE" in err.text
+    [err] = _errors_until_ack(link, link.send(wire.Ack(acked_seq=0, acked_type=1)))
+    assert err.name == "unknown_type"
+    cfg = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4, channels=7, decimation=1,
+                            samples_per_frame=25, tail_samples=0, max_samples=10)
+    [err] = _errors_until_ack(link, link.send(replace(cfg, f2_n=0.1)))
+    assert err.name == "bad_value" and err.text == ("'f2_n' must be greater than 'f1_n' (got "
+                                                    "f1_n=0.4, f2_n=0.1)")
+    [err] = _errors_until_ack(link, link.send(replace(cfg, f1_n=math.nan)))
+    assert err.name == "bad_value" and "'f1_n'" in err.text and "nan" in err.text
+    # the firmware debounces over any count and drives U_L on q too
+    assert _errors_until_ack(link, link.send(replace(cfg, debounce_samples=3, u_lq_m_s=0.1))) == []
+    [err] = _errors_until_ack(link, link.send(wire.SimTrial(
+        seed=1, peak_force_n=1.0, press_rate_n_s=5.0, hold_s=0.1, release_rate_n_s=5.0,
+        fidelity=1)))
+    assert err.name == "unsupported" and "averaged" in err.text
+    link.tx_seq += 1  # a host frame lost on the way: the device reports the gap
+    [err] = _errors_until_ack(link, link.send(wire.Ping(token=1)))
+    assert err.name == "sequence_gap"
+
+
+def test_a_trial_ends_at_the_tail_after_the_release_or_at_max_samples(link):
+    link.handshake()
+    base = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4, channels=wire.CH_FORCE,
+                             decimation=1, samples_per_frame=25, tail_samples=wire.NO_LIMIT,
+                             max_samples=wire.NO_LIMIT)
+
+    def run(cfg):
+        sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
+                            release_rate_n_s=10.0)
+        for m in (cfg, sim, wire.Arm(trial_id=1)):
+            assert _errors_until_ack(link, link.send(m)) == []
+        n = 0
+        while not isinstance(m := link.receive(), wire.Summary):
+            n += m.values.shape[0] if isinstance(m, wire.Samples) else 0
+        return m, n
+
+    whole, n = run(base)
+    assert whole.end_reason == wire.END_PRESS_OVER and n == whole.n_samples
+    tail, n = run(replace(base, tail_samples=100))
+    assert tail.end_reason == wire.END_RELEASED and n == tail.n_samples == tail.k_release + 101
+    short, n = run(replace(base, max_samples=500))
+    assert short.end_reason == wire.END_MAX_SAMPLES and n == 500 and short.k_f1 == -1
+    assert whole.flags == 0 and short.flags == 1 | 2
+
+
+def test_a_live_setpoint_applies_from_the_next_period(firmwares):
+    """Paced in real time, so the SETPOINT arrives while the press is on."""
+    fw = firmwares("host", speed="realtime")
+    lk = Link(open_port(fw.url, timeout_s=5.0), timeout_s=5.0)
+    try:
+        lk.handshake()
+        cfg = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4,
+                                channels=wire.CH_FORCE | wire.CH_SETPOINT, decimation=1,
+                                samples_per_frame=10, tail_samples=0, max_samples=100_000)
+        sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
+                            release_rate_n_s=10.0)
+        for m in (cfg, sim, wire.Arm(trial_id=1)):
+            assert _errors_until_ack(lk, lk.send(m)) == []
+        blocks, applied, sent = [], None, False
+        while True:
+            m = lk.receive()
+            if isinstance(m, wire.Samples):
+                blocks.append(m.values.copy())
+                if not sent and m.first_sample >= 2000:  # after f1: both modes driven
+                    sp_seq = lk.send(wire.Setpoint(u_bd_m_s=0.0, u_bq_m_s=0.2, u_ld_m_s=0.1,
+                                                   u_lq_m_s=0.0))
+                    sent = True
+            elif isinstance(m, wire.Event) and m.kind == wire.EV_SETPOINT_APPLIED:
+                applied = m
+            elif isinstance(m, wire.Summary):
+                break
+    finally:
+        lk.close()
+    assert applied is not None and applied.ref_seq == sp_seq
+    ref = np.concatenate(blocks)[:, 1:]
+    k = applied.sample_index
+    assert 2000 <= k < m.k_release
+    assert abs(ref[k - 1, 1]) == pytest.approx(0.3) and ref[k - 1, 2] == pytest.approx(0.3)
+    after = ref[k:m.k_release]
+    assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)
+
+
+def test_realtime_streams_at_10_khz_and_measures_its_periods(firmwares):
+    """--speed realtime: the SUMMARY's figures are measurements of the tick (busy: its work,
+    late: a frame's last sample to the link, overruns: periods whose work ended after their
+    deadline). No timing is asserted: the machine may be loaded; they are printed."""
+    import time
+
+    fw = firmwares("host", speed="realtime")
+    expected = SimulatedDevice().run_trial(SPEC, PRESS, seed=2)
+    with SerialDevice(url=fw.url) as dev:
+        t0 = time.monotonic()
+        got = dev.run_trial(SPEC, PRESS, seed=2)
+        wall = time.monotonic() - t0
+        s = dev.last_summary
+    print(f"realtime: {got.force_n.size} samples in {wall:.3f} s; busy mean {s.busy_mean_us:.2f} "
+          f"max {s.busy_max_us:.1f} us, late max {s.late_max_us:.0f} us, {s.overruns} overruns")
+    assert s.end_reason == wire.END_PRESS_OVER and s.n_samples == got.force_n.size
+    assert s.busy_mean_us > 0 and s.busy_max_us >= s.busy_mean_us and s.late_max_us > 0
+    assert wall >= got.force_n.size * 1e-4 * 0.99  # never ahead of its clock
+    compare(expected, got)
+
+
+def test_the_sanitizer_build_serves_trials_cleanly(firmwares):
+    fw = firmwares("host", speed="max", sanitize=True)
+    specs, presses, seeds = conformance._paper_trials(6)
+    expected = SimulatedDevice().run_batch(specs, presses, seeds)
+    with SerialDevice(url=fw.url) as dev:
+        got = dev.run_batch(specs, presses, seeds)
+    for e, g in zip(expected, got, strict=True):
+        compare(e, g)
+    assert fw.proc.poll() is None
