@@ -13,6 +13,7 @@
 #include <netinet/tcp.h>
 #include <arpa/inet.h>
 #include <poll.h>
+#include <sched.h>
 #include <signal.h>
 #include <stdio.h>
 #include <stdlib.h>
@@ -289,6 +290,14 @@ int main(int argc, char **argv)
         usage("one of --tcp HOST:PORT or --pty is required");
     signal(SIGPIPE, SIG_IGN);
     prctl(PR_SET_TIMERSLACK, 1UL, 0, 0, 0); /* ppoll wakes within microseconds, not 50 us */
+    if (realtime) {
+        /* a real-time priority keeps the other processes of a busy machine from delaying
+         * the tick (the process sleeps between periods: it takes ~1 % of a core) */
+        struct sched_param sp = {.sched_priority = 10};
+        if (sched_setscheduler(0, SCHED_FIFO, &sp) != 0)
+            fprintf(stderr, "psychoclick-fw: no real-time priority (%s): the tick may run "
+                            "late on a busy machine (the SUMMARY counts it)\n", strerror(errno));
+    }
     t0_ns = mono_ns();
     snprintf(firmware_id, sizeof firmware_id, "psychoclick-fw/host (%s)",
              realtime ? "realtime" : "max");
