@@ -96,6 +96,7 @@ static struct {
     uint32_t rx_last_ms;
     uint16_t tx_seq, rx_expected;
     uint8_t in_session, version_ok;
+    uint8_t host_newer; /* the host's HELLO said a newer minor: longer payloads are its */
     uint32_t next_heartbeat_ms, started_ms;
     uint8_t configured, have_sim;
     plan cfg_plan;
@@ -164,9 +165,28 @@ static void send_heartbeat(uint32_t token)
 
 /* ------------------------------------------------------------------ configuration */
 
+/* The ranges of docs/wire-protocol.md section 4 (the reference device's
+ * psychoclick/device/ranges.py, field for field and in its order, with its messages:
+ * "'NAME' must be RULE (got NAME=VALUE)"). Every comparison is written so that NaN fails. */
+
 static const char *const SETPOINT_NAMES[4] = {"u_bd_m_s", "u_bq_m_s", "u_ld_m_s", "u_lq_m_s"};
 static const char *const THRESHOLD_NAMES[3] = {"bending_on", "longitudinal_on",
                                                "invert_bending_at"};
+
+typedef struct {
+    double lo, hi;
+    uint8_t lo_open, hi_open;
+    const char *text; /* the interval as the message says it, unit included */
+} range;
+
+static int in_range(double x, const range *r)
+{
+    if (!isfinite(x))
+        return 0;
+    int above = r->lo_open ? x > r->lo : x >= r->lo;
+    int below = r->hi_open ? x < r->hi : x <= r->hi;
+    return above && below;
+}
 
 static void plate_band(const wire_plate *p, double *lo, double *hi)
 {
@@ -182,19 +202,38 @@ static void plate_band(const wire_plate *p, double *lo, double *hi)
     }
 }
 
-static text *got(text *t, const char *name, double v)
+/* "'name' must be RULE (got name=VALUE)" */
+static int fail_f(text *t, const char *name, const char *rule, double v)
 {
-    return text_s(text_f(text_s(text_s(text_s(t, " (got "), name), "="), v), ")");
+    text_s(text_s(text_s(text_s(t, "'"), name), "' must be "), rule);
+    text_s(text_f(text_s(text_s(text_s(t, " (got "), name), "="), v), ")");
+    return WE_BAD_VALUE;
 }
+
+static int fail_u(text *t, const char *name, const char *rule, uint64_t v)
+{
+    text_s(text_s(text_s(text_s(t, "'"), name), "' must be "), rule);
+    text_s(text_u(text_s(text_s(text_s(t, " (got "), name), "="), v), ")");
+    return WE_BAD_VALUE;
+}
+
+static int check_in(text *t, const char *name, double v, const range *r)
+{
+    if (in_range(v, r))
+        return 0;
+    char rule[64] = "in ";
+    size_t n = strlen(r->text);
+    memcpy(rule + 3, r->text, n + 1);
+    return fail_f(t, name, rule, v);
+}
+
+static const range SETPOINT_RANGE = {-10.0, 10.0, 0, 0, "[-10, 10] m/s"};
 
 static int check_setpoints(const double sp[4], text *t)
 {
     for (int i = 0; i < 4; i++)
-        if (!(fabs(sp[i]) <= 10.0)) {
-            got(text_s(text_s(text_s(t, "'"), SETPOINT_NAMES[i]), "' must be in [-10, 10] m/s"),
-                SETPOINT_NAMES[i], sp[i]);
+        if (check_in(t, SETPOINT_NAMES[i], sp[i], &SETPOINT_RANGE))
             return WE_BAD_VALUE;
-        }
     return 0;
 }
 
@@ -202,102 +241,97 @@ static int check_setpoints(const double sp[4], text *t)
 static int check_configure(const wire_configure *c, text *t)
 {
     text_init(t);
-    if (!(c->f1_n > 0 && c->f1_n <= 100)) {
-        got(text_s(t, "'f1_n' must be in (0, 100] N"), "f1_n", c->f1_n);
+    static const range f1 = {0.0, 100.0, 1, 0, "(0, 100] N"};
+    static const range rt = {0.0, 1.0, 1, 0, "(0, 1] s"};
+    static const range vmax = {0.0, 1000.0, 1, 0, "(0, 1000] V"};
+    static const range damping = {0.0, 1000.0, 0, 0, "[0, 1000] N s/m"};
+    static const range exponent = {0.0, 2.0, 1, 0, "(0, 2]"};
+    if (check_in(t, "f1_n", c->f1_n, &f1) || check_setpoints(c->setpoint_m_s, t) ||
+        check_in(t, "response_time_s", c->response_time_s, &rt) ||
+        check_in(t, "voltage_limit_v", c->voltage_limit_v, &vmax) ||
+        check_in(t, "finger_bending_n_s_m_at_1n", c->finger_b1_n_s_m[0], &damping) ||
+        check_in(t, "finger_longitudinal_n_s_m_at_1n", c->finger_b1_n_s_m[1], &damping) ||
+        check_in(t, "finger_force_exponent", c->finger_exponent, &exponent))
         return WE_BAD_VALUE;
-    }
-    if (!(c->f2_n > c->f1_n)) {
-        text_s(t, "'f2_n' must be greater than 'f1_n' (got f1_n=");
+    if (!(isfinite(c->f2_n) && c->f1_n < c->f2_n && c->f2_n <= 100.0)) {
+        text_s(t, "'f2_n' must be in ('f1_n', 100] N (got f1_n=");
         text_s(text_f(text_s(text_f(t, c->f1_n), ", f2_n="), c->f2_n), ")");
         return WE_BAD_VALUE;
     }
-    if (!(c->f2_n <= 100)) {
-        got(text_s(t, "'f2_n' must be at most 100 N"), "f2_n", c->f2_n);
-        return WE_BAD_VALUE;
-    }
-    if (!(c->release_n >= 0 && c->release_n < c->f1_n)) {
-        text_s(t, "'release_n' must be in [0, f1_n) (got f1_n=");
+    if (!(isfinite(c->release_n) && 0.0 <= c->release_n && c->release_n < c->f1_n)) {
+        text_s(t, "'release_n' must be in [0, 'f1_n') N (got f1_n=");
         text_s(text_f(text_s(text_f(t, c->f1_n), ", release_n="), c->release_n), ")");
         return WE_BAD_VALUE;
     }
-    if (check_setpoints(c->setpoint_m_s, t))
-        return WE_BAD_VALUE;
     double lo = 0, hi = 0;
     plate_band(&dev.plate, &lo, &hi);
-    if (!(c->drive_frequency_hz >= lo && c->drive_frequency_hz <= hi)) {
-        text_s(text_f(text_s(text_f(text_s(t, "'drive_frequency_hz' must be in the plate's band ["),
-                                    lo), ", "), hi), "] Hz");
-        got(t, "drive_frequency_hz", c->drive_frequency_hz);
+    if (!(isfinite(c->drive_frequency_hz) && lo <= c->drive_frequency_hz &&
+          c->drive_frequency_hz <= hi)) {
+        text_s(text_f2(text_s(text_f2(text_s(t, "'drive_frequency_hz' must be in the plate's band ["),
+                                      lo), ", "), hi), "] Hz");
+        text_s(text_f(text_s(t, " (got drive_frequency_hz="), c->drive_frequency_hz), ")");
         return WE_BAD_VALUE;
     }
-    if (!(c->response_time_s >= 2 * SAMPLE_PERIOD_S && c->response_time_s <= 1.0)) {
-        got(text_s(t, "'response_time_s' must be in [2 sample periods, 1] s"), "response_time_s",
-            c->response_time_s);
-        return WE_BAD_VALUE;
-    }
-    if (!(c->voltage_limit_v > 0 && c->voltage_limit_v <= 1000)) {
-        got(text_s(t, "'voltage_limit_v' must be in (0, 1000] V"), "voltage_limit_v",
-            c->voltage_limit_v);
-        return WE_BAD_VALUE;
-    }
-    static const char *const finger[2] = {"bending_damping_n_s_m_at_1n",
-                                          "longitudinal_damping_n_s_m_at_1n"};
-    for (int m = 0; m < 2; m++)
-        if (!(c->finger_b1_n_s_m[m] >= 0 && c->finger_b1_n_s_m[m] <= 1000)) {
-            got(text_s(text_s(text_s(t, "'"), finger[m]), "' must be in [0, 1000] N s/m"),
-                finger[m], c->finger_b1_n_s_m[m]);
-            return WE_BAD_VALUE;
-        }
-    if (!(c->finger_exponent > 0 && c->finger_exponent <= 2)) {
-        got(text_s(t, "'force_exponent' must be in (0, 2]"), "force_exponent", c->finger_exponent);
-        return WE_BAD_VALUE;
-    }
-    if (c->inversion_delay_samples > 100000u) {
-        text_s(text_u(text_s(t, "'inversion_delay_samples' must be at most 100000 (got "),
-                      c->inversion_delay_samples), ")");
-        return WE_BAD_VALUE;
-    }
-    if (c->max_samples == 0 || (c->max_samples > MAX_SAMPLES_CAP && c->max_samples != WIRE_NO_LIMIT)) {
-        text_s(text_u(text_s(t, "'max_samples' must be in [1, 600000] or 0xFFFFFFFF (got "),
-                      c->max_samples), ")");
-        return WE_BAD_VALUE;
-    }
+    if (!(c->response_time_s >= 2.0 / WIRE_SAMPLE_RATE_HZ))
+        return fail_f(t, "response_time_s", "at least two sample periods (0.0002 s)",
+                      c->response_time_s);
+    if (c->inversion_delay_samples > 100000u)
+        return fail_u(t, "inversion_delay_samples", "in [0, 100000]", c->inversion_delay_samples);
+    if (c->tail_samples > MAX_SAMPLES_CAP && c->tail_samples != WIRE_NO_LIMIT)
+        return fail_u(t, "tail_samples", "in [0, 600000] or 0xFFFFFFFF (no limit)",
+                      c->tail_samples);
+    if ((c->max_samples < 1 || c->max_samples > MAX_SAMPLES_CAP) && c->max_samples != WIRE_NO_LIMIT)
+        return fail_u(t, "max_samples", "in [1, 600000] or 0xFFFFFFFF (no limit)", c->max_samples);
     const uint8_t codes[3] = {c->bending_on, c->longitudinal_on, c->invert_bending_at};
     for (int i = 0; i < 3; i++)
-        if (codes[i] > AT_NEVER) {
-            text_s(text_s(text_s(t, "'"), THRESHOLD_NAMES[i]), "' must be 0 (f1), 1 (f2) or 2 (never) (got ");
-            text_s(text_u(t, codes[i]), ")");
-            return WE_BAD_VALUE;
-        }
+        if (codes[i] > AT_NEVER)
+            return fail_u(t, THRESHOLD_NAMES[i], "in [0, 2]", codes[i]);
     if (c->invert_bending_at != AT_NEVER && !(c->bending_on < c->invert_bending_at)) {
-        text_s(text_u(text_s(t, "'invert_bending_at' must come after 'bending_on' (got bending_on="),
-                      c->bending_on), ", invert_bending_at=");
-        text_s(text_u(t, c->invert_bending_at), ")");
+        /* only a mode switched on by an earlier event can be inverted */
+        text_s(t, "'invert_bending_at' must be 2 (never), or 1 (f2) after 'bending_on' 0 (f1) "
+                  "(got bending_on=");
+        text_s(text_u(text_s(text_u(t, c->bending_on), ", invert_bending_at="),
+                      c->invert_bending_at), ")");
         return WE_BAD_VALUE;
     }
-    if (c->debounce_samples == 0) {
-        text_s(t, "'debounce_samples' must be in [1, 255] (got 0)");
-        return WE_BAD_VALUE;
-    }
+    if (c->debounce_samples < 1)
+        return fail_u(t, "debounce_samples", "in [1, 255]", c->debounce_samples);
+    if (c->decimation < 1 || c->decimation > 1000)
+        return fail_u(t, "decimation", "in [1, 1000]", c->decimation);
+    if (c->samples_per_frame < 1)
+        return fail_u(t, "samples_per_frame", "in [1, 65535]", c->samples_per_frame);
+    /* unknown bits are refused, not ignored: a session must not record a controller or a
+     * stream the device did not run */
     if (c->controller_flags & ~CF_KNOWN) {
-        text_s(text_hex(text_s(t, "'controller_flags' has unknown bits (got "),
+        text_s(text_hex(text_s(t, "'controller_flags' must be bits 0-4 only (got controller_flags="),
                         c->controller_flags, 2), ")");
         return WE_BAD_VALUE;
     }
     if (!(c->channels & CH_FORCE) || (c->channels & ~CH_KNOWN)) {
-        text_s(text_hex(text_s(t, "'channels' must include force and no unknown bit (got "),
-                        c->channels, 4), ")");
+        text_s(text_hex(text_s(t, "'channels' must be bits 0-4 only, bit 0 (force) set (got "
+                                  "channels="), c->channels, 4), ")");
         return WE_BAD_VALUE;
     }
-    if ((c->channels & CH_TRUE_FORCE) && !(dev.caps & CAP_SIMULATION)) {
-        text_s(t, "the true_force channel is an emulator's: this firmware measures a real finger");
-        return WE_UNSUPPORTED;
-    }
-    if (!(c->decimation >= 1 && c->decimation <= 1000) || c->samples_per_frame < 1) {
-        text_s(text_u(text_s(t, "'decimation' must be in [1, 1000] and 'samples_per_frame' >= 1 (got "),
-                      c->decimation), ", ");
-        text_s(text_u(t, c->samples_per_frame), ")");
-        return WE_BAD_VALUE;
+    static const struct {
+        uint16_t bit;
+        uint32_t cap;
+        uint8_t is_flag;
+        const char *rule;
+    } needs[3] = {
+        {CF_OPEN_LOOP, CAP_OPEN_LOOP, 1, "open loop (bit 4) with capability open_loop"},
+        {CH_SETPOINT, CAP_SETPOINT_CHANNEL, 0,
+         "the setpoint channel (bit 3) with capability setpoint_channel"},
+        {CH_TRUE_FORCE, CAP_SIMULATION, 0,
+         "the true_force channel (bit 4) with capability simulation"},
+    };
+    for (int i = 0; i < 3; i++) {
+        uint16_t field = needs[i].is_flag ? c->controller_flags : c->channels;
+        if ((field & needs[i].bit) && !(dev.caps & needs[i].cap)) {
+            const char *name = needs[i].is_flag ? "controller_flags" : "channels";
+            text_s(text_s(text_s(text_s(t, "'"), name), "' must be "), needs[i].rule);
+            text_s(text_hex(text_s(text_s(text_s(t, " (got "), name), "="), field, 0), ")");
+            return WE_UNSUPPORTED;
+        }
     }
     return 0;
 }
@@ -747,24 +781,28 @@ static size_t message_size(uint8_t type)
 
 static void hello(uint16_t seq, const uint8_t *pl, size_t len)
 {
+    /* bytes 0-1 are the version in every version; a newer minor may send more. Too short
+     * to read (or 1.0's shorter than its 4 bytes): answered, and nothing changes. */
+    if (len < 2 || (pl[0] == WIRE_MAJOR && len < WIRE_HELLO_LEN)) {
+        text t;
+        text_init(&t);
+        text_s(text_u(text_s(&t, "Hello has "), len), " payload bytes, not 4 or more");
+        send_error(WE_BAD_LENGTH, t.buf, seq, WT_HELLO);
+        return;
+    }
     abort_streaming();
+    /* the HELLO is frame 0 of the new session, whatever its seq says */
     dev.tx_seq = 0;
-    dev.rx_expected = (uint16_t)(seq + 1);
+    dev.rx_expected = 1;
     dev.in_session = 1;
-    /* bytes 0-1 are the version in every version; a newer minor may send more */
-    dev.version_ok = len >= 2 && pl[0] == WIRE_MAJOR;
+    dev.version_ok = pl[0] == WIRE_MAJOR;
+    dev.host_newer = pl[1] > WIRE_MINOR;
     dev.configured = dev.have_sim = 0;
     dev.next_heartbeat_ms = hal_millis() + HEARTBEAT_MS;
     send_body(WT_HELLO_INFO, wire_encode_hello_info(payload(), dev.caps, hal_firmware_id(),
                                                     &dev.plate));
-    if (len < 2) {
-        text t;
-        text_init(&t);
-        text_s(text_u(text_s(&t, "Hello has "), len), " payload bytes: bytes 0-1 are the version");
-        send_error(WE_BAD_LENGTH, t.buf, seq, WT_HELLO);
-    } else if (!dev.version_ok) {
+    if (!dev.version_ok)
         send_error(WE_VERSION, "the device speaks protocol 1", seq, WT_HELLO);
-    }
 }
 
 static void setpoints_between_trials(const double sp[4])
@@ -777,26 +815,21 @@ static void setpoints_between_trials(const double sp[4])
 
 static int check_sim_trial(const wire_sim_trial *s, text *t)
 {
-    text_init(t);
-    if (s->fidelity > 1) {
-        text_s(text_u(text_s(t, "'fidelity' must be 0 (averaged) or 1 (carrier) (got "), s->fidelity),
-               ")");
-        return WE_BAD_VALUE;
-    }
+    static const range ranges[4] = {
+        {0.0, 500.0, 1, 0, "(0, 500] N"}, {1e-3, 1e6, 0, 0, "[0.001, 1e+06] N/s"},
+        {0.0, 3600.0, 0, 0, "[0, 3600] s"}, {1e-3, 1e6, 0, 0, "[0.001, 1e+06] N/s"}};
     static const char *const names[4] = {"peak_force_n", "press_rate_n_s", "hold_s",
                                          "release_rate_n_s"};
     const double v[4] = {s->peak_force_n, s->press_rate_n_s, s->hold_s, s->release_rate_n_s};
-    for (int i = 0; i < 4; i++) {
-        int ok = i == 2 ? (v[i] >= 0 && isfinite(v[i])) : (v[i] > 0 && isfinite(v[i]));
-        if (!ok) {
-            text_s(text_s(text_s(t, "'"), names[i]), i == 2 ? "' must be >= 0 and finite"
-                                                             : "' must be > 0 and finite");
-            got(t, names[i], v[i]);
+    text_init(t);
+    for (int i = 0; i < 4; i++)
+        if (check_in(t, names[i], v[i], &ranges[i]))
             return WE_BAD_VALUE;
-        }
-    }
+    if (s->fidelity > 1)
+        return fail_u(t, "fidelity", "0 (averaged) or 1 (carrier)", s->fidelity);
     if (s->fidelity == 1) {
-        text_s(t, "the firmware simulates the averaged plate (eq. 8) only: fidelity 1 (carrier)");
+        text_s(t, "'fidelity' must be 0 (averaged): the firmware simulates the averaged plate "
+                  "(eq. 8) only (got fidelity=1)");
         return WE_UNSUPPORTED;
     }
     return 0;
@@ -808,14 +841,12 @@ static int command(uint8_t type, uint16_t seq, const uint8_t *pl, size_t len)
     text t;
     if (type < WT_CONFIGURE || type > WT_PING) {
         text_init(&t);
-        if (type >= WT_HELLO_INFO && type <= WT_HEARTBEAT)
-            text_s(text_hex(&t, type, 2), " is a device -> host type, not a command");
-        else
-            text_hex(text_s(&t, "unknown message type "), type, 2);
+        text_s(text_hex(text_s(&t, "type "), type, 2), " is not a command");
         send_error(WE_UNKNOWN_TYPE, t.buf, seq, type);
         return 0;
     }
-    if (len != message_size(type)) {
+    /* a newer minor only appends fields: its longer payloads are read up to ours */
+    if (len != message_size(type) && !(dev.host_newer && len > message_size(type))) {
         text_init(&t);
         text_s(text_s(&t, message_name(type)), " has ");
         text_u(text_s(text_u(&t, len), " payload bytes, not "), message_size(type));
@@ -832,6 +863,8 @@ static int command(uint8_t type, uint16_t seq, const uint8_t *pl, size_t len)
         wire_decode_configure(pl, &c);
         int code = check_configure(&c, &t);
         if (code) {
+            /* an ARM sent after it must not run an older configuration */
+            dev.configured = dev.have_sim = 0;
             send_error((uint16_t)code, t.buf, seq, type);
             return 0;
         }
@@ -849,6 +882,8 @@ static int command(uint8_t type, uint16_t seq, const uint8_t *pl, size_t len)
         wire_decode_sim_trial(pl, &s);
         int code = check_sim_trial(&s, &t);
         if (code) {
+            /* nor an ARM run a press the host did not send */
+            dev.configured = dev.have_sim = 0;
             send_error((uint16_t)code, t.buf, seq, type);
             return 0;
         }
@@ -872,7 +907,7 @@ static int command(uint8_t type, uint16_t seq, const uint8_t *pl, size_t len)
         double sp[4];
         wire_decode_setpoint(pl, sp);
         text_init(&t);
-        if (check_setpoints(sp, &t)) {
+        if (check_setpoints(sp, &t)) { /* changes nothing */
             send_error(WE_BAD_VALUE, t.buf, seq, type);
             return 0;
         }

@@ -49,13 +49,39 @@ text *text_hex(text *t, uint32_t v, unsigned digits)
 {
     put(t, '0');
     put(t, 'x');
+    if (digits == 0) /* as few as v needs */
+        for (digits = 1; digits < 8 && (v >> (4 * digits)); digits++) {
+        }
     for (int i = (int)digits - 1; i >= 0; i--)
         put(t, "0123456789abcdef"[(v >> (4 * i)) & 15u]);
     return t;
 }
 
+static double pow10i(int k)
+{
+    return k >= 0 ? pow(10.0, k) : 1.0 / pow(10.0, -k);
+}
+
+/* v > 0 to p significant digits: the digits and the decimal exponent of the first */
+static uint64_t round_digits(double v, int p, int *e)
+{
+    int k = p - 1 - *e;
+    double d = round(k >= 0 ? v * pow(10.0, k) : v / pow(10.0, -k));
+    if (d >= pow10i(p)) {
+        (*e)++;
+        return round_digits(v, p, e);
+    }
+    if (d < pow10i(p - 1)) {
+        (*e)--;
+        k = p - 1 - *e;
+        d = round(k >= 0 ? v * pow(10.0, k) : v / pow(10.0, -k));
+    }
+    return (uint64_t)d;
+}
+
 text *text_f(text *t, double v)
 {
+    /* Python's repr: the fewest digits that give v back, fixed between 1e-4 and 1e16 */
     if (isnan(v))
         return text_s(t, "nan");
     if (v < 0 || (v == 0 && signbit(v))) {
@@ -66,23 +92,24 @@ text *text_f(text *t, double v)
         return text_s(t, "inf");
     if (v == 0)
         return text_s(t, "0.0");
-    /* 9 significant digits: d = round(v / 10^(e - 8)) with 10^8 <= d < 10^9 */
-    int e = (int)floor(log10(v));
-    double d = round(v * pow(10.0, 8 - e));
-    if (d >= 1e9) {
-        e++;
-        d = round(v * pow(10.0, 8 - e));
-    } else if (d < 1e8) {
-        e--;
-        d = round(v * pow(10.0, 8 - e));
+    int e = (int)floor(log10(v)), p;
+    uint64_t u = 0;
+    for (p = 1; p <= 17; p++) {
+        int ep = e;
+        u = round_digits(v, p, &ep);
+        int k = p - 1 - ep;
+        double back = k >= 0 ? (double)u / pow(10.0, k) : (double)u * pow(10.0, -k);
+        if (back == v || p == 17) {
+            e = ep;
+            break;
+        }
     }
-    char digits[9];
-    uint64_t u = (uint64_t)d;
-    for (int i = 8; i >= 0; i--) {
+    char digits[17];
+    for (int i = p - 1; i >= 0; i--) {
         digits[i] = (char)('0' + u % 10);
         u /= 10;
     }
-    int last = 8; /* trailing zeros dropped */
+    int last = p - 1; /* trailing zeros dropped */
     while (last > 0 && digits[last] == '0')
         last--;
     if (e < -4 || e >= 16) {
@@ -109,11 +136,26 @@ text *text_f(text *t, double v)
         return t;
     }
     for (int i = 0; i <= e; i++)
-        put(t, i <= 8 ? digits[i] : '0');
+        put(t, i <= last ? digits[i] : '0');
     put(t, '.');
     if (last <= e)
         put(t, '0');
     for (int i = e + 1; i <= last; i++)
         put(t, digits[i]);
+    return t;
+}
+
+text *text_f2(text *t, double v)
+{
+    /* %.2f of a finite v */
+    if (v < 0) {
+        put(t, '-');
+        v = -v;
+    }
+    uint64_t c = (uint64_t)round(v * 100.0);
+    text_u(t, c / 100);
+    put(t, '.');
+    put(t, (char)('0' + c / 10 % 10));
+    put(t, (char)('0' + c % 10));
     return t;
 }

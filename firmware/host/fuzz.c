@@ -48,6 +48,7 @@ static double uniform(double a, double b) { return a + (b - a) * (double)(rnd() 
 
 static struct {
     int in_session, version_ok, configured, streaming;
+    int newer; /* the HELLO said a newer minor: the device takes longer payloads */
     uint16_t seq; /* the host's next sequence number */
     uint32_t trial_id;
     unsigned max_samples, decimation, width;
@@ -184,12 +185,18 @@ static void settle(void)
 /* push bytes into the device, polling while its receive ring is full */
 static void push(const uint8_t *data, size_t n)
 {
+    unsigned idle = 0;
     while (n) {
         size_t k = device_rx_push(data, n);
         data += k;
         n -= k;
         device_poll();
         drain();
+        idle = k ? 0 : idle + 1;
+        if (idle > 100000) {
+            fprintf(stderr, "fuzz: the device takes no more bytes (hang)\n");
+            exit(3);
+        }
     }
 }
 
@@ -368,7 +375,7 @@ static void bad_configure(uint8_t *p)
         p[118] = (uint8_t)below(b + 1u);
         break;
     }
-    case 13: p[119] = 0; break;
+    case 13: if (rnd() & 1) p[119] = 0; else put_u32(p + 108, 600001u + below(4000000000u)); break;
     case 14: p[120] = (uint8_t)(0x20 | below(224)); break;
     default: {
         unsigned which = below(3);
@@ -385,9 +392,10 @@ static void bad_configure(uint8_t *p)
 
 static void ping(int kind)
 {
-    uint8_t p[4];
+    uint8_t p[16] = {0};
     put_u32(p, (uint32_t)rnd());
-    send_frame(WT_PING, p, 4);
+    /* a newer minor's PING may be longer: the device reads its token */
+    send_frame(WT_PING, p, m.newer && (rnd() & 1) ? 4 + below(12) : 4);
     frames_in++;
     settle();
     want_t w[2];
@@ -411,15 +419,21 @@ static void hello(void)
     frames_in++;
     settle();
     want_t w[3];
-    int n = abort_summary(w);
+    int n = 0;
+    if (len < 2 || (major_ok && len < 4)) {
+        /* too short to read: answered, nothing changes */
+        w[n++] = (want_t){'E', WE_BAD_LENGTH};
+        check(K_HELLO, w, n);
+        return;
+    }
+    n = abort_summary(w);
     w[n++] = (want_t){'I', 0};
     m.in_session = 1;
-    m.version_ok = len >= 2 && major_ok;
+    m.version_ok = major_ok;
     m.configured = 0;
-    m.seq = (uint16_t)(seq + 1);
-    if (len < 2)
-        w[n++] = (want_t){'E', WE_BAD_LENGTH};
-    else if (!m.version_ok)
+    m.seq = 1; /* the HELLO is frame 0, whatever its seq */
+    m.newer = p[1] > WIRE_MINOR;
+    if (!m.version_ok)
         w[n++] = (want_t){'E', WE_VERSION};
     check(K_HELLO, w, n);
 }
@@ -502,8 +516,8 @@ static void one_case(void)
         static const size_t sizes[6] = {128, 44, 4, 4, 32, 4};
         unsigned t = below(6);
         size_t len;
-        do
-            len = below(200);
+        do /* longer payloads are a newer minor's, read up to ours: only shorter ones then */
+            len = m.newer ? below((uint32_t)sizes[t]) : below(200);
         while (len == sizes[t]);
         for (size_t i = 0; i < len; i++)
             p[i] = (uint8_t)rnd();
@@ -518,8 +532,11 @@ static void one_case(void)
         send_frame(WT_CONFIGURE, p, WIRE_CONFIGURE_LEN);
         frames_in++;
         settle();
-        if (!(n = not_ready(w)))
+        if (!(n = not_ready(w))) {
             w[n++] = (want_t){'E', m.streaming ? WE_BAD_STATE : WE_BAD_VALUE};
+            if (!m.streaming)
+                m.configured = 0; /* a refused CONFIGURE unconfigures the device */
+        }
         check(K_BAD_CONFIGURE, w, n);
     } else if (pick < 500) { /* a valid CONFIGURE */
         valid_configure(p);
@@ -545,9 +562,16 @@ static void one_case(void)
         if (bad) {
             unsigned what = below(6);
             if (what < 4) {
-                v[what] = what == 2 ? -uniform(1e-9, 1) : (below(2) ? 0.0 : -uniform(0, 1));
-                if (below(3) == 0)
-                    v[what] = below(2) ? (double)NAN : (double)INFINITY;
+                static const double too_big[4] = {500.0, 1e6, 3600.0, 1e6};
+                static const double too_small[4] = {0.0, 1e-3, 0.0, 1e-3};
+                switch (below(4)) {
+                case 0: v[what] = too_big[what] * (1 + uniform(1e-12, 10)); break;
+                case 1: v[what] = what == 0 ? -uniform(0, 1) : too_small[what] - uniform(1e-9, 1e-3); break;
+                case 2: v[what] = (double)NAN; break;
+                default: v[what] = below(2) ? (double)INFINITY : -(double)INFINITY; break;
+                }
+                if (what == 0 && below(4) == 0)
+                    v[0] = 0.0;
                 code = WE_BAD_VALUE;
             } else if (what == 4) {
                 fidelity = 1;
@@ -563,8 +587,11 @@ static void one_case(void)
         send_frame(WT_SIM_TRIAL, p, WIRE_SIM_TRIAL_LEN);
         frames_in++;
         settle();
-        if (!(n = not_ready(w)))
+        if (!(n = not_ready(w))) {
             w[n++] = code ? (want_t){'E', (uint16_t)code} : (want_t){'A', WT_SIM_TRIAL};
+            if (code)
+                m.configured = 0; /* a refused SIM_TRIAL unconfigures the device */
+        }
         check(bad ? K_BAD_SIM : K_SIM, w, n);
     } else if (pick < 560) { /* ARM, then the trial: sometimes interrupted */
         uint32_t id = m.trial_id + 1 + below(3);

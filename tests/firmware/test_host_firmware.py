@@ -172,10 +172,16 @@ def test_commands_out_of_order_get_their_errors(link):
     cfg = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4, channels=7, decimation=1,
                             samples_per_frame=25, tail_samples=0, max_samples=10)
     [err] = _errors_until_ack(link, link.send(replace(cfg, f2_n=0.1)))
-    assert err.name == "bad_value" and err.text == ("'f2_n' must be greater than 'f1_n' (got "
+    assert err.name == "bad_value" and err.text == ("'f2_n' must be in ('f1_n', 100] N (got "
                                                     "f1_n=0.4, f2_n=0.1)")
     [err] = _errors_until_ack(link, link.send(replace(cfg, f1_n=math.nan)))
-    assert err.name == "bad_value" and "'f1_n'" in err.text and "nan" in err.text
+    assert (err.name, err.text) == ("bad_value", "'f1_n' must be in (0, 100] N (got f1_n=nan)")
+    [err] = _errors_until_ack(link, link.send(replace(cfg, drive_frequency_hz=0.0)))
+    assert err.text == ("'drive_frequency_hz' must be in the plate's band [33959.94, 34370.00] "
+                        "Hz (got drive_frequency_hz=0.0)")
+    # a refused CONFIGURE unconfigures the device: the ARM sent after it is refused
+    [err] = _errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
+    assert err.name == "bad_state"
     # the firmware debounces over any count and drives U_L on q too
     assert _errors_until_ack(link, link.send(replace(cfg, debounce_samples=3, u_lq_m_s=0.1))) == []
     [err] = _errors_until_ack(link, link.send(wire.SimTrial(
@@ -185,6 +191,28 @@ def test_commands_out_of_order_get_their_errors(link):
     link.tx_seq += 1  # a host frame lost on the way: the device reports the gap
     [err] = _errors_until_ack(link, link.send(wire.Ping(token=1)))
     assert err.name == "sequence_gap"
+
+
+def test_hellos_short_long_and_of_another_seq(link):
+    """A HELLO is frame 0 whatever its seq; one too short to read is answered bad_length
+    and changes nothing; a newer minor's longer HELLO and longer payloads are taken."""
+    import zlib
+
+    def send_raw(msg_type, seq, payload):
+        body = bytes([msg_type, 0]) + seq.to_bytes(2, "little") + payload
+        body += zlib.crc32(body).to_bytes(4, "little")
+        link.port.write(b"\xc0" + body.replace(b"\xdb", b"\xdb\xdd").replace(b"\xc0", b"\xdb\xdc")
+                        + b"\xc0")
+
+    send_raw(wire.HELLO, 0, b"\x01")
+    err = wire.Error.unpack(link.receive_frame()[2])
+    assert (err.name, err.text) == ("bad_length", "Hello has 1 payload bytes, not 4 or more")
+    send_raw(wire.HELLO, 77, bytes([1, 3, 0, 0, 9, 9]))  # 1.3, two more bytes
+    t, seq, _ = link.receive_frame()
+    assert (t, seq) == (wire.HELLO_INFO, 0)
+    send_raw(wire.PING, 1, (42).to_bytes(4, "little") + b"newer")  # expected seq 1
+    t, seq, payload = link.receive_frame()
+    assert t == wire.HEARTBEAT and seq == 1 and wire.Heartbeat.unpack(payload).token == 42
 
 
 def test_a_trial_ends_at_the_tail_after_the_release_or_at_max_samples(link):
