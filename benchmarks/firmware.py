@@ -62,8 +62,8 @@ def emulator() -> tuple[subprocess.Popen, str]:
     return proc, proc.stdout.readline().split()[-1]
 
 
-def rate(url: str, specs, presses, seeds) -> float:
-    with SerialDevice(url=url) as dev:
+def rate(url: str, specs, presses, seeds, timeout_s: float = 1.0) -> float:
+    with SerialDevice(url=url, timeout_s=timeout_s) as dev:
         dev.run_batch(specs[:1], presses[:1], seeds[:1])  # connected, warm
         t0 = time.perf_counter()
         dev.run_batch(specs, presses, seeds)
@@ -88,7 +88,8 @@ def throughput(host_url: str, qemu_url: str) -> None:
         proc.kill()
         proc.wait()
     fw = rate(host_url, specs, presses, seeds)
-    qemu = rate(qemu_url, specs[:N_QEMU], presses[:N_QEMU], seeds[:N_QEMU])
+    # QEMU may run many times slower than real time on a loaded machine
+    qemu = rate(qemu_url, specs[:N_QEMU], presses[:N_QEMU], seeds[:N_QEMU], timeout_s=30.0)
     print(f"trials per second ({N_TRIALS} paper trials, {N_QEMU} under QEMU):")
     print(f"  host firmware (--speed max)    {fw:7.2f}")
     print(f"  psychoclick emulate (max)      {emu:7.2f}   firmware / emulator   {fw / emu:5.2f}x")

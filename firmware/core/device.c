@@ -102,6 +102,7 @@ static struct {
     plan cfg_plan;
     wire_sim_trial sim;
     uint64_t trials_armed; /* the simulated finger's own presses are numbered by it */
+    uint16_t records_limit; /* device_limit_records_per_frame */
     /* streaming */
     uint8_t streaming;
     uint32_t records_sent;  /* records in frames sent */
@@ -366,6 +367,8 @@ static void make_plan(plan *p, const wire_configure *c)
     p->width = (uint16_t)wire_record_width(c->channels);
     unsigned most = wire_max_records(c->channels);
     p->per_frame = (uint16_t)(c->samples_per_frame < most ? c->samples_per_frame : most);
+    if (p->per_frame > dev.records_limit)
+        p->per_frame = dev.records_limit;
 }
 
 /* ------------------------------------------------------------------ the control period */
@@ -1049,10 +1052,13 @@ void device_init(const wire_plate *plate, uint32_t capabilities)
     ring_init(&dev.tx, tx_buf, TX_RING);
     slip_reset(&dev.dec);
     dev.started_ms = hal_millis();
+    dev.records_limit = UINT16_MAX;
 #ifdef FW_SIMULATION
     sim_init(plate);
 #endif
 }
+
+void device_limit_records_per_frame(uint16_t n) { dev.records_limit = n ? n : 1; }
 
 void device_link_reset(void)
 {

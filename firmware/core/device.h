@@ -30,6 +30,10 @@ typedef struct {
 /* The stored plate (HELLO_INFO; the open-loop drive and the tuning use it) and the
  * capabilities; call once, before the tick starts. */
 void device_init(const wire_plate *plate, uint32_t capabilities);
+/* At most n records a SAMPLES frame, whatever CONFIGURE's samples_per_frame (fewer are
+ * allowed): a platform whose link is slow per frame's worth of work (QEMU) keeps frames
+ * coming often. */
+void device_limit_records_per_frame(uint16_t n);
 /* A new connection (TCP): the state before the first HELLO, any trial ended. */
 void device_link_reset(void);
 

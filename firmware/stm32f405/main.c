@@ -291,6 +291,11 @@ int main(void)
     static const wire_plate paper = {{{34100.0, 440.0, 2 * 1.4 / 60, 0.007},
                                       {34250.0, 377.0, 2 * 1.2 / 60, 0.007}}};
     device_init(&paper, CAP_SIMULATION | CAP_LIVE_SETPOINT | CAP_OPEN_LOOP | CAP_SETPOINT_CHANNEL);
+    if (qemu)
+        /* each byte QEMU sends costs the host a system call: frames of 25 records (a 1 KB
+         * frame, 2.5 ms of samples) keep coming within the host's 1 s timeout even when
+         * QEMU runs 10 times slower than real time on a loaded machine */
+        device_limit_records_per_frame(25);
     peripherals_init();
     static const char *const sources[4] = {"QEMU's fixed clocks", "HSE PLL, 168 MHz",
                                            "HSI PLL, 168 MHz", "HSI 16 MHz: the PLL did not lock"};
