@@ -15,7 +15,7 @@ from urllib.parse import urlsplit
 import numpy as np
 import pandas as pd
 import pytest
-from firmware.linkfaults import FaultyLink, Faults
+from firmware.linkfaults import Faults, FaultyLink
 
 from psychoclick.cli import main as cli
 from psychoclick.device import wire

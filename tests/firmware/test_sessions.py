@@ -13,6 +13,7 @@ from __future__ import annotations
 
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pandas as pd
@@ -36,7 +37,7 @@ design: {repetitions: 2, order: random}
 """
 
 
-def _run(protocol, out, device=None) -> "pathlib.Path":  # noqa: F821
+def _run(protocol, out, device=None) -> Path:
     cmd = [sys.executable, "-m", "psychoclick", "run", str(protocol), "--no-rerun", "--out",
            str(out)]
     if device:
