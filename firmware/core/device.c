@@ -436,6 +436,10 @@ void device_tick(void)
         end_in_tick(END_ABORTED, WE_SENSOR);
         return;
     }
+    if (!(isfinite(u[0]) && isfinite(u[1]) && isfinite(u[2]) && isfinite(u[3]))) {
+        end_in_tick(END_ABORTED, WE_INTERNAL); /* the lock-in gave no number: stop the drive */
+        return;
+    }
     unsigned fired = click_step(&isr.click, force, k);
     if (fired & FIRED_F1)
         push_event(EV_F1, k);
@@ -691,6 +695,9 @@ static void pump_stream(void)
         text_init(&t);
         if (isr.fault == WE_SENSOR)
             text_u(text_s(&t, "the force sensor failed at sample "), isr.n);
+        else if (isr.fault == WE_INTERNAL)
+            text_s(text_u(text_s(&t, "the velocity readings at sample "), isr.n),
+                   " are not finite: the drive was stopped");
         else if (isr.fault == WE_TX_OVERFLOW)
             text_s(text_u(text_s(&t, "samples were dropped at sample "), isr.n),
                    ": the link did not drain");

@@ -238,6 +238,7 @@ EXPORT void fw_dev_init(unsigned capabilities)
     lib_cycles = 0;
     device_init(&PAPER, capabilities);
     sim_fail_sensor_at(UINT32_MAX);
+    sim_fail_velocities_at(UINT32_MAX);
 }
 
 EXPORT void fw_dev_set_ms(uint32_t ms) { lib_ms = ms; }
@@ -265,5 +266,6 @@ EXPORT void fw_dev_tick(void) { device_tick(); }
 EXPORT int fw_dev_tick_ready(void) { return device_tick_ready(); }
 EXPORT int fw_dev_streaming(void) { return device_streaming(); }
 EXPORT void fw_dev_sensor_fault_at(uint32_t k) { sim_fail_sensor_at(k); }
+EXPORT void fw_dev_velocity_fault_at(uint32_t k) { sim_fail_velocities_at(k); }
 EXPORT void fw_dev_tick_lost(void) { device_tick_lost(); }
 EXPORT void fw_dev_link_reset(void) { device_link_reset(); }

@@ -26,14 +26,14 @@ static struct {
     pcg64 noise[3];
     uint32_t k;    /* the sample the next reading is of */
     double f_true; /* the true force of the last reading */
-    uint32_t sensor_fault_at;
+    uint32_t sensor_fault_at, velocity_fault_at;
 } sim;
 
 void sim_init(const wire_plate *plate)
 {
     memset(&sim, 0, sizeof sim);
     sim.plate = *plate;
-    sim.sensor_fault_at = UINT32_MAX;
+    sim.sensor_fault_at = sim.velocity_fault_at = UINT32_MAX;
 }
 
 static double exp_small(double x)
@@ -86,6 +86,11 @@ float sim_true_force(void) { return (float)sim.f_true; }
 
 void hal_read_velocities(float u_m_s[4])
 {
+    if (sim.k == sim.velocity_fault_at) {
+        for (int i = 0; i < 4; i++)
+            u_m_s[i] = (float)NAN;
+        return;
+    }
     for (int i = 0; i < 2; i++) {
         u_m_s[2 * i] = (float)sim.m[i].ua_d;
         u_m_s[2 * i + 1] = (float)sim.m[i].ua_q;
@@ -156,6 +161,8 @@ int hal_read_force(float *force_n)
 }
 
 void sim_fail_sensor_at(uint32_t k) { sim.sensor_fault_at = k; }
+
+void sim_fail_velocities_at(uint32_t k) { sim.velocity_fault_at = k; }
 
 void sim_default_press(uint64_t counter, sim_press *press, uint64_t *seed)
 {

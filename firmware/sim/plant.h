@@ -39,6 +39,8 @@ void sim_plant_step(const float v_v[4], double force_true_n);
 /* the sensor fails (hal_read_force returns nonzero) at sample k of the trials to come
  * (UINT32_MAX: never; for the tests of ERROR sensor) */
 void sim_fail_sensor_at(uint32_t k);
+/* the velocity readings are NaN at sample k of the trials to come (ERROR internal) */
+void sim_fail_velocities_at(uint32_t k);
 /* the samples of the armed press (force.n_samples) */
 uint32_t sim_press_samples(void);
 /* the true force of the sample last read, N */

@@ -44,6 +44,7 @@ _SIGNATURES = {
     "fw_dev_tick_ready": (C.c_int, []),
     "fw_dev_streaming": (C.c_int, []),
     "fw_dev_sensor_fault_at": (None, [C.c_uint32]),
+    "fw_dev_velocity_fault_at": (None, [C.c_uint32]),
     "fw_dev_tick_lost": (None, []),
     "fw_dev_link_reset": (None, []),
 }
