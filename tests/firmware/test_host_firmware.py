@@ -104,6 +104,24 @@ def test_other_controllers_equal_the_simulation(host_fw, controller):
         assert np.abs(a - b).max() <= rtol * np.abs(b).max(), name
 
 
+@pytest.mark.parametrize("program", ["delayed", "bending_f1_longitudinal_f2", "longitudinal_only"])
+def test_condition_programs_equal_the_simulation(host_fw, program):
+    """Which mode switches on at which event, and the inversion's delay (section 4)."""
+    from psychoclick.device.trial_spec import Condition
+
+    if program == "delayed":
+        spec = TrialSpec(condition=C1, inversion_delay_s=0.0123)
+    elif program == "bending_f1_longitudinal_f2":
+        spec = TrialSpec(condition=Condition(name="X", bending_on="f1", longitudinal_on="f2",
+                                             invert_bending_at="f2"), ellipse_phase_deg=60.0)
+    else:
+        spec = TrialSpec(condition=Condition(name="L", longitudinal_on="f2"), u_l_m_s=0.5)
+    expected = SimulatedDevice().run_trial(spec, PRESS, seed=21)
+    with SerialDevice(url=host_fw.url) as dev:
+        got = dev.run_trial(spec, PRESS, seed=21)
+    compare(expected, got)
+
+
 def test_a_decimated_stream_keeps_exact_event_times(host_fw):
     expected = SimulatedDevice().run_trial(SPEC, PRESS, seed=5)
     with SerialDevice(url=host_fw.url, decimation=5) as dev:
