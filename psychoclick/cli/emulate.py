@@ -9,8 +9,6 @@ from pathlib import Path
 HELP = "be the device: the simulated plate behind the wire protocol, on TCP or a pty"
 EXAMPLES = """examples:
   psychoclick emulate --tcp 127.0.0.1:0 --speed max
-  psychoclick emulate --pty --plate plate.yaml
-  psychoclick emulate --firmware host --tcp 127.0.0.1:0 --speed realtime
   psychoclick emulate --firmware qemu --tcp 127.0.0.1:0
 """
 

@@ -93,6 +93,20 @@ def firmwares(built):
         fw.kill()
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture
 def host_fw(firmwares):
+    """The host build at --speed max, shared by the tests (started again if a test killed
+    or replaced it)."""
     return firmwares("host", speed="max")
+
+
+@pytest.fixture
+def qemu_fw(built, tmp_path):
+    """The STM32F405 build under QEMU for one test, its debug console in ``.diag``: stopped
+    at the test's end (an idle QEMU runs its clock as fast as it can, a whole core)."""
+    from psychoclick.device import firmware
+
+    built("stm32f405")
+    fw = firmware.start("qemu", diag=tmp_path / "usart2.txt")
+    yield fw
+    fw.kill()

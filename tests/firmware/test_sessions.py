@@ -84,11 +84,10 @@ def short(tmp_path_factory):
     return f
 
 
-def test_a_short_protocol_on_the_stm32f405_build_under_qemu(firmwares, short, tmp_path):
+def test_a_short_protocol_on_the_stm32f405_build_under_qemu(qemu_fw, firmwares, short, tmp_path):
     from psychoclick.device import firmware
 
-    diag = tmp_path / "usart2.txt"
-    qemu = firmwares("qemu", diag=diag)
+    qemu, diag = qemu_fw, qemu_fw.diag
     host = firmwares("host", speed="max")
     print(firmware.size_report())
     reference = _run(short, tmp_path / "ref")
