@@ -74,9 +74,10 @@ def rscript() -> str:
     with install_lock("r-lme4"):
         if has_lme4():  # another test process may have installed it
             return shutil.which("Rscript")
-        print(f"\nanalysis tests: apt-get install -y {' '.join(R_PACKAGES)} ...", flush=True)
+        print(f"\nanalysis tests: apt-get install -y --no-install-recommends "
+              f"{' '.join(R_PACKAGES)} ...", flush=True)
         env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-        command = [apt, "install", "-y", *R_PACKAGES]
+        command = [apt, "install", "-y", "--no-install-recommends", *R_PACKAGES]
         done = subprocess.run(command, capture_output=True, text=True, timeout=1800, env=env)
         if done.returncode != 0:
             # A fresh CI image has no package lists yet.

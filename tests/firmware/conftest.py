@@ -16,12 +16,12 @@ from support import firmware_packages_missing, install_lock
 def _apt_install(packages: list[str]) -> subprocess.CompletedProcess:
     apt = shutil.which("apt-get")
     env = {**os.environ, "DEBIAN_FRONTEND": "noninteractive"}
-    done = subprocess.run([apt, "install", "-y", *packages], capture_output=True, text=True,
-                          timeout=1800, env=env)
+    # no recommends: qemu-system-arm's pull in a desktop's worth of packages, unused here
+    command = [apt, "install", "-y", "--no-install-recommends", *packages]
+    done = subprocess.run(command, capture_output=True, text=True, timeout=1800, env=env)
     if done.returncode != 0:  # a fresh CI image has no package lists yet
         subprocess.run([apt, "update"], capture_output=True, timeout=900, env=env)
-        done = subprocess.run([apt, "install", "-y", *packages], capture_output=True,
-                              text=True, timeout=1800, env=env)
+        done = subprocess.run(command, capture_output=True, text=True, timeout=1800, env=env)
     return done
 
 
@@ -37,7 +37,8 @@ def firmware_tools() -> None:
         missing, packages = firmware_packages_missing()  # another worker may have installed
         if not missing:
             return
-        print(f"\nfirmware tests: apt-get install -y {' '.join(packages)} ...", flush=True)
+        print(f"\nfirmware tests: apt-get install -y --no-install-recommends "
+              f"{' '.join(packages)} ...", flush=True)
         done = _apt_install(packages)
         still, _ = firmware_packages_missing()
         if done.returncode != 0 or still:

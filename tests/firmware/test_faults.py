@@ -183,7 +183,7 @@ design: {repetitions: 2, order: random, practice: [C1]}
 def small(tmp_path_factory):
     f = tmp_path_factory.mktemp("p") / "wire.yaml"
     f.write_text(SMALL)
-    ref = run_session(f, out=tmp_path_factory.mktemp("ref"), rerun=False, progress=False).path
+    ref = run_session(f, out=tmp_path_factory.mktemp("ref"), progress=False).path
     return f, ref
 
 
@@ -195,7 +195,7 @@ def rows(session) -> pd.DataFrame:
 def same_rows(session, reference, *, rtol: float = 1e-5, atol: float = 1e-7) -> dict:
     """Every column but the floats identical; the floats within float32 rounding. Returns
     the largest absolute difference of each float column."""
-    from psychoclick.session.format import TRIAL_COLUMNS
+    from psychoclick.record.format import TRIAL_COLUMNS
 
     a, b = rows(session), rows(reference)
     assert list(a.columns) == list(b.columns) and len(a) == len(b)
@@ -227,7 +227,7 @@ def test_a_session_keeps_its_trials_and_resume_finishes(small, firmwares, tmp_pa
             fw.kill()
 
     with pytest.raises(DeviceError) as exc:
-        run_session(protocol, out=tmp_path, rerun=False, progress=False,
+        run_session(protocol, out=tmp_path, progress=False,
                     on_trial=kill_after_five, device_url=link.url)
     text = str(exc.value)
     assert "session aborted" in text and "\n" not in text and link.url in text
@@ -237,6 +237,6 @@ def test_a_session_keeps_its_trials_and_resume_finishes(small, firmwares, tmp_pa
     assert kept >= 1
     link.close()
     again = firmwares("host", speed="max", fresh=True)
-    s = run_session(None, resume=session, rerun=False, progress=False, device_url=again.url)
+    s = run_session(None, resume=session, progress=False, device_url=again.url)
     assert s.status == "complete"
     same_rows(session, reference)
