@@ -155,14 +155,20 @@ def test_another_protocol_version_is_refused_both_ways(host_fw, capsys):
         lk.close()
 
 
-def test_an_error_the_device_reports_fails_the_command(host_fw):
-    """ERROR received: the host's one line names the device's error and its text."""
+def test_an_error_the_device_reports_fails_the_command(host_fw, monkeypatch):
+    """ERROR received: the host's one line names the device's error and its text. The host
+    checks its commands against the same ranges (psychoclick/device/ranges.py) and sends
+    none out of them, so its check is switched off here for the firmware to answer."""
     from dataclasses import replace
 
     spec = replace(SPEC, f1_n=150.0, f2_n=160.0)  # above the firmware's 100 N
     dev = SerialDevice(url=host_fw.url)
     _one_line_error(host_fw.url, lambda: dev.run_trial(spec, PRESS, seed=1),
-                    r"trial 1: the device reported bad_value: 'f1_n' must be in \(0, 100\] N "
+                    r"trial 1: the host will not send Configure: 'f1_n' must be in \(0, 100\] N "
+                    r"\(got f1_n=150\.0\)")
+    monkeypatch.setattr(SerialDevice, "_check_commands", lambda self, commands, plate: None)
+    _one_line_error(host_fw.url, lambda: dev.run_trial(spec, PRESS, seed=1),
+                    r"trial 2: the device reported bad_value: 'f1_n' must be in \(0, 100\] N "
                     r"\(got f1_n=150\.0\)")
     _recovers(dev)
     dev.close()
@@ -189,7 +195,9 @@ def small(tmp_path_factory):
 
 def rows(session) -> pd.DataFrame:
     df = pd.read_csv(session / "trials.csv", keep_default_na=False)
-    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")] + ["session"])
+    # the wall times, the session's name and the hash chain over them differ by nature
+    return df.drop(columns=[c for c in df.columns if c.startswith("wall_")]
+                   + ["session", "row_sha256"])
 
 
 def same_rows(session, reference, *, rtol: float = 1e-5, atol: float = 1e-7) -> dict:
@@ -205,7 +213,11 @@ def same_rows(session, reference, *, rtol: float = 1e-5, atol: float = 1e-7) -> 
         if kinds.get(c) == "float":
             x, y = pd.to_numeric(a[c]), pd.to_numeric(b[c])
             assert (x.isna() == y.isna()).all(), c
-            np.testing.assert_allclose(x, y, rtol=rtol, atol=atol, err_msg=c)
+            # a feature near 0 (a friction drop of 1e-6 where nothing changes) differs by
+            # the traces' float32 loop (2e-6 of their scale), not by its own size
+            scale = float(np.nanmax(np.abs(y))) if y.notna().any() else 0.0
+            np.testing.assert_allclose(x, y, rtol=rtol, atol=max(atol, 1e-6 * scale),
+                                       err_msg=c)
             d = np.abs(x - y).dropna()
             worst[c] = float(d.max()) if len(d) else 0.0
         else:

@@ -34,7 +34,8 @@ def _f32(a):
 
 
 def test_the_backend_conformance_checks_pass(host_fw):
-    conformance.test_backend_conformance(lambda: SerialDevice(url=host_fw.url))
+    # the host's press on the firmware's simulated plate: reproducible
+    conformance.test_backend_conformance((SerialDevice(url=host_fw.url), True))
 
 
 def test_hello(host_fw):

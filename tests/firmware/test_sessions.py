@@ -98,7 +98,8 @@ def test_a_short_protocol_on_the_stm32f405_build_under_qemu(qemu_fw, firmwares, 
     same_traces(on_qemu, reference)
     # the Cortex-M4 build computes what the host build computes, to the bit
     a, b = pd.read_csv(on_qemu / "trials.csv"), pd.read_csv(on_host / "trials.csv")
-    cols = [c for c in a.columns if not c.startswith("wall_") and c != "session"]
+    cols = [c for c in a.columns
+            if not c.startswith("wall_") and c not in ("session", "row_sha256")]
     pd.testing.assert_frame_equal(a[cols], b[cols])
     same_traces(on_qemu, on_host, exact=True)
     # the debug console: one line of the tick's figures per trial
