@@ -113,6 +113,7 @@ class TerminalResponder:
         self.clock = clock
         self.settings = ScreenSettings()
         self._progress: Progress | None = None
+        self._in_keys = False
 
     @property
     def screens(self) -> TerminalResponder:
@@ -131,8 +132,8 @@ class TerminalResponder:
         """A terminal in cbreak mode, typeahead discarded; nothing for another stdin.
         cbreak, not raw: Ctrl-C still raises KeyboardInterrupt, and the settings are
         restored however the question ends."""
-        if not self._is_tty():
-            yield
+        if not self._is_tty() or self._in_keys:
+            yield  # nested: the outer block's mode and flush stand
             return
         import termios
         import tty
@@ -142,8 +143,10 @@ class TerminalResponder:
         try:
             tty.setcbreak(fd)
             termios.tcflush(fd, termios.TCIFLUSH)
+            self._in_keys = True
             yield
         finally:
+            self._in_keys = False
             termios.tcsetattr(fd, termios.TCSADRAIN, old)
 
     def _key(self) -> str:
@@ -185,12 +188,14 @@ class TerminalResponder:
         """On a terminal: ``prompt``, then the first key ``accept`` takes (any key if None);
         another key is ignored, said once as ``refused`` if given. With answers piped in:
         the prompt alone, no wait (a pipe holds answers only)."""
-        self._write(prompt)
         if not self._is_tty():
-            self._write("\n")
+            self._write(prompt + "\n")
             return ""
         said = False
+        # cbreak and the typeahead flushed before the prompt is shown, never after: a key
+        # pressed as soon as the screen shows must not be discarded with the typeahead
         with self._keys():
+            self._write(prompt)
             while True:
                 key = self._key()
                 if accept is None or accept(key):
@@ -205,17 +210,20 @@ class TerminalResponder:
     def begin(self, view: SessionView, settings: ScreenSettings) -> None:
         """The experimenter's first screen: the session and where it starts or resumes."""
         self.settings = settings
-        self._clear()
-        self._write("\n".join(_wrapped(line) for line in start_text(view).splitlines()) + "\n\n")
-        key = self._wait("[Enter] begin  [q] quit (resumable) ",
-                         lambda k: k in ENTER or k.lower() == "q")
+        with self._keys():
+            self._clear()
+            self._write("\n".join(_wrapped(line) for line in start_text(view).splitlines())
+                        + "\n\n")
+            key = self._wait("[Enter] begin  [q] quit (resumable) ",
+                             lambda k: k in ENTER or k.lower() == "q")
         if key.lower() == "q":
             raise KeyboardInterrupt
 
     def instructions(self, participant: str, text: str) -> None:
-        self._clear()
-        self._write(_wrapped(text) + "\n\n")
-        self._wait("press a key to start ")
+        with self._keys():
+            self._clear()
+            self._write(_wrapped(text) + "\n\n")
+            self._wait("press a key to start ")
         if self._is_tty():
             self._clear()  # the trials on a screen of their own
 
@@ -226,8 +234,9 @@ class TerminalResponder:
         self._write(f"{where}{press_line(interval)}\n")
 
     def rest(self, text: str) -> None:
-        self._write("\n" + _wrapped(text) + "\n")
-        self._wait("break - press a key to continue ")
+        with self._keys():
+            self._write("\n" + _wrapped(text) + "\n")
+            self._wait("break - press a key to continue ")
 
     def status(self, progress: Progress) -> None:
         self._progress = progress
@@ -235,15 +244,16 @@ class TerminalResponder:
     def handover(self, done: Progress, next_up: Progress | None) -> None:
         """The participant's "thank you", which only the experimenter's key passes; then
         (the experimenter's view) their summary and who comes next: Enter goes on, q stops."""
-        self._clear()
-        self._write(_wrapped(end_text(self.settings)) + "\n")
-        self._wait("", lambda k: k == EXPERIMENTER_KEY,
-                   refused="(the experimenter will take it from here)")
-        self._clear()
-        self._write("\n".join(_wrapped(line) for line in
-                              f"[experimenter] {summary_text(done)}".splitlines()) + "\n\n")
-        key = self._wait(handover_prompt(next_up),
-                         lambda k: k in ENTER or (next_up is not None and k.lower() == "q"))
+        with self._keys():
+            self._clear()
+            self._write(_wrapped(end_text(self.settings)) + "\n")
+            self._wait("", lambda k: k == EXPERIMENTER_KEY,
+                       refused="(the experimenter will take it from here)")
+            self._clear()
+            self._write("\n".join(_wrapped(line) for line in
+                                  f"[experimenter] {summary_text(done)}".splitlines()) + "\n\n")
+            key = self._wait(handover_prompt(next_up),
+                             lambda k: k in ENTER or (next_up is not None and k.lower() == "q"))
         if key.lower() == "q":
             raise KeyboardInterrupt
 
