@@ -71,8 +71,25 @@ class Population:
         wid = self.width_median * np.exp(self.width_log_sd * z[..., 1])
         fa = betaincinv(self.false_alarm_mean * self.false_alarm_concentration,
                         (1 - self.false_alarm_mean) * self.false_alarm_concentration, u[..., 0])
-        la = betaincinv(self.lapse_mean * self.lapse_concentration,
-                        (1 - self.lapse_mean) * self.lapse_concentration, u[..., 1])
+        a_l, b_l = (self.lapse_mean * self.lapse_concentration,
+                    (1 - self.lapse_mean) * self.lapse_concentration)
+        la = betaincinv(a_l, b_l, u[..., 1])
+        # g + l < 1 (a participant who guesses 'yes' with g and misses with l; eq. of the
+        # participant model): two independent Beta draws may break it (g = 0.42, l = 0.60
+        # for means 0.15), which no participant can be. There, and only there, the lapse
+        # is drawn from its Beta truncated to [0, 1 - g) by the same uniform (the inverse
+        # CDF at u * I_{1-g}), so every draw that is valid stays what it was.
+        # (A U-shaped Beta, concentration < 1, can even give g = 1.0 in floating point:
+        # the largest double below 1 then, and l = 0 where nothing fits beside it.)
+        bad = fa + la >= 1
+        if np.any(bad):
+            from scipy.special import betainc
+
+            fa = np.minimum(fa, np.nextafter(1.0, 0.0))
+            room = np.nextafter(1.0 - fa, 0.0)
+            truncated = betaincinv(a_l, b_l, u[..., 1] * betainc(a_l, b_l, room))
+            la = np.where(bad, np.minimum(truncated, room), la)
+            la = np.where(fa + la >= 1, 0.0, la)
         return thr, wid, fa, la
 
     def draw_from_normals(self, ids: list[str], z: np.ndarray, press_rngs) -> list[Participant]:

@@ -261,8 +261,10 @@ def test_a_device_that_breaks_a_rule_fails_its_trial_in_one_line(case, expected)
 
 
 def test_a_device_that_never_ends_its_trial_is_aborted_at_max_samples():
+    # timeout_s is behaviour here, not a hang guard: the host waits that long for the ACK
+    # of its ABORT, which this device never sends (at HANG_S the test took 600 s)
     with FakeDevice(faults={1: _never_ends}) as fake, SerialDevice(
-            url=fake.url, timeout_s=HANG_S, max_trial_s=0.5) as dev:
+            url=fake.url, timeout_s=5.0, max_trial_s=0.5) as dev:
         with pytest.raises(DeviceDataError) as exc:
             dev.run_trial(SPEC, PRESS, seed=1)
         _one_line(exc.value, fake.url, r"the device streamed past max_samples = 5000 samples "

@@ -137,8 +137,8 @@ def matched(presses):
     return {c.name: events(presses, TrialSpec(condition=c)) for c in (C1, C2)}
 
 
-# false-alarm and lapse means up to 0.15: with larger means a Beta draw can give g + l >= 1,
-# which Participant rejects (Population accepts means < 0.5 each)
+# false-alarm and lapse means up to 0.15 (larger means make C2 and C1 indistinguishable
+# for some draws: every answer a guess or a lapse)
 populations = st.builds(
     Population,
     threshold_median_n=st.floats(0.01, 0.1), threshold_log_sd=st.floats(0.0, 0.8),
@@ -418,3 +418,26 @@ def test_the_paper_population_is_within_the_bounds():
         assert lo <= getattr(pop, key) <= hi, key
     for key, (lo, hi) in PRESS_BOUNDS.items():
         assert lo <= getattr(pop.press, key) <= hi, key
+
+
+@settings(max_examples=50, deadline=None)
+@given(fa=st.floats(0.001, 0.499), la=st.floats(0.001, 0.499), conc=st.floats(0.1, 50.0),
+       seed=st.integers(0, 2**32))
+def test_every_drawn_participant_guesses_and_lapses_less_than_always(fa, la, conc, seed):
+    """Two independent Beta draws can give g + l >= 1 (it failed as g = 0.417, l = 0.603
+    for means <= 0.15); the lapse is then drawn truncated to [0, 1 - g), and only then."""
+    pop = Population(false_alarm_mean=fa, lapse_mean=la, false_alarm_concentration=conc,
+                     lapse_concentration=conc)
+    people = pop.draw([f"P{i}" for i in range(40)], np.random.SeedSequence(seed).spawn(40))
+    assert all(0 <= q.false_alarm + q.lapse < 1 for q in people)
+
+
+def test_a_valid_draw_is_unchanged_by_the_truncation():
+    from scipy.special import betaincinv, ndtr
+
+    pop = Population(false_alarm_mean=0.15, lapse_mean=0.15)
+    z = np.array([[0.0, 0.0, 0.5, -0.3], [0.0, 0.0, 3.0, 4.5]])  # valid, then g + l >= 1
+    _, _, g, lapse = pop.parameters_from_normals(z)
+    a, b = 0.15 * pop.lapse_concentration, 0.85 * pop.lapse_concentration
+    free = betaincinv(a, b, ndtr(z[:, 3]))
+    assert lapse[0] == free[0] and g[1] + free[1] >= 1 > g[1] + lapse[1]
