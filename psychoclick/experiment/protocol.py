@@ -483,18 +483,6 @@ def _resolve(path: Path, model: ProtocolModel, lines) -> tuple[ResolvedProtocol 
         path=path, sha256=hashlib.sha256(path.read_bytes()).hexdigest(), model=model,
         plate=plate, finger=finger, population=population, conditions=specs, levels=levels,
         design=design, adaptive=adaptive, reference=reference, warnings=())
-    if model.participants.population != "paper":
-        # a Beta draw of another population can give false_alarm + lapse >= 1, which a
-        # participant cannot have: draw them as the session will (the paper's population,
-        # calibrated, keeps both near 0.03; drawing it would import scipy for nothing)
-        from psychoclick.experiment.study import participants
-
-        try:
-            participants(resolved.study())
-        except ParameterError as exc:
-            issue(("participants", "population"), f"the participants cannot be drawn with seed "
-                                                  f"{model.seed}: {exc}")
-            return None, issues
     return resolved, issues
 
 

@@ -226,10 +226,6 @@ CASES: list[tuple[str, str | bytes, tuple[str, ...]]] = [
      ("'threshold_log_sd' must be in [0, 3]",)),
     ("protocol-population-unknown-key", paper("population: paper ", "population: {treshold_median_n: 0.03} "),
      ("did you mean 'threshold_median_n'",)),
-    ("protocol-population-undrawable",
-     paper("population: paper ", "population: {false_alarm_mean: 0.45, lapse_mean: 0.45, "
-                                 "false_alarm_concentration: 0.1, lapse_concentration: 0.1} "),
-     ("cannot be drawn",)),
     ("protocol-unknown-key", paper("repetitions: 10", "repetitons: 10"), ("did you mean 'repetitions'",)),
     ("protocol-bad-order", paper("order: random ", "order: shuffled "), ("Input should be",)),
     ("protocol-practice-unknown", paper("practice: [C1, C2, C0]", "practice: [C3]"), ("names no condition",)),

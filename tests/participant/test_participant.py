@@ -441,3 +441,24 @@ def test_a_valid_draw_is_unchanged_by_the_truncation():
     a, b = 0.15 * pop.lapse_concentration, 0.85 * pop.lapse_concentration
     free = betaincinv(a, b, ndtr(z[:, 3]))
     assert lapse[0] == free[0] and g[1] + free[1] >= 1 > g[1] + lapse[1]
+
+
+def test_a_protocol_of_u_shaped_beta_rates_validates_and_draws_valid_people(tmp_path):
+    """Means 0.45 and concentrations 0.1 (U-shaped Betas: g or l near 1 half the time) were
+    refused by validate ("cannot be drawn"); every participant now has g + l < 1."""
+    from psychoclick.experiment.protocol import load_protocol
+    from psychoclick.experiment.study import participants
+
+    f = tmp_path / "u.yaml"
+    f.write_text("""name: u
+seed: 1
+participants:
+  count: 40
+  population: {false_alarm_mean: 0.45, lapse_mean: 0.45, false_alarm_concentration: 0.1,
+               lapse_concentration: 0.1}
+conditions:
+  C0: {catch: true}
+  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
+""")
+    people = participants(load_protocol(f).study())
+    assert len(people) == 40 and all(q.false_alarm + q.lapse < 1 for q in people)
