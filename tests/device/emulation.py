@@ -145,3 +145,47 @@ def errors_until_ack(link, seq):
             out.append(m)
             if m.ref_seq == seq:
                 return out
+
+
+def check_a_live_setpoint_applies_from_the_next_sample(link) -> None:
+    """One trial on a device that simulates its plate: a SETPOINT sent after f1 is applied
+    from the next sample (EVENT setpoint_applied naming its seq), the set-points before it
+    the configured ones, those after it the new ones until release. The same check for the
+    emulator (tests/device/test_wire.py) and the firmware (tests/firmware/)."""
+    import numpy as np
+    import pytest
+
+    from psychoclick.device import wire
+    from psychoclick.device.serial_backend import configure_message
+    from psychoclick.device.trial_spec import C1, TrialSpec
+    from psychoclick.physics.finger import FingerLoad
+
+    link.handshake()
+    cfg = configure_message(TrialSpec(condition=C1), FingerLoad(), sample_period_s=1e-4,
+                            channels=wire.CH_FORCE | wire.CH_SETPOINT, decimation=1,
+                            samples_per_frame=10, tail_samples=0, max_samples=100_000)
+    sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
+                        release_rate_n_s=10.0)
+    for m in (cfg, sim, wire.Arm(trial_id=1)):
+        assert errors_until_ack(link, link.send(m)) == []
+    blocks, applied, sent = [], None, False
+    while True:
+        m = link.receive()
+        if isinstance(m, wire.Samples):
+            blocks.append(m.values.copy())
+            if not sent and m.first_sample >= 2000:  # after f1: both modes driven
+                sp_seq = link.send(wire.Setpoint(u_bd_m_s=0.0, u_bq_m_s=0.2, u_ld_m_s=0.1,
+                                                 u_lq_m_s=0.0))
+                sent = True
+        elif isinstance(m, wire.Event) and m.kind == wire.EV_SETPOINT_APPLIED:
+            applied = m
+        elif isinstance(m, wire.Summary):
+            break
+    assert applied is not None and applied.ref_seq == sp_seq
+    ref = np.concatenate(blocks)[:, 1:]
+    k = applied.sample_index
+    assert 2000 <= k < m.k_release
+    assert abs(ref[k - 1, 1]) == pytest.approx(0.3) and ref[k - 1, 2] == pytest.approx(0.3)
+    after = ref[k:m.k_release]
+    # from k on, the new set-points (U_Bq inverted after f2)
+    assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)

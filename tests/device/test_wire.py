@@ -7,7 +7,11 @@ import zlib
 
 import numpy as np
 import pytest
-from device.emulation import Pair, errors_until_ack
+from device.emulation import (
+    Pair,
+    check_a_live_setpoint_applies_from_the_next_sample,
+    errors_until_ack,
+)
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -171,38 +175,7 @@ def realtime_pair():
 
 def test_a_live_setpoint_applies_from_the_next_sample(realtime_pair):
     """Paced in real time, so the command arrives while the press is on."""
-    link = realtime_pair.link
-    link.handshake()
-    spec = TrialSpec(condition=C1)
-    channels = wire.CH_FORCE | wire.CH_SETPOINT
-    cfg = configure_message(spec, FingerLoad(), sample_period_s=1e-4, channels=channels,
-                            decimation=1, samples_per_frame=10, tail_samples=0,
-                            max_samples=100_000)
-    sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
-                        release_rate_n_s=10.0)
-    for m in (cfg, sim, wire.Arm(trial_id=1)):
-        assert errors_until_ack(link, link.send(m)) == []
-    blocks, applied, sent = [], None, False
-    while True:
-        m = link.receive()
-        if isinstance(m, wire.Samples):
-            blocks.append(m.values.copy())
-            if not sent and m.first_sample >= 2000:  # after f1: both modes driven
-                sp_seq = link.send(wire.Setpoint(u_bd_m_s=0.0, u_bq_m_s=0.2, u_ld_m_s=0.1,
-                                                 u_lq_m_s=0.0))
-                sent = True
-        elif isinstance(m, wire.Event) and m.kind == wire.EV_SETPOINT_APPLIED:
-            applied = m
-        elif isinstance(m, wire.Summary):
-            break
-    assert applied is not None and applied.ref_seq == sp_seq
-    ref = np.concatenate(blocks)[:, 1:]
-    k = applied.sample_index
-    assert 2000 <= k < m.k_release
-    assert abs(ref[k - 1, 1]) == pytest.approx(0.3) and ref[k - 1, 2] == pytest.approx(0.3)
-    after = ref[k:m.k_release]
-    # from k on, the new set-points (U_Bq inverted after f2)
-    assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)
+    check_a_live_setpoint_applies_from_the_next_sample(realtime_pair.link)
 
 
 def _run(link, cfg, seed=1):

@@ -12,6 +12,7 @@ from dataclasses import replace
 import numpy as np
 import pytest
 from device import test_backend_conformance as conformance
+from device.emulation import check_a_live_setpoint_applies_from_the_next_sample, errors_until_ack
 
 from psychoclick.device import wire
 from psychoclick.device.backends import open_backend
@@ -159,18 +160,6 @@ def test_the_stored_plate_is_the_one_it_was_started_with(firmwares):
         SerialDevice(url=fw.url, plate=paper)
 
 
-def _errors_until_ack(link, seq):
-    out = []
-    while True:
-        m = link.receive()
-        if isinstance(m, wire.Ack) and m.acked_seq == seq:
-            return out
-        if isinstance(m, wire.Error):
-            out.append(m)
-            if m.ref_seq == seq:
-                return out
-
-
 @pytest.fixture
 def link(host_fw):
     port = open_port(host_fw.url, timeout_s=5.0)
@@ -184,31 +173,31 @@ def test_commands_out_of_order_get_their_errors(link):
     err = wire.Error.unpack(link.receive_frame()[2])
     assert (err.name, err.ref_seq, err.text) == ("bad_state", seq, "send HELLO first")
     link.handshake()
-    [err] = _errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
+    [err] = errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
     assert err.name == "bad_state" and "CONFIGURE" in err.text
-    [err] = _errors_until_ack(link, link.send(wire.Ack(acked_seq=0, acked_type=1)))
+    [err] = errors_until_ack(link, link.send(wire.Ack(acked_seq=0, acked_type=1)))
     assert err.name == "unknown_type"
     cfg = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4, channels=7, decimation=1,
                             samples_per_frame=25, tail_samples=0, max_samples=10)
-    [err] = _errors_until_ack(link, link.send(replace(cfg, f2_n=0.1)))
+    [err] = errors_until_ack(link, link.send(replace(cfg, f2_n=0.1)))
     assert err.name == "bad_value" and err.text == ("'f2_n' must be in ('f1_n', 100] N (got "
                                                     "f1_n=0.4, f2_n=0.1)")
-    [err] = _errors_until_ack(link, link.send(replace(cfg, f1_n=math.nan)))
+    [err] = errors_until_ack(link, link.send(replace(cfg, f1_n=math.nan)))
     assert (err.name, err.text) == ("bad_value", "'f1_n' must be in (0, 100] N (got f1_n=nan)")
-    [err] = _errors_until_ack(link, link.send(replace(cfg, drive_frequency_hz=0.0)))
+    [err] = errors_until_ack(link, link.send(replace(cfg, drive_frequency_hz=0.0)))
     assert err.text == ("'drive_frequency_hz' must be in the plate's band [33959.94, 34370.00] "
                         "Hz (got drive_frequency_hz=0.0)")
     # a refused CONFIGURE unconfigures the device: the ARM sent after it is refused
-    [err] = _errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
+    [err] = errors_until_ack(link, link.send(wire.Arm(trial_id=1)))
     assert err.name == "bad_state"
     # the firmware debounces over any count and drives U_L on q too
-    assert _errors_until_ack(link, link.send(replace(cfg, debounce_samples=3, u_lq_m_s=0.1))) == []
-    [err] = _errors_until_ack(link, link.send(wire.SimTrial(
+    assert errors_until_ack(link, link.send(replace(cfg, debounce_samples=3, u_lq_m_s=0.1))) == []
+    [err] = errors_until_ack(link, link.send(wire.SimTrial(
         seed=1, peak_force_n=1.0, press_rate_n_s=5.0, hold_s=0.1, release_rate_n_s=5.0,
         fidelity=1)))
     assert err.name == "unsupported" and "averaged" in err.text
     link.tx_seq += 1  # a host frame lost on the way: the device reports the gap
-    [err] = _errors_until_ack(link, link.send(wire.Ping(token=1)))
+    [err] = errors_until_ack(link, link.send(wire.Ping(token=1)))
     assert err.name == "sequence_gap"
 
 
@@ -244,7 +233,7 @@ def test_a_trial_ends_at_the_tail_after_the_release_or_at_max_samples(link):
         sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
                             release_rate_n_s=10.0)
         for m in (cfg, sim, wire.Arm(trial_id=1)):
-            assert _errors_until_ack(link, link.send(m)) == []
+            assert errors_until_ack(link, link.send(m)) == []
         n = 0
         while not isinstance(m := link.receive(), wire.Summary):
             n += m.values.shape[0] if isinstance(m, wire.Samples) else 0
@@ -260,40 +249,14 @@ def test_a_trial_ends_at_the_tail_after_the_release_or_at_max_samples(link):
 
 
 def test_a_live_setpoint_applies_from_the_next_period(firmwares):
-    """Paced in real time, so the SETPOINT arrives while the press is on."""
+    """Paced in real time, so the SETPOINT arrives while the press is on: the emulator's
+    check (tests/device/emulation.py) on the firmware."""
     fw = firmwares("host", speed="realtime")
     lk = Link(open_port(fw.url, timeout_s=5.0), timeout_s=5.0)
     try:
-        lk.handshake()
-        cfg = configure_message(SPEC, FingerLoad(), sample_period_s=1e-4,
-                                channels=wire.CH_FORCE | wire.CH_SETPOINT, decimation=1,
-                                samples_per_frame=10, tail_samples=0, max_samples=100_000)
-        sim = wire.SimTrial(seed=1, peak_force_n=1.2, press_rate_n_s=8.0, hold_s=0.05,
-                            release_rate_n_s=10.0)
-        for m in (cfg, sim, wire.Arm(trial_id=1)):
-            assert _errors_until_ack(lk, lk.send(m)) == []
-        blocks, applied, sent = [], None, False
-        while True:
-            m = lk.receive()
-            if isinstance(m, wire.Samples):
-                blocks.append(m.values.copy())
-                if not sent and m.first_sample >= 2000:  # after f1: both modes driven
-                    sp_seq = lk.send(wire.Setpoint(u_bd_m_s=0.0, u_bq_m_s=0.2, u_ld_m_s=0.1,
-                                                   u_lq_m_s=0.0))
-                    sent = True
-            elif isinstance(m, wire.Event) and m.kind == wire.EV_SETPOINT_APPLIED:
-                applied = m
-            elif isinstance(m, wire.Summary):
-                break
+        check_a_live_setpoint_applies_from_the_next_sample(lk)
     finally:
         lk.close()
-    assert applied is not None and applied.ref_seq == sp_seq
-    ref = np.concatenate(blocks)[:, 1:]
-    k = applied.sample_index
-    assert 2000 <= k < m.k_release
-    assert abs(ref[k - 1, 1]) == pytest.approx(0.3) and ref[k - 1, 2] == pytest.approx(0.3)
-    after = ref[k:m.k_release]
-    assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)
 
 
 def test_realtime_streams_at_10_khz_and_measures_its_periods(firmwares):
