@@ -158,6 +158,31 @@ def _wait_listening(host: str, port: int, proc: subprocess.Popen, deadline: floa
             time.sleep(0.05)
 
 
+def _wait_answering(host: str, port: int, proc: subprocess.Popen, deadline: float) -> None:
+    """Until the firmware answers a HELLO. QEMU listens before the guest has enabled
+    USART1, and its USART model drops the bytes that arrive before that: a host that
+    connected at once lost its HELLO and waited out its timeout (seen on a loaded machine).
+    So the HELLO is repeated, every 0.5 s, on one connection that is then closed; the
+    host's own handshake discards what this session leaves (a heartbeat)."""
+    from psychoclick.device.serial_backend import Link, open_port
+
+    url = f"socket://{host}:{port}"
+    link = Link(open_port(url, timeout_s=0.5), timeout_s=0.5)
+    try:
+        while True:
+            if proc.poll() is not None:
+                raise DeviceError(f"qemu-system-arm exited ({proc.returncode})")
+            try:
+                link.handshake()
+                return
+            except DeviceError:
+                if time.monotonic() > deadline:
+                    raise DeviceError(f"the firmware under QEMU did not answer HELLO on {url} "
+                                      f"within {START_TIMEOUT_S:g} s") from None
+    finally:
+        link.close()
+
+
 def _read_url(proc: subprocess.Popen, deadline: float, what: str) -> str:
     while not select.select([proc.stdout], [], [], 0.2)[0]:
         if proc.poll() is not None or time.monotonic() > deadline:
@@ -213,6 +238,7 @@ def start(kind: str, *, host: str = "127.0.0.1", port: int = 0, pty: bool = Fals
                                 preexec_fn=_die_with_parent)
         try:
             _wait_listening(host, p, proc, deadline)
+            _wait_answering(host, p, proc, deadline)
         except DeviceError:
             proc.kill()
             proc.wait()
