@@ -55,6 +55,13 @@ def _inspect(browser, page_path: Path, width_px: int) -> dict:
             wideTables: [...document.querySelectorAll("table")].filter(
                 t => t.getBoundingClientRect().right > window.innerWidth + 0.5
                      && getComputedStyle(t.parentElement).overflowX !== "auto").length,
+            // issue 24: the primary inference is read whole, not from a scroll box
+            glmmTables: [...document.querySelectorAll("#glmm table")].map(t => ({
+                caption: (t.caption ? t.caption.textContent : "").slice(0, 60),
+                overflow: t.getBoundingClientRect().right
+                          - t.parentElement.getBoundingClientRect().right})),
+            firstInference: [...document.querySelectorAll("section")].map(e => e.id)
+                .find(id => ["glmm", "inference", "sdt", "gee"].includes(id)),
         })"""
     )
     shot = page_path.parent / f"report-{width_px}.png"
@@ -81,3 +88,16 @@ def test_report_page_in_chromium(browser, request, which: str, width_px: int) ->
     missing = [h for h in facts["links"] if h[1:] not in set(facts["ids"])]
     assert missing == [], f"table-of-contents links without a target: {missing}"
     assert (page_path.parent / f"report-{width_px}.png").stat().st_size > 10_000
+
+
+@pytest.mark.parametrize("width_px", WIDTHS_PX)
+def test_the_mixed_model_is_the_first_inference_and_fits_the_page(browser, paper_report,
+                                                                   width_px: int) -> None:
+    """Issue 24, item 3: the report's first inference table is the GLMM's, and its columns
+    are on the page at 700 px (the pairwise table's primary columns once sat off-screen in
+    its scroll box)."""
+    facts = _inspect(browser, paper_report, width_px)
+    assert facts["firstInference"] == "glmm"
+    assert facts["glmmTables"], "the mixed-model section has no table"
+    wide = [t for t in facts["glmmTables"] if t["overflow"] > 0.5]
+    assert wide == [], f"at {width_px} px these GLMM tables scroll in their box: {wide}"
