@@ -189,3 +189,28 @@ def check_a_live_setpoint_applies_from_the_next_sample(link) -> None:
     after = ref[k:m.k_release]
     # from k on, the new set-points (U_Bq inverted after f2)
     assert np.allclose(np.abs(after[:, 1]), 0.2) and np.allclose(after[:, 2], 0.1)
+
+
+@contextmanager
+def killed_while_streaming(dev, kill):
+    """Calls ``kill()`` (the device's process) once about 0.1 s of samples has reached
+    ``dev``'s link, from a thread; yields the Event set when it did. The watcher stops when
+    the block ends, whether or not it killed."""
+    killed, done = threading.Event(), threading.Event()
+
+    def watch():
+        deadline = time.monotonic() + HANG_S
+        while dev.link is None or dev.link.bytes_in < 40_000:  # ~0.1 s of samples
+            if done.is_set() or time.monotonic() > deadline:
+                return
+            done.wait(0.002)
+        kill()
+        killed.set()
+
+    watcher = threading.Thread(target=watch)
+    watcher.start()
+    try:
+        yield killed
+    finally:
+        done.set()
+        watcher.join()

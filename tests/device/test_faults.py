@@ -5,11 +5,10 @@ or it speaks another protocol version (a process, through ``psychoclick device i
 
 from __future__ import annotations
 
-import threading
 import time
 
 import pytest
-from device.emulation import thread_emulator
+from device.emulation import killed_while_streaming, thread_emulator
 from support import HANG_S
 
 from psychoclick.cli import main as cli
@@ -36,22 +35,9 @@ def _one_line_error(url: str, run, match: str) -> str:
 def test_emulator_killed_mid_trial(emulators):
     emu = emulators("--speed", "realtime")
     dev = SerialDevice(url=emu.url)
-    killed = threading.Event()
-
-    def kill_once_streaming():
-        deadline = time.monotonic() + HANG_S
-        while dev.link is None or dev.link.bytes_in < 40_000:  # ~0.1 s of samples
-            if time.monotonic() > deadline:
-                return
-            killed.wait(0.002)
-        emu.kill()
-        killed.set()
-
-    watcher = threading.Thread(target=kill_once_streaming)
-    watcher.start()
-    text = _one_line_error(emu.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
-                           r"trial 1: the device closed the connection .*\(after \d+ sample")
-    watcher.join()
+    with killed_while_streaming(dev, emu.kill) as killed:
+        text = _one_line_error(emu.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
+                               r"trial 1: the device closed the connection .*\(after \d+ sample")
     assert killed.is_set(), text
     # the next trial tries to reconnect, and says so
     _one_line_error(emu.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),

@@ -8,13 +8,13 @@ crc, sequence_gap, version_mismatch) is checked on its answers."""
 from __future__ import annotations
 
 import json
-import threading
-import time
 from urllib.parse import urlsplit
 
 import numpy as np
 import pandas as pd
 import pytest
+from device.emulation import killed_while_streaming
+from device.test_session_on_emulator import SMALL
 from firmware.linkfaults import Faults, FaultyLink
 
 from psychoclick.cli import main as cli
@@ -110,22 +110,9 @@ def test_a_closed_connection(host_fw):
 def test_the_firmware_killed_mid_trial(firmwares):
     fw = firmwares("host", speed="realtime", fresh=True)
     dev = SerialDevice(url=fw.url)
-    killed = threading.Event()
-
-    def kill_once_streaming():
-        deadline = time.monotonic() + 30
-        while dev.link is None or dev.link.bytes_in < 40_000:  # ~0.1 s of samples
-            if time.monotonic() > deadline:
-                return
-            killed.wait(0.002)
-        fw.kill()
-        killed.set()
-
-    watcher = threading.Thread(target=kill_once_streaming)
-    watcher.start()
-    _one_line_error(fw.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
-                    r"trial 1: the device closed the connection .*\(after \d+ sample")
-    watcher.join()
+    with killed_while_streaming(dev, fw.kill) as killed:
+        _one_line_error(fw.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
+                        r"trial 1: the device closed the connection .*\(after \d+ sample")
     assert killed.is_set()
     _one_line_error(fw.url, lambda: dev.run_trial(SPEC, PRESS, seed=1),
                     r"cannot open \(.*refused\) \(reconnecting for trial 2\)")
@@ -172,17 +159,6 @@ def test_an_error_the_device_reports_fails_the_command(host_fw, monkeypatch):
                     r"\(got f1_n=150\.0\)")
     _recovers(dev)
     dev.close()
-
-
-SMALL = """name: wire
-seed: 21
-participants: {count: 2}
-conditions:
-  C0: {catch: true}
-  C1: {bending_on: f1, longitudinal_on: f1, invert_bending_at: f2}
-  C2: {bending_on: f2}
-design: {repetitions: 2, order: random, practice: [C1]}
-"""
 
 
 @pytest.fixture(scope="module")
